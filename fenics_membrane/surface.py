@@ -111,40 +111,42 @@ def reduced_volume(x, cells) -> float:
     return 6 * np.sqrt(np.pi) * enclosed_volume(x, cells) / surface_area(x, cells) ** 1.5
 
 
+def scatter_to_vertices(cells, values, n) -> np.ndarray:
+    """Σ over the three corners: out[k] = Σ_{T∋k} values[T] for values (T,) or (T,d)."""
+    idx = cells.ravel()
+    if values.ndim == 1:
+        return np.bincount(idx, np.repeat(values, 3), minlength=n)
+    rep = np.repeat(values, 3, axis=0)
+    return np.stack([np.bincount(idx, rep[:, j], minlength=n) for j in range(values.shape[1])], 1)
+
+
 def lumped_masses(x, cells) -> np.ndarray:
     """(N,) lumped masses m_k = ⅓ Σ_{T∋k} |T|."""
-    m = np.zeros(x.shape[0])
-    np.add.at(m, cells.ravel(), np.repeat(face_areas(x, cells) / 3.0, 3))
-    return m
+    return scatter_to_vertices(cells, face_areas(x, cells) / 3.0, x.shape[0])
 
 
 def vertex_normals(x, cells) -> np.ndarray:
     """(N,3) BGN vertex normals ω_k = Σ_{T∋k} |T|ν_T / |Σ_{T∋k} |T|ν_T|."""
-    w = np.zeros_like(x)
-    fa = face_area_vectors(x, cells)
-    for j in range(3):
-        np.add.at(w, cells[:, j], fa)
+    w = scatter_to_vertices(cells, face_area_vectors(x, cells), x.shape[0])
     return w / np.linalg.norm(w, axis=1)[:, None]
 
 
 def volume_gradient(x, cells) -> np.ndarray:
     """(N,3) ∂V^h/∂x_k = Σ_{T∋k} |T|ν_T / 3 (exact for P1)."""
-    g = np.zeros_like(x)
-    fa = face_area_vectors(x, cells) / 3.0
-    for j in range(3):
-        np.add.at(g, cells[:, j], fa)
-    return g
+    return scatter_to_vertices(cells, face_area_vectors(x, cells) / 3.0, x.shape[0])
 
 
-def area_gradient(x, cells) -> np.ndarray:
-    """(N,3) ∂A^h/∂x_k = Σ_{T∋k} ½ ν_T × (x_{k+2} − x_{k+1}) (exact for P1)."""
+def area_gradient(x, cells, face_weights: np.ndarray | None = None) -> np.ndarray:
+    """(N,3) ∂/∂x_k Σ_T w_T |T| = Σ_{T∋k} w_T ½ ν_T × (x_{k+2} − x_{k+1}) (w_T = 1: ∂A^h/∂x_k)."""
     fa = face_area_vectors(x, cells)
     n = fa / np.linalg.norm(fa, axis=1)[:, None]
-    g = np.zeros_like(x)
-    for j in range(3):
-        e = x[cells[:, (j + 2) % 3]] - x[cells[:, (j + 1) % 3]]
-        np.add.at(g, cells[:, j], 0.5 * np.cross(n, e))
-    return g
+    if face_weights is not None:
+        n = n * face_weights[:, None]
+    # corner j of T gets ½ n_T × (x_{j+2} − x_{j+1}); stack corners as (T,3,3) → (3T,3)
+    p = x[cells]
+    corner = 0.5 * np.cross(n[:, None, :], np.roll(p, -2, axis=1) - np.roll(p, -1, axis=1))
+    return np.stack([np.bincount(cells.ravel(), corner[:, :, a].ravel(), minlength=x.shape[0])
+                     for a in range(3)], 1)
 
 
 def triangle_angles_deg(x, cells) -> np.ndarray:

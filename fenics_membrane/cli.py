@@ -1,0 +1,157 @@
+"""Command line: parse, build parameters, call one library function.
+
+  fenics-membrane run [options]      relax one membrane (summary.json, shape.vtu, shape.png, ...)
+  fenics-membrane config             print the commented default configuration (TOML)
+  fenics-membrane check MESH         count self-intersections of any triangle mesh
+
+Bad input gives one line ``fenics-membrane: error: ...`` and exit status 2; a failed run
+exit status 1; an interrupted run keeps its checkpoint (resume with ``--restart DIR``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+
+from .errors import InputError
+
+PROG = "fenics-membrane"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2 (argparse would print the usage block too)
+        raise InputError(message)
+
+
+def _number(kind):
+    def conv(text):
+        try:
+            return kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    return conv
+
+
+def _volume(text):
+    return None if text == "free" else _number(float)(text)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description="Helfrich membranes in a spherical container (mixed P1 BGN FEM).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    r = sub.add_parser("run", help="relax one membrane")
+    r.add_argument("--area", type=_number(float), metavar="a", help="target area A = a·4π")
+    r.add_argument("--volume", type=_volume, metavar="v", default=argparse.SUPPRESS,
+                   help="target volume V = v·4π/3 ('free': hold the area only)")
+    r.add_argument("--level", type=_number(int), help="icosphere level (4: 2562 vertices)")
+    r.add_argument("--mesh", help="initial mesh file (meshio/gmsh formats)")
+    r.add_argument("--initial", choices=["sphere", "prolate", "oblate"], help="initial shape")
+    r.add_argument("--aspect", type=_number(float), help="spheroid axis ratio c/a (default: from the target ν)")
+    r.add_argument("--no-container", action="store_true", help="free membrane (no container)")
+    r.add_argument("--stiffness", type=_number(float), help="container penalty μ_c")
+    r.add_argument("--scheme", choices=["bgn", "dziuk"], help="time-stepping scheme")
+    r.add_argument("--max-steps", type=_number(int), help="step limit")
+    r.add_argument("--tol", type=_number(float), help="stationarity tolerance")
+    r.add_argument("--ramp-steps", type=_number(int), help="growth ramp length in steps")
+    r.add_argument("--seed-depth", type=_number(float), help="depth of the inward seed dimple at +z")
+    r.add_argument("--config", help="TOML configuration file (see 'fenics-membrane config')")
+    r.add_argument("--out", help="output directory")
+    r.add_argument("--restart", metavar="DIR", help="continue the run saved in DIR")
+    r.add_argument("--no-picture", action="store_true", help="skip shape.png")
+    r.add_argument("--quiet", action="store_true", help="no progress output")
+    sub.add_parser("config", help="print the commented default configuration")
+    c = sub.add_parser("check", help="count self-intersecting triangle pairs of a mesh")
+    c.add_argument("mesh")
+    return p
+
+
+def params_from_args(args):
+    from .params import RunParams
+    if args.restart:
+        from .io import read_checkpoint
+        _, _, _, d = read_checkpoint(args.restart)
+        p = RunParams.from_dict(d)
+    else:
+        p = RunParams.from_toml(args.config) if args.config else RunParams()
+    t = {}
+    if args.area is not None:
+        t["a"] = args.area
+    if hasattr(args, "volume"):
+        t["v"] = args.volume
+    p = p.replace("target", **t) if t else p
+    ini = {k: v for k, v in (("level", args.level), ("mesh", args.mesh), ("shape", args.initial),
+                              ("aspect", args.aspect), ("seed_depth", args.seed_depth)) if v is not None}
+    p = p.replace("initial", **ini) if ini else p
+    if args.no_container:
+        p = p.replace("container", enabled=False)
+    if args.stiffness is not None:
+        p = p.replace("container", stiffness=args.stiffness)
+    st = {k: v for k, v in (("scheme", args.scheme), ("max_steps", args.max_steps), ("tol", args.tol),
+                             ("ramp_steps", args.ramp_steps)) if v is not None}
+    p = p.replace("stepper", **st) if st else p
+    outd = {}
+    if args.out:
+        outd["out"] = args.out
+    elif args.restart:
+        outd["out"] = args.restart if os.path.isdir(args.restart) else os.path.dirname(args.restart)
+    if args.no_picture:
+        outd["picture"] = False
+    return p.replace("output", **outd) if outd else p
+
+
+def _cmd_run(args) -> int:
+    p = params_from_args(args)
+    from .simulation import run  # imports dolfinx: only now
+    s = run(p, restart=args.restart, progress=not args.quiet, intersections=_oracle())
+    out = p.output.out
+    print(f"{'converged' if s['converged'] else 'NOT converged'} ({s['status']}) after {s['n_steps']} steps, "
+          f"{s['wall_s']:.1f} s: e_b = {s['e_b']:.6f}, a = {s['a']:.6f}, v = {s['v']:.6f}, "
+          f"stationarity = {s['stationarity']:.2e}")
+    print(f"summary: {os.path.join(out, 'summary.json')}  picture: {os.path.join(out, 'shape.png')}")
+    if s["status"] == "interrupted":
+        print(f"interrupted; resume with: {PROG} run --restart {out}")
+        return 130
+    return 0 if s["status"] == "finished" else 1
+
+
+def _oracle():
+    try:
+        from .intersection import count_self_intersections
+    except ImportError:
+        return None
+    return count_self_intersections
+
+
+def _cmd_check(args) -> int:
+    from .io import read_surface
+    oracle = _oracle()
+    if oracle is None:
+        raise InputError("the self-intersection oracle is not available in this build")
+    x, cells = read_surface(args.mesh)
+    n = oracle(x, cells)
+    print(json.dumps({"mesh": args.mesh, "n_vertices": len(x), "n_triangles": len(cells),
+                      "self_intersections": int(n), "valid": n == 0}))
+    return 0 if n == 0 else 1
+
+
+def main(argv=None) -> int:
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("fenics_membrane").setLevel(logging.INFO)  # ffcx's INFO noise stays hidden
+    try:
+        args = build_parser().parse_args(argv)
+        if args.command == "config":
+            from .params import default_config_text
+            print(default_config_text())
+            return 0
+        if args.command == "check":
+            return _cmd_check(args)
+        return _cmd_run(args)
+    except InputError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

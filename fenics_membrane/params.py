@@ -1,0 +1,198 @@
+"""Run parameters: one frozen dataclass per physical term or numerical stage.
+
+Each checks itself in ``__post_init__`` and names the field, its meaning and the allowed range.
+``RunParams.from_toml`` is the one place where configuration text becomes typed values;
+``default_config_text`` is what ``fenics-membrane config`` prints.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+
+from .errors import InputError
+
+
+def _check(cond: bool, msg: str) -> None:
+    if not cond:
+        raise InputError(msg)
+
+
+def _positive(name, value, meaning):
+    _check(isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
+           f"{name} ({meaning}) must be a positive number, got {value}")
+
+
+@dataclass(frozen=True)
+class TargetParams:
+    """Targets A* = a·4π and V* = v·4π/3; v = None holds the area only."""
+    a: float = 1.0
+    v: float | None = None
+
+    def __post_init__(self):
+        _positive("a", self.a, "area A = a·4π")
+        if self.v is not None:
+            _positive("v", self.v, "volume V = v·4π/3")
+            nu = self.v / self.a ** 1.5
+            _check(nu <= 1.0, f"reduced volume v/a^(3/2) = {nu:.6g} > 1: no closed surface has it "
+                   f"(isoperimetric inequality); lower v or raise a")
+
+    @property
+    def area(self) -> float:
+        return 4 * math.pi * self.a
+
+    @property
+    def volume(self) -> float | None:
+        return None if self.v is None else 4 * math.pi / 3 * self.v
+
+    @property
+    def reduced_volume(self) -> float | None:
+        return None if self.v is None else self.v / self.a ** 1.5
+
+
+@dataclass(frozen=True)
+class InitialParams:
+    """Initial surface: an icosphere of ``level`` mapped to ``shape``, or a mesh file."""
+    shape: str = "sphere"          # sphere | prolate | oblate
+    aspect: float | None = None    # c/a of the spheroid; None: the spheroid of the target ν
+    level: int = 4                 # icosphere level (level 4 = 2562 vertices)
+    mesh: str | None = None        # mesh file (any format meshio or gmsh reads)
+    seed_depth: float = 0.0        # axisymmetric inward dimple at the +z pole (growth seed)
+
+    def __post_init__(self):
+        _check(self.shape in ("sphere", "prolate", "oblate"),
+               f"initial shape must be sphere, prolate or oblate, got {self.shape!r}")
+        _check(isinstance(self.level, int) and 0 <= self.level <= 8,
+               f"level (icosphere refinement) must be an integer in 0..8, got {self.level}")
+        if self.aspect is not None:
+            _positive("aspect", self.aspect, "spheroid axis ratio c/a")
+            _check(self.shape != "prolate" or self.aspect > 1, f"a prolate aspect must be > 1, got {self.aspect}")
+            _check(self.shape != "oblate" or self.aspect < 1, f"an oblate aspect must be < 1, got {self.aspect}")
+        _check(0 <= self.seed_depth < 1, f"seed_depth (dimple depth) must be in [0, 1), got {self.seed_depth}")
+
+
+@dataclass(frozen=True)
+class ContainerParams:
+    """Soft spherical container P_c = (μ_c/2) ∫ (|x| − R)₊² dA (method note §2.1)."""
+    enabled: bool = True
+    radius: float = 1.0
+    stiffness: float = 1.0e3
+
+    def __post_init__(self):
+        _positive("container.radius", self.radius, "container radius R")
+        _positive("container.stiffness", self.stiffness, "container penalty μ_c")
+
+
+@dataclass(frozen=True)
+class StepperParams:
+    """Implicit gradient flow: scheme, adaptive step τ, stopping rule, growth ramp."""
+    scheme: str = "bgn"            # bgn (B1 + normal-only finish) | dziuk (full L² metric)
+    max_steps: int = 2000
+    tol: float = 1e-6              # stop when the stationarity residual is below this
+    tau0: float = 1e-3
+    tau_max: float = 1e3
+    tau_growth: float = 2.0
+    max_displacement: float = 0.5  # largest vertex move per step, in units of the mean edge
+    energy_slack: float = 1e-5     # accepted relative energy increase per step (BGN snaps)
+    ramp_steps: int = 0            # steps over which A, V go linearly from start to targets
+    normal_switch_steps: int = 3   # steps of tangential-dominated motion before normal-only
+    min_angle_deg: float = 5.0     # smallest triangle angle allowed
+
+    def __post_init__(self):
+        _check(self.scheme in ("bgn", "dziuk"), f"scheme must be bgn or dziuk, got {self.scheme!r}")
+        _check(isinstance(self.max_steps, int) and self.max_steps >= 0,
+               f"max_steps must be a non-negative integer, got {self.max_steps}")
+        _positive("tol", self.tol, "stationarity tolerance")
+        _positive("tau0", self.tau0, "initial step size")
+        _positive("tau_max", self.tau_max, "largest step size")
+        _check(self.tau_growth >= 1, f"tau_growth must be >= 1, got {self.tau_growth}")
+        _positive("max_displacement", self.max_displacement, "step limit in edge lengths")
+        _check(self.energy_slack >= 0, f"energy_slack must be >= 0, got {self.energy_slack}")
+        _check(isinstance(self.ramp_steps, int) and self.ramp_steps >= 0,
+               f"ramp_steps must be a non-negative integer, got {self.ramp_steps}")
+
+
+@dataclass(frozen=True)
+class SolverParams:
+    """PETSc linear solver, options scoped by ``prefix`` (override with PETSC_OPTIONS)."""
+    prefix: str = "membrane_"
+    ksp_type: str = "preonly"
+    pc_type: str = "lu"
+    factor_solver: str = "mumps"
+
+
+@dataclass(frozen=True)
+class OutputParams:
+    """Where and how often to write."""
+    out: str = "results/run"
+    trajectory_every: int = 10     # write the moving mesh every N accepted steps (0: never)
+    checkpoint_every: int = 20
+    picture: bool = True
+
+
+@dataclass(frozen=True)
+class RunParams:
+    target: TargetParams = field(default_factory=TargetParams)
+    initial: InitialParams = field(default_factory=InitialParams)
+    container: ContainerParams = field(default_factory=ContainerParams)
+    stepper: StepperParams = field(default_factory=StepperParams)
+    solver: SolverParams = field(default_factory=SolverParams)
+    output: OutputParams = field(default_factory=OutputParams)
+
+    def replace(self, section: str, **changes) -> "RunParams":
+        """A copy with fields of one section changed (validated again)."""
+        return dataclasses.replace(self, **{section: dataclasses.replace(getattr(self, section), **changes)})
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "RunParams":
+        kinds = {f.name: f.default_factory for f in dataclasses.fields(cls)}
+        unknown = set(d) - set(kinds)
+        _check(not unknown, f"unknown config section(s): {', '.join(sorted(unknown))}")
+        sections = {}
+        for name, factory in kinds.items():
+            sec = d.get(name, {})
+            _check(isinstance(sec, dict), f"config section [{name}] must be a table")
+            known = {f.name for f in dataclasses.fields(factory())}
+            bad = set(sec) - known
+            _check(not bad, f"unknown option(s) in [{name}]: {', '.join(sorted(bad))}")
+            try:
+                sections[name] = factory().__class__(**{**dataclasses.asdict(factory()), **sec})
+            except TypeError as e:
+                raise InputError(f"config section [{name}]: {e}") from None
+        return cls(**sections)
+
+    @classmethod
+    def from_toml(cls, path: str) -> "RunParams":
+        try:
+            with open(path, "rb") as f:
+                d = tomllib.load(f)
+        except FileNotFoundError:
+            raise InputError(f"config file not found: {path}") from None
+        except tomllib.TOMLDecodeError as e:
+            raise InputError(f"config file {path} is not valid TOML: {e}") from None
+        if "target" in d and d["target"].get("v") == "free":
+            d["target"]["v"] = None
+        return cls.from_dict(d)
+
+
+def default_config_text() -> str:
+    """Commented TOML with every option at its default."""
+    lines = ["# fenics-membrane configuration (all values are the defaults).",
+             "# Units: bending rigidity κ = 1, container radius R = 1.", ""]
+    for f in dataclasses.fields(RunParams):
+        obj = f.default_factory()
+        lines.append(f"[{f.name}]  # {type(obj).__doc__.splitlines()[0]}")
+        for g in dataclasses.fields(obj):
+            val = getattr(obj, g.name)
+            if val is None:
+                lines.append(f"# {g.name} = (unset)")
+                continue
+            text = ("true" if val else "false") if isinstance(val, bool) else (
+                f'"{val}"' if isinstance(val, str) else repr(val))
+            lines.append(f"{g.name} = {text}")
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,152 @@
+"""Linear step systems of the implicit schemes (method note §1.2–§1.3), built as CSR.
+
+Per step the geometry Γ^m is frozen; F is the full nodal force (N,3) of the Lagrangian
+(δE_h + δP_c + λ_A δA + λ_V δV) and the unknowns are increments, so every scheme's fixed
+point is exactly F·ω = 0 (BGN) or F = 0 (Dziuk). With S_ij = K_ij ω_i·ω_j (the stiffness
+of I_h(φω)) and κ^m_k = κ⃗_k·ω_k:
+
+BGN (B1), unknowns δX ∈ V^h, δκ ∈ W^h:
+  m_k ω_k δκ_k + (K δX)_k          = m_k (κ⃗_k − κ^m_k ω_k)      (1.6b: curvature identity, all η⃗)
+  m_k ω_k·δX_k + τ C_k δX_k − τ(S δκ)_k = −τ F_k·ω_k             (1.6a: normal velocity, scaled by τ)
+Normal-only (final convergence), δX = ψ ω:
+  (S ψ)_k + m_k δκ_k = 0,   (m_k + τ c_k (x̂_k·ω_k)²) ψ_k − τ (S δκ)_k = −τ F_k·ω_k
+Dziuk / Elliott–Stinner (full L² metric, vector curvature δκ⃗):
+  K δX + M δκ⃗ = 0,   (M + τ C) δX − τ K δκ⃗ = −τ F
+C is the container's Gauss–Newton block c_k x̂_k x̂_kᵀ (c_k = μ_c m_k 1_{g_k>0}).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+
+@dataclass
+class Geometry:
+    """Everything a step needs about Γ^m, in dof order."""
+    x: np.ndarray          # (N,3) positions
+    K: sp.csr_matrix       # (N,N) stiffness
+    m: np.ndarray          # (N,) lumped masses
+    omega: np.ndarray      # (N,3) BGN vertex normals
+    kappa: np.ndarray      # (N,3) curvature vector κ⃗ of (1.1)
+    c: np.ndarray          # (N,) container Gauss–Newton coefficients
+    xhat: np.ndarray       # (N,3) radial directions
+
+    @property
+    def kappa_n(self) -> np.ndarray:
+        return np.einsum("ij,ij->i", self.kappa, self.omega)
+
+
+def _kron3(K: sp.coo_matrix):
+    """Rows, cols, values of K ⊗ I₃ in interleaved (3i+a) numbering."""
+    a = np.arange(3)
+    r = (3 * K.row[:, None] + a).ravel()
+    c = (3 * K.col[:, None] + a).ravel()
+    return r, c, np.repeat(K.data, 3)
+
+
+def _diag3(n: int, w: np.ndarray, row0: int, col0: int):
+    """Entries (row0+k, col0+3k+a) = w[k,a] (w (N,3)) as COO triplets."""
+    k = np.repeat(np.arange(n), 3)
+    a = np.tile(np.arange(3), n)
+    return row0 + k, col0 + 3 * k + a, w.ravel()
+
+
+class Scheme:
+    """Base: ``matrix(geo, tau)``, ``rhs(geo, tau, F, geometric)``, ``displacement(geo, z)``."""
+    name = ""
+
+    def stationarity(self, geo: Geometry, F: np.ndarray) -> float:
+        """RMS normal force density sqrt(Σ_k (F_k·ω_k)²/m_k / Σ_k m_k) (units κ/R³)."""
+        fn = np.einsum("ij,ij->i", F, geo.omega)
+        return float(np.sqrt(np.sum(fn**2 / geo.m) / np.sum(geo.m)))
+
+
+class BGNScheme(Scheme):
+    """B1: BGN normal metric + curvature identity tested with all vector test functions."""
+    name = "bgn"
+
+    def matrix(self, geo, tau):
+        n = len(geo.m)
+        K = geo.K.tocoo()
+        s = K.data * np.einsum("ij,ij->i", geo.omega[K.row], geo.omega[K.col])
+        r1, c1, v1 = _kron3(K)
+        r2, c2, v2 = _diag3(n, geo.m[:, None] * geo.omega, 0, 0)       # m ω (transposed below)
+        xo = np.einsum("ij,ij->i", geo.xhat, geo.omega)
+        r3, c3, v3 = _diag3(n, geo.m[:, None] * geo.omega + tau * (geo.c * xo)[:, None] * geo.xhat, 3 * n, 0)
+        rows = np.concatenate([r1, c2, r3, 3 * n + K.row])
+        cols = np.concatenate([c1, 3 * n + r2, c3, 3 * n + K.col])
+        vals = np.concatenate([v1, v2, v3, -tau * s])
+        return sp.csr_matrix((vals, (rows, cols)), shape=(4 * n, 4 * n))
+
+    def rhs(self, geo, tau, F, geometric):
+        n = len(geo.m)
+        b = np.zeros(4 * n)
+        if geometric:
+            b[:3 * n] = (geo.m[:, None] * (geo.kappa - geo.kappa_n[:, None] * geo.omega)).ravel()
+        b[3 * n:] = -tau * np.einsum("ij,ij->i", F, geo.omega)
+        return b
+
+    def displacement(self, geo, z):
+        return z[:3 * len(geo.m)].reshape(-1, 3)
+
+
+class NormalScheme(BGNScheme):
+    """Normal-only steps δX = ψ ω: symmetric 2N system for the final convergence."""
+    name = "normal"
+
+    def matrix(self, geo, tau):
+        n = len(geo.m)
+        K = geo.K.tocoo()
+        s = K.data * np.einsum("ij,ij->i", geo.omega[K.row], geo.omega[K.col])
+        xo = np.einsum("ij,ij->i", geo.xhat, geo.omega)
+        d = np.arange(n)
+        rows = np.concatenate([K.row, d, n + d, n + K.row])
+        cols = np.concatenate([K.col, n + d, d, n + K.col])
+        vals = np.concatenate([s, geo.m, geo.m + tau * geo.c * xo**2, -tau * s])
+        return sp.csr_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n))
+
+    def rhs(self, geo, tau, F, geometric):
+        n = len(geo.m)
+        b = np.zeros(2 * n)
+        b[n:] = -tau * np.einsum("ij,ij->i", F, geo.omega)
+        return b
+
+    def displacement(self, geo, z):
+        return z[:len(geo.m), None] * geo.omega
+
+
+class DziukScheme(Scheme):
+    """Dziuk / Elliott–Stinner: full L² metric, vector curvature (tangential drift allowed)."""
+    name = "dziuk"
+
+    def matrix(self, geo, tau):
+        n = len(geo.m)
+        K = geo.K.tocoo()
+        r, c, v = _kron3(K)
+        d3 = np.arange(3 * n)
+        k = np.repeat(np.arange(n), 9)
+        a = np.tile(np.repeat(np.arange(3), 3), n)
+        b = np.tile(np.arange(3), 3 * n)
+        C = tau * geo.c[k] * geo.xhat[k, a] * geo.xhat[k, b] + (a == b) * geo.m[k]
+        rows = np.concatenate([r, d3, 3 * n + 3 * k + a, 3 * n + r])
+        cols = np.concatenate([c, 3 * n + d3, 3 * k + b, 3 * n + c])
+        vals = np.concatenate([v, np.repeat(geo.m, 3), C, -tau * v])
+        return sp.csr_matrix((vals, (rows, cols)), shape=(6 * n, 6 * n))
+
+    def rhs(self, geo, tau, F, geometric):
+        n = len(geo.m)
+        b = np.zeros(6 * n)
+        b[3 * n:] = -tau * F.ravel()
+        return b
+
+    def displacement(self, geo, z):
+        return z[:3 * len(geo.m)].reshape(-1, 3)
+
+    def stationarity(self, geo, F):
+        """RMS force density sqrt(Σ_k |F_k|²/m_k / Σ_k m_k)."""
+        return float(np.sqrt(np.sum(np.sum(F**2, 1) / geo.m) / np.sum(geo.m)))
+
+
+SCHEMES = {"bgn": BGNScheme, "normal": NormalScheme, "dziuk": DziukScheme}

@@ -1,0 +1,177 @@
+"""One membrane relaxation, end to end: the Python API behind ``fenics-membrane run``.
+
+    from fenics_membrane.params import RunParams
+    from fenics_membrane.simulation import run
+    summary = run(RunParams().replace("target", a=1.2, v=0.8))
+
+Growth protocol (confined runs): start from the unit sphere (area 4π, touching the container)
+with an optional small inward dimple at the +z pole (``initial.seed_depth``, it selects one
+axisymmetric invagination), then move the targets linearly from the start's (A, V) to
+(a·4π, v·4π/3) over ``stepper.ramp_steps`` steps while the flow relaxes, then relax at fixed
+targets to stationarity. Free runs start from the spheroid of the target reduced volume at the
+target area, so no ramp is needed.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+from . import surface
+from .container import Container
+from .errors import DivergenceError, InputError
+from .io import (TrajectoryWriter, read_checkpoint, read_surface, write_checkpoint,
+                 write_summary, write_vtu)
+from .mesh import MembraneMesh
+from .model import DiscreteModel
+from .params import RunParams
+from .solver import LinearSolver
+from .stepper import Stepper, StepState
+
+log = logging.getLogger(__name__)
+
+
+def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
+    """The starting surface (x, cells) for the parameters (see the module docstring)."""
+    ini, tg = p.initial, p.target
+    if ini.mesh:
+        x, cells = read_surface(ini.mesh)
+    else:
+        x, cells = surface.icosphere(ini.level)
+    if ini.shape != "sphere":
+        aspect = ini.aspect
+        if aspect is None:
+            nu = tg.reduced_volume if tg.reduced_volume is not None else 0.9
+            aspect = surface.spheroid_aspect(min(nu, 0.999999), ini.shape)
+        c = x - x.mean(0)
+        r = np.linalg.norm(c, axis=1).mean()
+        x = c / r * np.array([1.0, 1.0, aspect])
+    if ini.seed_depth > 0:
+        c = x - x.mean(0)
+        r = np.linalg.norm(c, axis=1)
+        theta = np.arccos(np.clip(c[:, 2] / r, -1, 1))
+        x = x.mean(0) + c * (1 - ini.seed_depth * np.exp(-theta**2 / (2 * 0.35**2)))[:, None]
+    if p.container.enabled and ini.shape == "sphere" and not ini.mesh:
+        scale = p.container.radius * np.sqrt(4 * np.pi / surface.surface_area(*surface.icosphere(ini.level)))
+        x = x * scale  # the unit sphere: touches the container, grows by the ramp
+    else:
+        x = x * np.sqrt(tg.area / surface.surface_area(x, cells))
+    return x, cells
+
+
+def check_feasible(p: RunParams, x, cells) -> None:
+    """Reject targets no polyhedron with this many vertices can reach."""
+    nu = p.target.reduced_volume
+    if nu is None:
+        return
+    n = len(x)
+    level = int(np.clip(round(np.log((n - 2) / 10) / np.log(4)), 0, 7))
+    nu_max = surface.reduced_volume(*surface.icosphere(level))
+    if nu > nu_max:
+        raise InputError(f"reduced volume {nu:.6g} cannot be reached by a polyhedron with {n} vertices "
+                         f"(the icosphere of that size has {nu_max:.6f}); hold the area only "
+                         f"(omit --volume) or lower v")
+
+
+def _progress(state, max_steps, stream=sys.stderr):
+    if not stream.isatty():
+        if state.step % 50 == 0:
+            log.info("step %d  e_b %.8f  stationarity %.2e  tau %.1e  phase %s",
+                     state.step, state.energy / (8 * math.pi), state.stationarity, state.tau, state.phase)
+        return
+    frac = state.step / max(max_steps, 1)
+    bar = "#" * int(30 * frac)
+    stream.write(f"\r[{bar:<30}] step {state.step}/{max_steps} e_b {state.energy / (8 * math.pi):.6f} "
+                 f"res {state.stationarity:.1e} ")
+    stream.flush()
+
+
+def run(p: RunParams, restart: str | None = None, progress: bool = True, intersections=None) -> dict:
+    """Relax a membrane; writes into ``p.output.out`` and returns the summary dict.
+
+    ``restart``: a previous output directory (or checkpoint file) to continue from.
+    ``intersections``: optional callable (x, cells) → number of intersecting triangle pairs.
+    """
+    t_start = time.perf_counter()
+    out = p.output.out
+    state = None
+    if restart:
+        x, cells, state_d, _ = read_checkpoint(restart)
+        state = StepState(**state_d)
+    else:
+        x, cells = initial_surface(p)
+        check_feasible(p, x, cells)
+    os.makedirs(out, exist_ok=True)
+
+    mesh = MembraneMesh(x, cells)
+    x, cells = mesh.x0, mesh.cells
+    model = DiscreteModel(mesh)
+    container = Container(p.container)
+    stepper = Stepper(model, container, p.target, p.stepper, LinearSolver(p.solver))
+    if state is None:
+        state = StepState(tau=p.stepper.tau0, area0=surface.surface_area(x, cells),
+                          volume0=surface.enclosed_volume(x, cells))
+    t_setup = time.perf_counter() - t_start
+    traj = TrajectoryWriter(out, restart=bool(restart)) if p.output.trajectory_every else None
+    ckpt = os.path.join(out, "checkpoint.npz")
+    last_good = {"x": x}
+
+    def on_step(xs, st):
+        last_good["x"] = xs
+        if traj and st.step % p.output.trajectory_every == 0:
+            traj.write(st.step, xs, cells)
+        if p.output.checkpoint_every and st.step % p.output.checkpoint_every == 0:
+            write_checkpoint(ckpt, xs, cells, st.to_dict(), p.to_dict())
+
+    status = "finished"
+    try:
+        x, state = stepper.run(x, state, on_step=on_step,
+                               on_progress=(lambda s: _progress(s, p.stepper.max_steps)) if progress else None)
+    except KeyboardInterrupt:
+        status = "interrupted"
+        x = last_good["x"]
+    except DivergenceError as e:
+        status = f"diverged: {e}"
+        x = last_good["x"]
+    if progress and sys.stderr.isatty():
+        sys.stderr.write("\n")
+    write_checkpoint(ckpt, x, cells, state.to_dict(), p.to_dict())
+    t_run = time.perf_counter() - t_start - t_setup
+
+    stationarity, _ = stepper.residual(x, state)
+    kappa = model.curvature(x)
+    energy_density = 0.5 * np.sum(kappa**2, 1)  # ½|κ⃗|² = 2H²
+    angles = surface.triangle_angles_deg(x, cells)
+    A, V = surface.surface_area(x, cells), surface.enclosed_volume(x, cells)
+    summary = {
+        "status": status,
+        "a": A / (4 * math.pi), "v": V / (4 * math.pi / 3),
+        "a_target": p.target.a, "v_target": p.target.v,
+        "reduced_volume": surface.reduced_volume(x, cells),
+        "e_b": model.energy(x, kappa) / (8 * math.pi),
+        "container_energy": container.energy(x, cells),
+        "n_vertices": len(x), "n_steps": state.step, "n_rejected": state.rejected,
+        "wall_s": time.perf_counter() - t_start, "setup_s": t_setup, "stepping_s": t_run,
+        "converged": bool(state.converged and status == "finished"),
+        "stationarity": stationarity, "tol": p.stepper.tol,
+        "tension": state.tension, "pressure": state.pressure,
+        "min_angle_deg": float(angles.min()), "max_angle_deg": float(angles.max()),
+        "scheme": p.stepper.scheme, "phase": state.phase,
+        **container.report(x, cells),
+    }
+    if intersections is not None:
+        summary["self_intersections"] = int(intersections(x, cells))
+        summary["valid"] = summary["self_intersections"] == 0
+    write_vtu(os.path.join(out, "shape.vtu"), x, cells,
+              {"energy_density": energy_density, "normal": surface.vertex_normals(x, cells)})
+    write_summary(os.path.join(out, "summary.json"), summary)
+    if p.output.picture:
+        from .plot import render_shape
+        title = f"a={summary['a']:.3f} v={summary['v']:.3f} e_b={summary['e_b']:.4f}"
+        render_shape(os.path.join(out, "shape.vtu"), os.path.join(out, "shape.png"),
+                     p.container.radius if p.container.enabled else None, title)
+    return summary

@@ -1,0 +1,214 @@
+"""Adaptive implicit gradient flow with area/volume multipliers (method note §1.4, §1.7).
+
+One step on the frozen surface Γ^m:
+ 1. assemble K and δE_h (dolfinx), normals, masses, container force (numpy);
+ 2. factor the scheme's matrix once and solve for three right-hand sides: the force
+    F₀ = δE_h + δP_c (with the geometric curvature residual), δA and δV;
+ 3. δX(λ) = δX₀ + λ_A δX_A + λ_V δX_V is affine in the multipliers: Newton on
+    (A(X+δX(λ)) − A*, V(X+δX(λ)) − V*) = 0 holds the constraints to round-off;
+ 4. accept or reject (finite, no inverted triangle, displacement ≤ limit, energy not up by more
+    than ``energy_slack`` relative — BGN tangential "snaps" raise E_h slightly), adapt τ.
+Phases: BGN steps (B1, mesh-regularising) until the motion is tangential-dominated for a few
+steps in a row, then normal-only steps, whose residual falls geometrically (the method note's
+prototype found pure B1 creeps tangentially forever). Converged when the stationarity residual
+(``Scheme.stationarity``) is below ``tol``. Tension σ = λ_A, pressure p = −λ_V (δE + σδA − pδV = 0).
+The stepper never writes files: writers are passed in as callbacks.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from . import surface
+from .container import Container
+from .errors import DivergenceError
+from .model import DiscreteModel
+from .params import StepperParams, TargetParams
+from .scheme import SCHEMES, Geometry
+from .solver import LinearSolver
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class StepState:
+    """Everything needed to continue a run exactly (saved in checkpoints)."""
+    step: int = 0
+    tau: float = 1e-3
+    phase: str = "bgn"
+    tangential_streak: int = 0
+    switch_min_angle: float = 0.0
+    tension: float = 0.0
+    pressure: float = 0.0
+    stationarity: float = math.inf
+    energy: float = math.nan
+    area0: float = math.nan     # start of the growth ramp
+    volume0: float = math.nan
+    rejected: int = 0
+    converged: bool = False
+    history: list = field(default_factory=list)
+
+    def to_dict(self):
+        return asdict(self)
+
+
+class Stepper:
+    """Drives positions x (N,3, dof order) towards a constrained stationary point."""
+
+    def __init__(self, model: DiscreteModel, container: Container, target: TargetParams,
+                 params: StepperParams, solver: LinearSolver):
+        self.model, self.container, self.target = model, container, target
+        self.params, self.solver = params, solver
+        self.cells = model.cells
+
+    # ------------------------------------------------------------------ pieces
+    def geometry(self, x) -> Geometry:
+        K = self.model.stiffness(x)
+        m = surface.lumped_masses(x, self.cells)
+        c, xhat = self.container.normal_stiffness(x, self.cells)
+        return Geometry(x=x, K=K, m=m, omega=surface.vertex_normals(x, self.cells),
+                        kappa=-(K @ x) / m[:, None], c=c, xhat=xhat)
+
+    def total_energy(self, x, geo=None) -> float:
+        """E_h + P_c: the merit function of the flow (the constraints hold exactly)."""
+        kappa = None if geo is None else geo.kappa
+        return self.model.energy(x, kappa) + self.container.energy(x, self.cells)
+
+    def base_force(self, geo) -> np.ndarray:
+        return self.model.bending_gradient(geo.x, geo.kappa) + self.container.gradient(geo.x, self.cells)
+
+    def targets(self, state: StepState, step: int) -> tuple[float, float | None]:
+        """Ramped targets: linear from (area0, volume0) to (A*, V*) over ``ramp_steps``."""
+        s = 1.0 if self.params.ramp_steps == 0 else min(1.0, step / self.params.ramp_steps)
+        A = state.area0 + s * (self.target.area - state.area0)
+        V = None if self.target.volume is None else state.volume0 + s * (self.target.volume - state.volume0)
+        return A, V
+
+    def ramping(self, state, step) -> bool:
+        return step < self.params.ramp_steps
+
+    def residual(self, x, state) -> tuple[float, np.ndarray]:
+        """Stationarity of the final shape with multipliers fitted by least squares."""
+        geo = self.geometry(x)
+        F0 = self.base_force(geo)
+        G = [surface.area_gradient(x, self.cells)]
+        if self.target.volume is not None:
+            G.append(surface.volume_gradient(x, self.cells))
+        w = 1 / np.sqrt(geo.m)
+        rows = np.stack([np.einsum("ij,ij->i", g, geo.omega) * w for g in G], 1)
+        lam = np.linalg.lstsq(rows, -np.einsum("ij,ij->i", F0, geo.omega) * w, rcond=None)[0]
+        F = F0 + sum(l * g for l, g in zip(lam, G))
+        scheme = SCHEMES["dziuk" if self.params.scheme == "dziuk" else "bgn"]()
+        return scheme.stationarity(geo, F), lam
+
+    # ------------------------------------------------------------------ one step
+    def _trial(self, geo, scheme, tau, F0, A_t, V_t):
+        """Solve the step for given τ; returns (x_new, lam, F_full)."""
+        x, cells = geo.x, self.cells
+        gA = surface.area_gradient(x, cells)
+        G = [gA] if V_t is None else [gA, surface.volume_gradient(x, cells)]
+        self.solver.set_matrix(scheme.matrix(geo, tau))
+        rhs = np.stack([scheme.rhs(geo, tau, F0, True)] + [scheme.rhs(geo, tau, g, False) for g in G], 1)
+        z = self.solver.solve(rhs)
+        d0 = scheme.displacement(geo, z[:, 0])
+        dG = [scheme.displacement(geo, z[:, j + 1]) for j in range(len(G))]
+        lam = np.zeros(len(G))
+        targets = [A_t] if V_t is None else [A_t, V_t]
+        funcs = [(surface.surface_area, surface.area_gradient),
+                 (surface.enclosed_volume, surface.volume_gradient)][:len(G)]
+        for _ in range(12):
+            xn = x + d0 + sum(l * d for l, d in zip(lam, dG))
+            res = np.array([f(xn, cells) - t for (f, _), t in zip(funcs, targets)])
+            if np.all(np.abs(res) <= 1e-13 * np.abs(targets)):
+                break
+            J = np.array([[np.sum(g(xn, cells) * d) for d in dG] for _, g in funcs])
+            lam = lam - np.linalg.solve(J, res)
+        xn = x + d0 + sum(l * d for l, d in zip(lam, dG))
+        return xn, lam, F0 + sum(l * g for l, g in zip(lam, G))
+
+    def step(self, x, state: StepState) -> np.ndarray:
+        """One accepted step (retrying with smaller τ); updates ``state`` in place."""
+        p = self.params
+        phase = "dziuk" if p.scheme == "dziuk" else state.phase
+        scheme = SCHEMES[phase]()
+        geo = self.geometry(x)
+        F0 = self.base_force(geo)
+        W0 = self.total_energy(x, geo)
+        A_t, V_t = self.targets(state, state.step + 1)
+        h = float(np.mean(surface.edge_lengths(x, self.cells)))
+        n_old = surface.face_area_vectors(x, self.cells)
+        tau = state.tau
+        for attempt in range(60):
+            xn, lam, F = self._trial(geo, scheme, tau, F0, A_t, V_t)
+            d = xn - x
+            dmax = float(np.max(np.linalg.norm(d, axis=1))) if np.all(np.isfinite(d)) else math.inf
+            why = None
+            if not math.isfinite(dmax):
+                why = "non-finite positions"
+            elif dmax > p.max_displacement * h:
+                why = f"displacement {dmax:.2e} > {p.max_displacement} h"
+            elif np.any(np.einsum("ij,ij->i", surface.face_area_vectors(xn, self.cells), n_old) <= 0):
+                why = "inverted triangle"
+            else:
+                W1 = self.total_energy(xn)
+                if not self.ramping(state, state.step + 1) and W1 > W0 + p.energy_slack * abs(W0):
+                    why = f"energy up {W1 - W0:.2e}"
+                elif surface.triangle_angles_deg(xn, self.cells).min() < p.min_angle_deg:
+                    why = "triangle angle below min_angle_deg"
+            if why is None:
+                break
+            state.rejected += 1
+            log.debug("step %d rejected (%s), tau %.2e", state.step + 1, why, tau)
+            tau *= 0.25
+            if tau < 1e-14:
+                raise DivergenceError(f"step size collapsed at step {state.step + 1} ({why})")
+        else:
+            raise DivergenceError(f"no acceptable step at step {state.step + 1}")
+
+        # bookkeeping and phase control
+        state.stationarity = scheme.stationarity(geo, F)
+        dn = np.einsum("ij,ij->i", d, geo.omega)
+        dt = d - dn[:, None] * geo.omega
+        tangential = np.sqrt(np.mean(dn**2)) < 0.1 * np.sqrt(np.mean(np.sum(dt**2, 1)))
+        state.step += 1
+        state.tension = float(lam[0])
+        state.pressure = float(-lam[1]) if len(lam) > 1 else 0.0
+        state.energy = self.total_energy(xn)
+        min_angle = float(surface.triangle_angles_deg(xn, self.cells).min())
+        if phase == "bgn":
+            ramp = self.ramping(state, state.step)
+            state.tangential_streak = state.tangential_streak + 1 if (tangential and not ramp) else 0
+            if state.tangential_streak >= p.normal_switch_steps:
+                state.phase, state.switch_min_angle = "normal", min_angle
+                log.info("step %d: motion is tangential; switching to normal-only steps", state.step)
+        elif phase == "normal" and min_angle < 0.6 * state.switch_min_angle:
+            state.phase, state.tangential_streak = "bgn", 0
+            log.info("step %d: mesh quality fell (min angle %.1f°); back to BGN steps", state.step, min_angle)
+        state.tau = min(tau * p.tau_growth, p.tau_max)
+        state.history.append([state.step, tau, state.energy / (8 * math.pi), state.stationarity,
+                              min_angle, phase])
+        return xn
+
+    # ------------------------------------------------------------------ loop
+    def run(self, x, state: StepState | None = None, on_step=None, on_progress=None):
+        """Step until converged or ``max_steps``; ``on_step(x, state)`` after each step."""
+        p = self.params
+        if state is None:
+            state = StepState(tau=p.tau0, area0=surface.surface_area(x, self.cells),
+                              volume0=surface.enclosed_volume(x, self.cells))
+        while state.step < p.max_steps:
+            ramp_done = not self.ramping(state, state.step)
+            if ramp_done and state.stationarity < p.tol:
+                state.converged = True
+                break
+            x = self.step(x, state)
+            if on_step is not None:
+                on_step(x, state)
+            if on_progress is not None:
+                on_progress(state)
+        else:
+            state.converged = (state.stationarity < p.tol and not self.ramping(state, state.step))
+        return x, state
