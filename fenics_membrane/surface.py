@@ -35,6 +35,20 @@ def icosphere(level: int) -> tuple[np.ndarray, np.ndarray]:
     return x, cells
 
 
+def octasphere(level: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unit sphere from the octahedron refined ``level`` times by midpoints, projected
+    (a second structured family: 4·4^level + 2 vertices, valence-4 poles)."""
+    if level < 0 or level > 8:
+        raise InputError(f"octasphere level must be an integer in 0..8, got {level}")
+    x = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    cells = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                      [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]], np.int64)
+    for _ in range(level):
+        x, cells = _refine_midpoint(x, cells)
+        x /= np.linalg.norm(x, axis=1)[:, None]
+    return x, cells
+
+
 def _refine_midpoint(x, cells):
     """Split each triangle into four by its edge midpoints."""
     edges = np.sort(np.concatenate([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]]), axis=1)

@@ -1,0 +1,69 @@
+"""Gradient flow: fixed points, constrained relaxation, monotone energy, both schemes."""
+import math
+
+import numpy as np
+import pytest
+
+from fenics_membrane import surface
+from fenics_membrane.container import Container
+from fenics_membrane.mesh import MembraneMesh
+from fenics_membrane.model import DiscreteModel
+from fenics_membrane.params import ContainerParams, SolverParams, StepperParams, TargetParams
+from fenics_membrane.solver import LinearSolver
+from fenics_membrane.stepper import Stepper
+
+FREE = Container(ContainerParams(enabled=False))
+
+
+def relax(x, cells, target, **stepper):
+    mesh = MembraneMesh(x, cells)
+    st = Stepper(DiscreteModel(mesh), FREE, target, StepperParams(**stepper), LinearSolver(SolverParams()))
+    x1, state = st.run(mesh.x0)
+    return st, mesh.x0, x1, state
+
+
+def energies(state):
+    return np.array([h[2] for h in state.history])
+
+
+def test_sphere_stays_a_sphere():
+    x, c = surface.icosphere(3)
+    st, x0, x1, state = relax(x, c, TargetParams(surface.surface_area(x, c) / (4 * math.pi)), max_steps=50)
+    # the icosphere is not exactly a discrete critical point (its 12 valence-5 vertices), so it
+    # settles into a nearby one: round to 3e-3 (the valence-5 vertices sink by 0.17 % at level 3),
+    # energy moved by < 1e-3
+    r = np.linalg.norm(x1 - x1.mean(0), axis=1)
+    assert state.converged
+    assert np.ptp(r) / r.mean() < 3e-3
+    assert abs(energies(state)[-1] - 0.9955600) < 1e-3
+
+
+def test_ellipsoid_relaxes_to_sphere_with_area_held():
+    x, c = surface.ellipsoid(3, (1.0, 0.9, 1.25), area=4 * math.pi)
+    st, x0, x1, state = relax(x, c, TargetParams(1.0), max_steps=300)
+    assert state.converged
+    assert surface.surface_area(x1, st.cells) == pytest.approx(4 * math.pi, rel=1e-10)
+    r = np.linalg.norm(x1 - x1.mean(0), axis=1)
+    assert np.ptp(r) / r.mean() < 2e-2                # round (the mesh is level 3)
+    assert surface.reduced_volume(x1, st.cells) > 0.995
+    e = energies(state)
+    assert e[-1] < 1.0 and e[-1] > 0.99                 # icosphere L3 value 0.99556 (method note §3.1)
+    assert np.all(np.diff(e) <= 1e-5 * e[:-1])          # monotone up to the accepted BGN slack
+
+
+@pytest.mark.parametrize("scheme", ["bgn", "dziuk"])
+def test_near_sphere_equilibrium_holds_both_constraints(scheme):
+    nu = 0.99
+    x, c = surface.ellipsoid(3, (1, 1, surface.spheroid_aspect(nu, "prolate")), area=4 * math.pi)
+    st, x0, x1, state = relax(x, c, TargetParams(1.0, nu), max_steps=300 if scheme == "bgn" else 60,
+                              tol=1e-6 if scheme == "bgn" else 1e-3)
+    assert surface.surface_area(x1, st.cells) == pytest.approx(4 * math.pi, rel=1e-10)
+    assert surface.enclosed_volume(x1, st.cells) == pytest.approx(nu * 4 * math.pi / 3, rel=1e-10)
+    e = energies(state)
+    assert e[-1] < e[0]
+    if scheme == "bgn":
+        assert state.converged and state.stationarity < 1e-6
+        assert np.all(np.diff(e) <= 1e-5 * e[:-1])
+        # small deformations cost e_b − 1 ≈ 2(1 − ν) (method note §3.2), on top of the L3 offset
+        assert 0.5 * 2 * (1 - nu) < e[-1] - 0.99556 < 2 * 2 * (1 - nu)
+        assert surface.triangle_angles_deg(x1, st.cells).min() > 30
