@@ -1,0 +1,131 @@
+"""The command line as a user runs it (subprocesses): messages word for word, exit codes,
+outputs, restart after interruption."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+
+import meshio
+import numpy as np
+import pytest
+
+from fenics_membrane import surface
+from fenics_membrane.params import RunParams
+
+EXE = [sys.executable, "-m", "fenics_membrane.cli"]
+
+
+def cli(*args, cwd=None):
+    r = subprocess.run(EXE + list(args), capture_output=True, text=True, cwd=cwd)
+    return r.returncode, r.stdout, r.stderr
+
+
+def error_line(stderr):
+    lines = [l for l in stderr.splitlines() if l.startswith("fenics-membrane: error:")]
+    assert len(lines) == 1, stderr
+    assert "Traceback" not in stderr
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def bad_meshes(tmp_path_factory):
+    d = tmp_path_factory.mktemp("meshes")
+    x, c = surface.icosphere(1)
+    meshio.write_points_cells(str(d / "open.obj"), x, [("triangle", c[2:])])
+    from tests.test_surface import _torus
+    xt, ct = _torus()
+    meshio.write_points_cells(str(d / "torus.obj"), xt, [("triangle", ct)])
+    (d / "garbage.stl").write_text("garbage\n")
+    return d
+
+
+BAD = [
+    (["run", "--area", "-1"], "a (area A = a·4π) must be a positive number, got -1.0"),
+    (["run", "--area", "1", "--volume", "0"], "v (volume V = v·4π/3) must be a positive number, got 0.0"),
+    (["run", "--area", "1", "--volume", "1.2"],
+     "reduced volume v/a^(3/2) = 1.2 > 1: no closed surface has it (isoperimetric inequality); lower v or raise a"),
+    (["run", "--area", "abc"], "argument --area: not a number: 'abc'"),
+    (["run", "--bogus"], "unrecognized arguments: --bogus"),
+    (["run", "--level", "12"], "level (icosphere refinement) must be an integer in 0..8, got 12"),
+    (["run", "--mesh", "/nonexistent.msh"], "mesh file not found: /nonexistent.msh"),
+    (["run", "--area", "1", "--volume", "1", "--no-container", "--level", "3"],
+     "reduced volume 1 cannot be reached by a polyhedron with 642 vertices (the icosphere of that size "
+     "has 0.998522); hold the area only (omit --volume) or lower v"),
+    (["run", "--restart", "/nonexistent"], "no checkpoint to restart from: /nonexistent"),
+    (["frobnicate"], "argument command: invalid choice: 'frobnicate' (choose from 'run', 'config', 'check')"),
+]
+
+
+@pytest.mark.parametrize("args,message", BAD)
+def test_bad_input_gives_one_line_and_status_2(args, message, tmp_path):
+    code, out, err = cli(*args, "--out", str(tmp_path)) if args[0] == "run" else cli(*args)
+    assert code == 2
+    assert error_line(err) == f"fenics-membrane: error: {message}"
+
+
+@pytest.mark.parametrize("name,message", [
+    ("open.obj", "is not closed (4 boundary edges)"),
+    ("torus.obj", "has the wrong topology (Euler characteristic 0, a sphere has 2)"),
+    ("garbage.stl", None),
+])
+def test_bad_mesh_files(bad_meshes, name, message, tmp_path):
+    path = str(bad_meshes / name)
+    code, out, err = cli("run", "--mesh", path, "--out", str(tmp_path))
+    assert code == 2
+    line = error_line(err)
+    if message:
+        assert line == f"fenics-membrane: error: mesh {path}: {message}"
+    else:
+        assert line.startswith(f"fenics-membrane: error: cannot read mesh {path}: ")
+
+
+def test_config_prints_valid_commented_defaults(tmp_path):
+    code, out, err = cli("config")
+    assert code == 0 and out.startswith("#")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(out)
+    assert RunParams.from_toml(str(cfg)) == RunParams()
+    cfg.write_text("[stepper]\nmax_stepz = 3\n")
+    code, _, err = cli("run", "--config", str(cfg))
+    assert code == 2 and error_line(err) == "fenics-membrane: error: unknown option(s) in [stepper]: max_stepz"
+
+
+FREE_RUN = ["run", "--area", "1", "--volume", "0.9", "--initial", "prolate", "--no-container",
+            "--level", "2", "--no-picture", "--quiet"]
+
+
+def test_run_writes_summary_shape_trajectory_checkpoint(tmp_path):
+    code, out, err = cli(*FREE_RUN, "--out", str(tmp_path))
+    assert code == 0, err
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for key in ["a", "v", "a_target", "v_target", "reduced_volume", "e_b", "n_vertices", "n_steps",
+                "wall_s", "converged", "stationarity", "tension", "pressure", "min_angle_deg",
+                "max_radius", "self_intersections"]:
+        assert key in s
+    assert s["converged"] and s["stationarity"] < 1e-6 and s["n_vertices"] == 162
+    assert abs(s["a"] - 1) < 1e-10 and abs(s["v"] - 0.9) < 1e-10
+    for f in ["shape.vtu", "checkpoint.npz", "trajectory.pvd"]:
+        assert (tmp_path / f).exists()
+    assert len(meshio.read(str(tmp_path / "shape.vtu")).points) == 162
+
+
+def test_interrupted_run_resumes_to_the_same_result(tmp_path):
+    ref, part = tmp_path / "ref", tmp_path / "part"
+    assert cli(*FREE_RUN, "--out", str(ref))[0] == 0
+    p = subprocess.Popen(EXE + FREE_RUN + ["--out", str(part)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while not (part / "checkpoint.npz").exists() and time.time() - t0 < 60:
+        time.sleep(0.05)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    if p.returncode == 0:
+        pytest.skip("the run finished before the interrupt arrived")
+    assert p.returncode == 130 and "resume with" in out
+    code, out, err = cli("run", "--restart", str(part), "--quiet", "--no-picture")
+    assert code == 0, err
+    a = json.loads((ref / "summary.json").read_text())
+    b = json.loads((part / "summary.json").read_text())
+    assert b["converged"] and abs(a["e_b"] - b["e_b"]) < 1e-7
