@@ -28,7 +28,8 @@ Vertical slice (``vertical_profile``)
 
 Measurements (``measure_profile``), on the longest closed polyline of the vertical slice
     P± = highest point (max z) of the slice with r > 0 and with r < 0: the *uppermost points*
-    (the rims of the mouth). Inner arc = counter-clockwise arc from P+ to P− (for an invagination
+    (the rims of the mouth), located as the vertex of a least-squares parabola z(r) through the
+    samples within ±window of the highest sample. Inner arc = counter-clockwise arc from P+ to P− (for an invagination
     it runs down the neck, round the tip and back up); B+ (P+ → tip) and B− (tip → P−) are its
     two branches, the tip T being the lowest point (min z) of the inner arc. An *invagination*
     exists iff depth = min(z_P+, z_P−) − z_T ≥ depth_tol; otherwise all six measures are None.
@@ -178,6 +179,23 @@ def _inflection(kappa, z, branch, kappa_tol):
     return float(z[branch[i]] + t * (z[branch[i + 1]] - z[branch[i]]))
 
 
+def _refine_top(r, z, i, half):
+    """(r*, z*) of the highest point near sample i: vertex of the least-squares parabola
+    z ≈ a r² + b r + c through the samples within ±half (arc length) of i; the discrete sample
+    if the fit is not a maximum inside that window (a flat top makes argmax ill-conditioned)."""
+    M = len(r)
+    seg = np.hypot(np.diff(r, append=r[0]), np.diff(z, append=z[0])).mean()
+    k = max(2, int(round(half / seg)))
+    idx = (i + np.arange(-k, k + 1)) % M
+    rr, zz = r[idx], z[idx]
+    a, b, c = np.polyfit(rr, zz, 2)
+    if a < 0:
+        rs = -b / (2 * a)
+        if rr.min() <= rs <= rr.max():
+            return float(rs), float(c - b * b / (4 * a))
+    return float(r[i]), float(z[i])
+
+
 def measure_profile(rz: np.ndarray, container_radius: float = 1.0, ds: float = 0.01,
                     window: float = 0.04, kappa_tol: float = 0.5, depth_tol: float = 0.05,
                     neck_tol: float = 0.02, n_levels: int = 400) -> dict:
@@ -210,15 +228,15 @@ def measure_profile(rz: np.ndarray, container_radius: float = 1.0, ds: float = 0
     z_tip = float(z[arc[kt]])
     depth = float(min(z[iP], z[iM]) - z_tip)
     det = out["details"]
-    det.update(r_uppermost=[float(r[iP]), float(r[iM])], z_uppermost=[float(z[iP]), float(z[iM])],
-               z_tip=z_tip, depth=depth)
+    (rp, zp), (rm, zm) = _refine_top(r, z, iP, window), _refine_top(r, z, iM, window)
+    det.update(r_uppermost=[rp, rm], z_uppermost=[zp, zm], z_tip=z_tip, depth=depth)
     if depth < depth_tol:
         out["reason"] = f"no invagination: inner arc depth {depth:.3g} < depth_tol {depth_tol:g}"
         return out
     out["invagination"] = True
     m = out["measurements"]
-    m["L1"] = float(r[iP] - r[iM])
-    zc = [np.sqrt(container_radius**2 - rr**2) - zz for rr, zz in ((r[iP], z[iP]), (r[iM], z[iM]))
+    m["L1"] = rp - rm
+    zc = [np.sqrt(container_radius**2 - rr**2) - zz for rr, zz in ((rp, zp), (rm, zm))
           if abs(rr) < container_radius]
     m["h1"] = float(np.mean(zc)) if zc else None
     bp, bm = arc[:kt + 1], arc[kt:]
@@ -239,7 +257,7 @@ def measure_profile(rz: np.ndarray, container_radius: float = 1.0, ds: float = 0
             reasons.append(f"no neck (width drop {drop[kn]:.3g} < neck_tol {neck_tol:g}): L2, L3 undefined")
     zi = [_inflection(kappa, z, bp, kappa_tol), _inflection(kappa, z, bm[::-1], kappa_tol)]
     det["z_inflection"] = zi
-    pairs = [(zu, zz) for zu, zz in zip((z[iP], z[iM]), zi) if zz is not None]
+    pairs = [(zu, zz) for zu, zz in zip((zp, zm), zi) if zz is not None]
     if pairs:
         m["h2"] = float(np.mean([zu - zz for zu, zz in pairs]))
         m["h3"] = float(np.mean([zz - z_tip for _, zz in pairs]))

@@ -10,9 +10,10 @@ Algorithm
 ---------
 1. Candidates: bounding sphere of each triangle (centre = centroid c_i, radius r_i = largest
    centroid–vertex distance). Triangles can only meet if |c_i − c_j| ≤ r_i + r_j + 2 tol.
-   ``cKDTree.query_pairs`` with radius 2 r_cut (r_cut = 95 % quantile of r) finds the pairs of
-   ordinary triangles; each larger triangle (r_i > r_cut) is queried on its own with radius
-   2 r_i. Then the exact sphere and axis-aligned bounding-box filters are applied.
+   Triangles are binned in size classes (r within a factor 2); ``cKDTree.query_pairs`` finds
+   the pairs inside a class, ``sparse_distance_matrix`` those between two classes, so the number
+   of raw candidates stays O(T) also for very graded meshes. Then the exact sphere and
+   axis-aligned bounding-box filters are applied.
 2. Exact test (vectorised over pairs), by mesh adjacency of the pair:
 
    * **no shared vertex** – Möller's plane rejection (all vertices of one triangle strictly on
@@ -74,16 +75,20 @@ def candidate_pairs(x: np.ndarray, cells: np.ndarray, tol: float = 0.0) -> np.nd
     P = x[cells]                                    # (T,3,3)
     c = P.mean(axis=1)
     r = np.linalg.norm(P - c[:, None, :], axis=2).max(axis=1)
-    r_cut = float(np.quantile(r, 0.95))
-    tree = cKDTree(c)
-    pairs = [tree.query_pairs(2.0 * r_cut + 2.0 * tol, output_type="ndarray").astype(np.int64)]
-    big = np.flatnonzero(r > r_cut)
-    if len(big):
-        hits = tree.query_ball_point(c[big], 2.0 * r[big] + 2.0 * tol, return_sorted=False)
-        lens = np.fromiter((len(h) for h in hits), np.int64, len(hits))
-        if lens.sum():
-            js = np.concatenate([np.asarray(h, np.int64) for h in hits if len(h)])
-            pairs.append(np.stack([np.repeat(big, lens), js], axis=1))
+    # size classes r ∈ (r_max 2^-(k+1), r_max 2^-k]: within a class query_pairs(2 r_k), between a
+    # class and every smaller one a tree-tree search with r_k + r_l; raw pairs stay O(T).
+    rmax = float(r.max())
+    cls = np.minimum(np.floor(np.log2(rmax / np.maximum(r, 1e-300 * rmax))).astype(int), 12)
+    groups = [np.flatnonzero(cls == k) for k in range(cls.max() + 1)]
+    groups = [(g, float(r[g].max()), cKDTree(c[g])) for g in groups if len(g)]
+    pairs = [np.zeros((0, 2), np.int64)]
+    for a_, (ga, ra, ta) in enumerate(groups):
+        pp = ta.query_pairs(2.0 * ra + 2.0 * tol, output_type="ndarray").astype(np.int64)
+        pairs.append(ga[pp])
+        for gb, rb, tb in groups[a_ + 1:]:
+            sd = ta.sparse_distance_matrix(tb, ra + rb + 2.0 * tol, output_type="ndarray")
+            if len(sd):
+                pairs.append(np.stack([ga[sd["i"]], gb[sd["j"]]], axis=1))
     pr = np.concatenate(pairs)
     pr = np.sort(pr, axis=1)
     i, j = pr[:, 0], pr[:, 1]

@@ -115,3 +115,20 @@ def test_speed_large_mesh():
     t = time.perf_counter()
     assert count_self_intersections(x, cells) == 0
     assert time.perf_counter() - t < 10.0
+
+
+def test_non_convex_invaginated_sphere_has_none_until_a_ring_is_pushed_out():
+    from fenics_membrane.slice import revolve_profile
+    th_o = np.linspace(-np.pi / 2, np.pi / 2 - 0.5, 80)
+    outer = np.c_[np.cos(th_o), np.sin(th_o)]               # unit sphere up to the rim
+    th_i = np.linspace(np.pi / 2 - 0.5, -np.pi / 2, 80)[1:]
+    inner = np.c_[0.6 * np.cos(th_i), 0.6 * np.sin(th_i) + 0.3]
+    inner[:, 1] += (outer[-1, 1] - inner[0, 1]) * np.linspace(1, 0, 79) ** 8   # join at the rim
+    P = np.vstack([outer, inner])
+    P[0, 0] = P[-1, 0] = 0.0
+    x, cells = revolve_profile(P[:, 0], P[:, 1], 64)
+    assert count_self_intersections(x, cells) == 0
+    k = int(np.argmin(np.abs(th_i)))                         # inner sheet's equator ring
+    ring = np.abs(x[:, 2] - inner[k, 1]) < 1e-12
+    x[ring, :2] *= 2.0                                       # r 0.6 → 1.2: through the outer sheet
+    assert count_self_intersections(x, cells) > 0
