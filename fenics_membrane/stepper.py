@@ -47,7 +47,10 @@ class StepState:
     energy: float = math.nan
     area0: float = math.nan     # start of the growth ramp
     volume0: float = math.nan
+    ramp_s: float = 0.0         # ramp progress in [0, 1]
+    ramp_ds: float = 0.0        # current ramp increment per step (adaptive)
     rejected: int = 0
+    snaps: int = 0              # accepted τ-independent energy rises (BGN tangential snaps)
     converged: bool = False
     history: list = field(default_factory=list)
 
@@ -80,15 +83,20 @@ class Stepper:
     def base_force(self, geo) -> np.ndarray:
         return self.model.bending_gradient(geo.x, geo.kappa) + self.container.gradient(geo.x, self.cells)
 
-    def targets(self, state: StepState, step: int) -> tuple[float, float | None]:
-        """Ramped targets: linear from (area0, volume0) to (A*, V*) over ``ramp_steps``."""
-        s = 1.0 if self.params.ramp_steps == 0 else min(1.0, step / self.params.ramp_steps)
+    def targets(self, state: StepState, s: float) -> tuple[float, float | None]:
+        """Ramped targets at progress s: linear from (area0, volume0) to (A*, V*)."""
+        s = 1.0 if self.params.ramp_steps == 0 else min(1.0, s)
         A = state.area0 + s * (self.target.area - state.area0)
         V = None if self.target.volume is None else state.volume0 + s * (self.target.volume - state.volume0)
         return A, V
 
-    def ramping(self, state, step) -> bool:
-        return step < self.params.ramp_steps
+    def ramping(self, state) -> bool:
+        """True while the targets still move (never when the start already meets them)."""
+        if self.params.ramp_steps == 0 or state.ramp_s >= 1.0:
+            return False
+        dA = abs(self.target.area - state.area0) / self.target.area
+        dV = 0.0 if self.target.volume is None else abs(self.target.volume - state.volume0) / self.target.volume
+        return max(dA, dV) > 1e-12
 
     def residual(self, x, state) -> tuple[float, np.ndarray]:
         """Stationarity of the final shape with multipliers fitted by least squares."""
@@ -137,11 +145,15 @@ class Stepper:
         geo = self.geometry(x)
         F0 = self.base_force(geo)
         W0 = self.total_energy(x, geo)
-        A_t, V_t = self.targets(state, state.step + 1)
+        ramp = self.ramping(state)
+        ds_max = 1.0 / max(p.ramp_steps, 1)
+        ds = min(state.ramp_ds or ds_max, ds_max) if ramp else 0.0
         h = float(np.mean(surface.edge_lengths(x, self.cells)))
         n_old = surface.face_area_vectors(x, self.cells)
         tau = state.tau
+        rise_prev = None
         for attempt in range(60):
+            A_t, V_t = self.targets(state, state.ramp_s + ds)
             xn, lam, F = self._trial(geo, scheme, tau, F0, A_t, V_t)
             d = xn - x
             dmax = float(np.max(np.linalg.norm(d, axis=1))) if np.all(np.isfinite(d)) else math.inf
@@ -154,16 +166,25 @@ class Stepper:
                 why = "inverted triangle"
             else:
                 W1 = self.total_energy(xn)
-                if not self.ramping(state, state.step + 1) and W1 > W0 + p.energy_slack * abs(W0):
-                    why = f"energy up {W1 - W0:.2e}"
+                rise = W1 - W0
+                if not ramp and rise > p.energy_slack * abs(W0):
+                    # a rise that does not shrink with τ is BGN's tangential snap (the curvature
+                    # identity re-projecting the mesh), not a too-large step: accept it
+                    if rise_prev is not None and rise > 0.5 * rise_prev:
+                        state.snaps += 1
+                        log.debug("step %d: tangential snap accepted (energy +%.2e)", state.step + 1, rise)
+                    else:
+                        why = f"energy up {rise:.2e}"
+                    rise_prev = rise
                 elif surface.triangle_angles_deg(xn, self.cells).min() < p.min_angle_deg:
                     why = "triangle angle below min_angle_deg"
             if why is None:
                 break
             state.rejected += 1
             log.debug("step %d rejected (%s), tau %.2e", state.step + 1, why, tau)
-            tau *= 0.25
-            if tau < 1e-14:
+            tau *= 0.5 if ramp else 0.25
+            ds *= 0.5   # during the ramp, a smaller target increment is what helps
+            if tau < 1e-14 or (ramp and ds < 1e-10):
                 raise DivergenceError(f"step size collapsed at step {state.step + 1} ({why})")
         else:
             raise DivergenceError(f"no acceptable step at step {state.step + 1}")
@@ -174,12 +195,15 @@ class Stepper:
         dt = d - dn[:, None] * geo.omega
         tangential = np.sqrt(np.mean(dn**2)) < 0.1 * np.sqrt(np.mean(np.sum(dt**2, 1)))
         state.step += 1
+        if ramp:
+            state.ramp_s = min(1.0, state.ramp_s + ds)
+            state.ramp_ds = min(2 * ds, ds_max)
         state.tension = float(lam[0])
         state.pressure = float(-lam[1]) if len(lam) > 1 else 0.0
         state.energy = self.total_energy(xn)
         min_angle = float(surface.triangle_angles_deg(xn, self.cells).min())
         if phase == "bgn":
-            ramp = self.ramping(state, state.step)
+            ramp = self.ramping(state)
             state.tangential_streak = state.tangential_streak + 1 if (tangential and not ramp) else 0
             if state.tangential_streak >= p.normal_switch_steps:
                 state.phase, state.switch_min_angle = "normal", min_angle
@@ -200,7 +224,7 @@ class Stepper:
             state = StepState(tau=p.tau0, area0=surface.surface_area(x, self.cells),
                               volume0=surface.enclosed_volume(x, self.cells))
         while state.step < p.max_steps:
-            ramp_done = not self.ramping(state, state.step)
+            ramp_done = not self.ramping(state)
             if ramp_done and state.stationarity < p.tol:
                 state.converged = True
                 break
@@ -210,5 +234,5 @@ class Stepper:
             if on_progress is not None:
                 on_progress(state)
         else:
-            state.converged = (state.stationarity < p.tol and not self.ramping(state, state.step))
+            state.converged = (state.stationarity < p.tol and not self.ramping(state))
         return x, state
