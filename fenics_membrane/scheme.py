@@ -57,6 +57,22 @@ class Scheme:
     """Base: ``matrix(geo, tau)``, ``rhs(geo, tau, F, geometric)``, ``displacement(geo, z)``."""
     name = ""
 
+    def __init__(self):
+        self._pattern = None
+
+    def _csr(self, rows, cols, vals, n) -> sp.csr_matrix:
+        """CSR from COO triplets (duplicates summed, explicit zeros kept). The triplet layout
+        depends only on the mesh connectivity, so the sort is done once and reused."""
+        key = (n, len(rows))
+        if self._pattern is None or self._pattern[0] != key:
+            lin = rows.astype(np.int64) * n + cols
+            uniq, slot = np.unique(lin, return_inverse=True)
+            indptr = np.searchsorted(uniq, np.arange(n + 1, dtype=np.int64) * n)
+            self._pattern = (key, slot, indptr, (uniq % n).astype(np.int32), len(uniq))
+        _, slot, indptr, indices, nnz = self._pattern
+        data = np.bincount(slot, weights=vals, minlength=nnz)
+        return sp.csr_matrix((data, indices, indptr), shape=(n, n))
+
     def stationarity(self, geo: Geometry, F: np.ndarray) -> float:
         """RMS normal force density sqrt(Σ_k (F_k·ω_k)²/m_k / Σ_k m_k) (units κ/R³)."""
         fn = np.einsum("ij,ij->i", F, geo.omega)
@@ -78,7 +94,7 @@ class BGNScheme(Scheme):
         rows = np.concatenate([r1, c2, r3, 3 * n + K.row])
         cols = np.concatenate([c1, 3 * n + r2, c3, 3 * n + K.col])
         vals = np.concatenate([v1, v2, v3, -tau * s])
-        return sp.csr_matrix((vals, (rows, cols)), shape=(4 * n, 4 * n))
+        return self._csr(rows, cols, vals, 4 * n)
 
     def rhs(self, geo, tau, F, geometric):
         n = len(geo.m)
@@ -105,7 +121,7 @@ class NormalScheme(BGNScheme):
         rows = np.concatenate([K.row, d, n + d, n + K.row])
         cols = np.concatenate([K.col, n + d, d, n + K.col])
         vals = np.concatenate([s, geo.m, geo.m + tau * geo.c * xo**2, -tau * s])
-        return sp.csr_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n))
+        return self._csr(rows, cols, vals, 2 * n)
 
     def rhs(self, geo, tau, F, geometric):
         n = len(geo.m)
@@ -133,7 +149,7 @@ class DziukScheme(Scheme):
         rows = np.concatenate([r, d3, 3 * n + 3 * k + a, 3 * n + r])
         cols = np.concatenate([c, 3 * n + d3, 3 * k + b, 3 * n + c])
         vals = np.concatenate([v, np.repeat(geo.m, 3), C, -tau * v])
-        return sp.csr_matrix((vals, (rows, cols)), shape=(6 * n, 6 * n))
+        return self._csr(rows, cols, vals, 6 * n)
 
     def rhs(self, geo, tau, F, geometric):
         n = len(geo.m)

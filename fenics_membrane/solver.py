@@ -36,8 +36,9 @@ class LinearSolver:
     def set_matrix(self, A: sp.csr_matrix) -> None:
         """Load A (square CSR); the factorisation happens at the next solve."""
         A = A.tocsr()
-        A.sort_indices()
-        pattern = (A.shape, A.indptr.tobytes(), A.indices.tobytes())
+        if not A.has_sorted_indices:
+            A.sort_indices()
+        pattern = (A.shape, hash(A.indptr.tobytes()), hash(A.indices.tobytes()))
         indptr, indices = A.indptr.astype(PETSc.IntType), A.indices.astype(PETSc.IntType)
         if self._mat is None or pattern != self._pattern:
             if self._mat is not None:

@@ -66,6 +66,7 @@ class Stepper:
         self.model, self.container, self.target = model, container, target
         self.params, self.solver = params, solver
         self.cells = model.cells
+        self.schemes = {name: cls() for name, cls in SCHEMES.items()}
 
     # ------------------------------------------------------------------ pieces
     def geometry(self, x) -> Geometry:
@@ -109,7 +110,7 @@ class Stepper:
         rows = np.stack([np.einsum("ij,ij->i", g, geo.omega) * w for g in G], 1)
         lam = np.linalg.lstsq(rows, -np.einsum("ij,ij->i", F0, geo.omega) * w, rcond=None)[0]
         F = F0 + sum(l * g for l, g in zip(lam, G))
-        scheme = SCHEMES["dziuk" if self.params.scheme == "dziuk" else "bgn"]()
+        scheme = self.schemes["dziuk" if self.params.scheme == "dziuk" else "bgn"]
         return scheme.stationarity(geo, F), lam
 
     # ------------------------------------------------------------------ one step
@@ -141,7 +142,7 @@ class Stepper:
         """One accepted step (retrying with smaller τ); updates ``state`` in place."""
         p = self.params
         phase = "dziuk" if p.scheme == "dziuk" else state.phase
-        scheme = SCHEMES[phase]()
+        scheme = self.schemes[phase]
         geo = self.geometry(x)
         F0 = self.base_force(geo)
         W0 = self.total_energy(x, geo)
