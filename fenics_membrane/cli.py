@@ -64,6 +64,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("config", help="print the commented default configuration")
     c = sub.add_parser("check", help="count self-intersecting triangle pairs of a mesh")
     c.add_argument("mesh")
+    t = sub.add_parser("table1", help="the paper's Table 1: six confined cases beside the paper's values")
+    t.add_argument("--level", type=_number(int), default=4, help="icosphere level (default 4)")
+    t.add_argument("--stiffness", type=_number(float), help="container penalty μ_c (default: the run default)")
+    t.add_argument("--workers", type=_number(int), default=1, help="parallel worker processes")
+    t.add_argument("--max-steps", type=_number(int), help="step limit per case")
+    t.add_argument("--out", default="results/table1", help="output directory")
+    d = sub.add_parser("phase-diagram", help="the morphological phase diagram over an (a, v) grid")
+    d.add_argument("--a", default="1.1:1.7:0.1", help="a grid start:stop:step (inclusive)")
+    d.add_argument("--v", default="0.5:0.9:0.1", help="v grid start:stop:step (inclusive)")
+    d.add_argument("--level", type=_number(int), default=4, help="icosphere level (default 4)")
+    d.add_argument("--workers", type=_number(int), default=1, help="parallel worker processes")
+    d.add_argument("--out", default="results/phase_diagram", help="output directory")
     return p
 
 
@@ -104,7 +116,7 @@ def params_from_args(args):
 def _cmd_run(args) -> int:
     p = params_from_args(args)
     from .simulation import run  # imports dolfinx: only now
-    s = run(p, restart=args.restart, progress=not args.quiet, intersections=_oracle())
+    s = run(p, restart=args.restart, progress=not args.quiet)
     out = p.output.out
     print(f"{'converged' if s['converged'] else 'NOT converged'} ({s['status']}) after {s['n_steps']} steps, "
           f"{s['wall_s']:.1f} s: e_b = {s['e_b']:.6f}, a = {s['a']:.6f}, v = {s['v']:.6f}, "
@@ -116,21 +128,11 @@ def _cmd_run(args) -> int:
     return 0 if s["status"] == "finished" else 1
 
 
-def _oracle():
-    try:
-        from .intersection import count_self_intersections
-    except ImportError:
-        return None
-    return count_self_intersections
-
-
 def _cmd_check(args) -> int:
+    from .intersection import count_self_intersections
     from .io import read_surface
-    oracle = _oracle()
-    if oracle is None:
-        raise InputError("the self-intersection oracle is not available in this build")
-    x, cells = read_surface(args.mesh)
-    n = oracle(x, cells)
+    x, cells = read_surface(args.mesh, require_sphere=False)
+    n = count_self_intersections(x, cells)
     print(json.dumps({"mesh": args.mesh, "n_vertices": len(x), "n_triangles": len(cells),
                       "self_intersections": int(n), "valid": n == 0}))
     return 0 if n == 0 else 1
@@ -147,6 +149,12 @@ def main(argv=None) -> int:
             return 0
         if args.command == "check":
             return _cmd_check(args)
+        if args.command == "table1":
+            from .sweep import table1_command
+            return table1_command(args)
+        if args.command == "phase-diagram":
+            from .sweep import phase_diagram_command
+            return phase_diagram_command(args)
         return _cmd_run(args)
     except InputError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)

@@ -16,8 +16,9 @@ from . import surface
 from .errors import InputError
 
 
-def read_surface(path: str) -> tuple[np.ndarray, np.ndarray]:
-    """Read a triangle surface (merging duplicate points) and check it is a closed sphere."""
+def read_surface(path: str, require_sphere: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Read a triangle surface (merging duplicate points); by default check it is a closed,
+    oriented, manifold sphere (and orient it outward)."""
     import meshio
     if not os.path.exists(path):
         raise InputError(f"mesh file not found: {path}")
@@ -41,6 +42,8 @@ def read_surface(path: str) -> tuple[np.ndarray, np.ndarray]:
     remap = np.full(len(first), -1)
     remap[used] = np.arange(len(used))
     x, cells = x[first][used], remap[cells]
+    if not require_sphere:
+        return x, cells
     surface.check_closed_sphere(x, cells, name=f"mesh {path}")
     return x, surface.orient_outward(x, cells)
 

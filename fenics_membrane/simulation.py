@@ -22,7 +22,9 @@ import time
 import numpy as np
 
 from . import surface
+from .analysis import measure_shape
 from .container import Container
+from .intersection import count_self_intersections
 from .errors import DivergenceError, InputError
 from .io import (TrajectoryWriter, read_checkpoint, read_surface, write_checkpoint,
                  write_summary, write_vtu)
@@ -90,11 +92,12 @@ def _progress(state, max_steps, stream=sys.stderr):
     stream.flush()
 
 
-def run(p: RunParams, restart: str | None = None, progress: bool = True, intersections=None) -> dict:
+def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict:
     """Relax a membrane; writes into ``p.output.out`` and returns the summary dict.
 
     ``restart``: a previous output directory (or checkpoint file) to continue from.
-    ``intersections``: optional callable (x, cells) → number of intersecting triangle pairs.
+    A final state with self-intersections is flagged ``valid: false`` (and ``converged`` says
+    nothing about validity): it is never a result.
     """
     t_start = time.perf_counter()
     out = p.output.out
@@ -163,9 +166,17 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, interse
         "scheme": p.stepper.scheme, "phase": state.phase,
         **container.report(x, cells),
     }
-    if intersections is not None:
-        summary["self_intersections"] = int(intersections(x, cells))
-        summary["valid"] = summary["self_intersections"] == 0
+    summary["self_intersections"] = int(count_self_intersections(x, cells))
+    summary["valid"] = summary["self_intersections"] == 0 and summary["converged"]
+    if summary["self_intersections"]:
+        log.warning("final shape has %d intersecting triangle pairs: not a valid result",
+                    summary["self_intersections"])
+    if p.container.enabled:
+        shape = measure_shape(x, cells, container_radius=p.container.radius)
+        summary["measurements"] = shape["measurements"]
+        summary["axisymmetry_deviation"] = shape["axisymmetry_deviation"]
+        summary["invagination"] = shape["invagination"]
+        summary["shape_analysis"] = {k: shape[k] for k in ("reason", "axis", "measurements_spread", "profile")}
     write_vtu(os.path.join(out, "shape.vtu"), x, cells,
               {"energy_density": energy_density, "normal": surface.vertex_normals(x, cells)})
     write_summary(os.path.join(out, "summary.json"), summary)

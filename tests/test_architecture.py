@@ -4,8 +4,9 @@ import pathlib
 
 PKG = pathlib.Path(__file__).resolve().parents[1] / "fenics_membrane"
 # pipeline order; errors/params/compat may be imported by anyone
-ORDER = ["surface", "intersection", "curvature", "slice", "analysis", "mesh", "forms", "model",
-         "container", "scheme", "solver", "stepper", "io", "plot", "simulation", "cli"]
+ORDER = ["surface", "intersection", "remesh", "curvature", "slice", "analysis", "mesh", "forms",
+         "model", "container", "contact", "scheme", "solver", "stepper", "io", "plot", "figures",
+         "simulation", "sweep", "cli"]
 FREE = {"errors", "params", "compat", "__init__"}
 
 
@@ -35,7 +36,8 @@ def test_imports_flow_one_way():
 
 
 def test_numpy_geometry_does_not_import_dolfinx():
-    for name in ["surface", "intersection", "curvature", "slice", "analysis", "container", "plot"]:
+    for name in ["surface", "intersection", "remesh", "curvature", "slice", "analysis", "container",
+                 "contact", "plot", "figures"]:
         path = PKG / f"{name}.py"
         if path.exists():
             assert "dolfinx" not in {n.split(".")[0] for n in _all_imports(path)}, name
