@@ -85,6 +85,23 @@ class ContainerParams:
 
 
 @dataclass(frozen=True)
+class ContactParams:
+    """Self-contact penalty between sheets that are close in space but not on the surface
+    (method note §2.2): active below the distance ``distance`` (in units of the mean edge
+    length h), neighbours within ``exclusion_rings`` rings excluded."""
+    enabled: bool = False
+    stiffness: float = 1.0
+    distance: float = 1.0
+    exclusion_rings: int = 2
+
+    def __post_init__(self):
+        _positive("contact.stiffness", self.stiffness, "self-contact penalty strength")
+        _positive("contact.distance", self.distance, "self-contact range in mean edge lengths")
+        _check(isinstance(self.exclusion_rings, int) and self.exclusion_rings >= 1,
+               f"contact.exclusion_rings must be an integer >= 1, got {self.exclusion_rings}")
+
+
+@dataclass(frozen=True)
 class StepperParams:
     """Implicit gradient flow: scheme, adaptive step τ, stopping rule, growth ramp."""
     scheme: str = "bgn"            # bgn (B1 + normal-only finish) | dziuk (full L² metric)
@@ -136,6 +153,7 @@ class RunParams:
     target: TargetParams = field(default_factory=TargetParams)
     initial: InitialParams = field(default_factory=InitialParams)
     container: ContainerParams = field(default_factory=ContainerParams)
+    contact: ContactParams = field(default_factory=ContactParams)
     stepper: StepperParams = field(default_factory=StepperParams)
     solver: SolverParams = field(default_factory=SolverParams)
     output: OutputParams = field(default_factory=OutputParams)

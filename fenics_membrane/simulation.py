@@ -177,8 +177,10 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
         summary["axisymmetry_deviation"] = shape["axisymmetry_deviation"]
         summary["invagination"] = shape["invagination"]
         summary["shape_analysis"] = {k: shape[k] for k in ("reason", "axis", "measurements_spread", "profile")}
+    normals = surface.vertex_normals(x, cells)
     write_vtu(os.path.join(out, "shape.vtu"), x, cells,
-              {"energy_density": energy_density, "normal": surface.vertex_normals(x, cells)})
+              {"energy_density": energy_density, "normal": normals,
+               "mean_curvature": -0.5 * np.einsum("ij,ij->i", kappa, normals)})  # H = −κ⃗·ω/2
     write_summary(os.path.join(out, "summary.json"), summary)
     if p.output.picture:
         from .plot import render_shape
