@@ -13,6 +13,7 @@ import argparse
 import json
 import logging
 import os
+import re
 import sys
 
 from .errors import InputError
@@ -22,6 +23,9 @@ PROG = "fenics-membrane"
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2 (argparse would print the usage block too)
+        # argparse quotes the choices on Python 3.11 but not on 3.13: print them one way
+        message = re.sub(r"\(choose from (.*)\)",
+                         lambda m: "(choose from " + m.group(1).replace("'", "") + ")", message)
         raise InputError(message)
 
 

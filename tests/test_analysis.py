@@ -149,7 +149,7 @@ def test_axis_points_to_the_mouth_under_rotation(bulb):
     R = rotation([1.0, 2.0, 0.5], 1.1)
     axis, info = symmetry_axis(x @ R.T, cells)
     assert info["method"] == "contact_vector_area"
-    assert np.degrees(np.arccos(axis @ (R @ [0, 0, 1]))) < 0.2
+    assert np.degrees(np.arccos(np.clip(axis @ (R @ [0, 0, 1]), -1, 1))) < 0.2
 
 
 # ---------------------------------------------------------------- measurements

@@ -55,7 +55,7 @@ BAD = [
      "reduced volume 1 cannot be reached by a polyhedron with 642 vertices (the icosphere of that size "
      "has 0.998522); hold the area only (omit --volume) or lower v"),
     (["run", "--restart", "/nonexistent"], "no checkpoint to restart from: /nonexistent"),
-    (["frobnicate"], "argument command: invalid choice: 'frobnicate' (choose from 'run', 'config', 'check', 'table1', 'phase-diagram')"),
+    (["frobnicate"], "argument command: invalid choice: 'frobnicate' (choose from run, config, check, table1, phase-diagram)"),
 ]
 
 
