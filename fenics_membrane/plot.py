@@ -38,19 +38,21 @@ def _render(vtu: str, png: str, radius: float, title: str) -> None:
         clim = [0, float(np.percentile(mesh.point_data[scalars], 98))]
     for col, clip in enumerate([False, True]):
         pl.subplot(0, col)
-        m = mesh.clip(normal="y", origin=(0, 0, 0)) if clip else mesh
+        # keep y ≥ 0 and look from −y: the cut face (the vertical slice) faces the camera
+        m = mesh.clip(normal="y", origin=(0, 0, 0), invert=False) if clip else mesh
         pl.add_mesh(m, scalars=scalars, clim=clim, cmap="viridis", smooth_shading=False,
                     show_edges=not clip and mesh.n_points < 5000, edge_color="gray",
                     scalar_bar_args={"title": "2H²"} if scalars else None)
         if radius > 0:
             sph = pv.Sphere(radius=radius, theta_resolution=32, phi_resolution=32)
             if clip:
-                sph = sph.clip(normal="y", origin=(0, 0, 0))
+                sph = sph.clip(normal="y", origin=(0, 0, 0), invert=False)
             pl.add_mesh(sph, style="wireframe", color="lightgray", opacity=0.35)
         pl.add_text(("cut y = 0" if clip else title) or "", font_size=10)
         pl.camera_position = "xz"
-        pl.camera.elevation = 15
-        pl.camera.azimuth = 30 if not clip else 0
+        if not clip:
+            pl.camera.elevation = 15
+            pl.camera.azimuth = 30
     pl.screenshot(png)
 
 
