@@ -1,0 +1,413 @@
+"""Parameter sweeps: the paper's Table 1 (``fenics-membrane table1``) and the morphological phase
+diagram (``fenics-membrane phase-diagram``).
+
+Every grid point (a, v) is one ``simulation.run`` in its own directory ``OUT/a1.2_v0.8/``;
+a point whose ``summary.json`` says ``status: finished`` (with the same run parameters, kept in
+``sweep_params.json``) is not run again, so an interrupted sweep is continued by repeating the
+command. Points run in worker processes (``concurrent.futures.ProcessPoolExecutor``, 'spawn'
+start method: each worker imports dolfinx itself, the sweep process never does), one log file
+``run.log`` per point. After the runs the tables and figures are written from the run
+directories alone (``figures`` reads ``summary.json`` and ``shape.vtu``).
+
+Table 1 protocol (``TABLE1_PROTOCOL``): the confined growth protocol of ``simulation`` with a
+seed dimple of depth 0.2 at +z and a growth ramp of 100 steps; see docs/table1.md for how it
+was chosen and how the six cases come out.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import json
+import logging
+import math
+import multiprocessing
+import os
+import time
+
+from .analysis import MEASURES
+from .errors import InputError
+from .params import RunParams
+
+log = logging.getLogger(__name__)
+
+__all__ = ["PAPER_TABLE1", "TABLE1_CASES", "TABLE1_PROTOCOL", "TABLE1_COLUMNS", "PHASE_COLUMNS",
+           "case_name", "is_finished", "run_grid", "table1_params", "table1_rows",
+           "write_table1_csv", "write_table1_md", "table1_command", "parse_range",
+           "phase_diagram_command", "write_phase_csv"]
+
+# Table 1 of Kahraman, Stoop & Müller (paper.tex, tab:measurements), keyed by (a, v).
+# Measurement error stated there: ±0.05 for every entry, e_b included.
+PAPER_TABLE1 = {
+    (1.1, 0.9): {"L1": 0.97, "L2": 0.48, "L3": 0.65, "h1": 0.25, "h2": 0.40, "h3": 0.59, "e_b": 1.91},
+    (1.2, 0.9): {"L1": 0.69, "L2": 0.26, "L3": 0.86, "h1": 0.13, "h2": 0.35, "h3": 0.87, "e_b": 1.97},
+    (1.3, 0.9): {"L1": 0.65, "L2": 0.27, "L3": 0.97, "h1": 0.07, "h2": 0.37, "h3": 1.07, "e_b": 2.00},
+    (1.1, 0.8): {"L1": 1.00, "L2": 0.48, "L3": 0.76, "h1": 0.36, "h2": 0.44, "h3": 0.72, "e_b": 1.95},
+    (1.2, 0.8): {"L1": 0.76, "L2": 0.28, "L3": 0.95, "h1": 0.23, "h2": 0.36, "h3": 0.97, "e_b": 1.98},
+    (1.3, 0.8): {"L1": 0.69, "L2": 0.24, "L3": 1.08, "h1": 0.15, "h2": 0.35, "h3": 1.11, "e_b": 1.99},
+}
+TABLE1_CASES = [(a, v) for v in (0.8, 0.9) for a in (1.1, 1.2, 1.3)]
+TABLE1_QUANTITIES = ("e_b",) + MEASURES
+TABLE1_COLUMNS = (["a", "v"] + list(TABLE1_QUANTITIES) + [f"{q}_paper" for q in TABLE1_QUANTITIES]
+                  + ["converged", "self_intersections"])
+PAPER_ERROR = 0.05          # the paper's stated measurement error
+# growth protocol for the six cases (fields of RunParams sections)
+TABLE1_PROTOCOL = {"initial": {"seed_depth": 0.2}, "stepper": {"ramp_steps": 100, "max_steps": 3000}}
+
+PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "converged", "self_intersections", "wall_s"]
+
+
+# ---------------------------------------------------------------- running a grid
+
+def case_name(point) -> str:
+    """Directory name of a grid point: (1.2, 0.8) → 'a1.2_v0.8'."""
+    a, v = point
+    return f"a{a:g}_v{v:g}"
+
+
+def _params_key(p: RunParams) -> dict:
+    d = p.to_dict()
+    d.pop("output", None)
+    return d
+
+
+def read_summary(case_dir: str) -> dict | None:
+    path = os.path.join(case_dir, "summary.json")
+    if not os.path.exists(path):
+        return None
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def is_finished(case_dir: str, p: RunParams | None = None) -> bool:
+    """True if ``case_dir`` holds a finished run (summary.json with status 'finished') made with
+    the same parameters as ``p`` (when ``sweep_params.json`` records them)."""
+    s = read_summary(case_dir)
+    if s is None or s.get("status") != "finished":
+        return False
+    if p is not None:
+        path = os.path.join(case_dir, "sweep_params.json")
+        if os.path.exists(path):
+            with open(path) as f:
+                if json.load(f) != json.loads(json.dumps(_params_key(p))):
+                    return False
+    return True
+
+
+def _worker(params: dict, out: str) -> dict:
+    """One grid point, in a worker process: imports dolfinx (via simulation) here."""
+    os.makedirs(out, exist_ok=True)
+    lg = logging.getLogger("fenics_membrane")
+    lg.setLevel(logging.INFO)
+    handler = logging.FileHandler(os.path.join(out, "run.log"))
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    lg.addHandler(handler)
+    lg.propagate = False
+    try:
+        from .simulation import run
+        p = RunParams.from_dict(params).replace("output", out=out)
+        with open(os.path.join(out, "sweep_params.json"), "w") as f:
+            json.dump(_params_key(p), f, indent=1)
+        lg.info("start: a=%g v=%g level %d, μ_c %g, seed %g, ramp %d, max %d steps", p.target.a,
+                p.target.v, p.initial.level, p.container.stiffness, p.initial.seed_depth,
+                p.stepper.ramp_steps, p.stepper.max_steps)
+        s = run(p, progress=True)   # stderr is not a tty: progress (every 50 steps) goes to run.log
+        lg.info("end: %s after %d steps, %.0f s, converged %s, e_b %.6f, stationarity %.2e, "
+                "%d self-intersections", s["status"], s["n_steps"], s["wall_s"], s["converged"],
+                s["e_b"], s["stationarity"], s["self_intersections"])
+        return s
+    except Exception as e:  # one failed point must not stop the sweep
+        lg.exception("point %s failed", out)
+        return {"status": f"error: {type(e).__name__}: {e}"}
+    finally:
+        lg.removeHandler(handler)
+        handler.close()
+
+
+def _log_done(name, s, t0):
+    log.info("%s: %s in %.0f s: %s, e_b %s, %s self-intersections", name, s.get("status"),
+             time.perf_counter() - t0, "converged" if s.get("converged") else "NOT converged",
+             f"{s['e_b']:.4f}" if isinstance(s.get("e_b"), (int, float)) else "-",
+             s.get("self_intersections", "?"))
+
+
+def run_grid(points, make_params, out: str, workers: int = 1) -> dict:
+    """Run ``make_params(point)`` (a RunParams) for every point in ``OUT/case_name(point)``.
+
+    Points already finished with the same parameters are skipped (resumable). Runs go to a pool
+    of ``workers`` spawned processes. Returns {point: summary dict} in the order of ``points``
+    (a failed point has a summary with status 'error: …').
+    """
+    if workers < 1:
+        raise InputError(f"--workers must be >= 1, got {workers}")
+    os.makedirs(out, exist_ok=True)
+    results, todo = {}, []
+    for pt in points:
+        d = os.path.join(out, case_name(pt))
+        p = make_params(pt).replace("output", out=d)
+        if is_finished(d, p):
+            log.info("%s: finished earlier, skipped", case_name(pt))
+            results[pt] = read_summary(d)
+        else:
+            todo.append((pt, p, d))
+    if todo:
+        log.info("running %d point(s) with %d worker(s)", len(todo), workers)
+        ctx = multiprocessing.get_context("spawn")
+        with cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as ex:
+            t0 = {}
+            futs = {}
+            for pt, p, d in todo:
+                futs[ex.submit(_worker, p.to_dict(), d)] = pt
+                t0[pt] = time.perf_counter()
+            for fut in cf.as_completed(futs):
+                pt = futs[fut]
+                try:
+                    s = fut.result()
+                except Exception as e:   # worker process died
+                    s = {"status": f"error: worker died: {e}"}
+                results[pt] = s
+                _log_done(case_name(pt), s, t0[pt])
+    return {pt: results[pt] for pt in points}
+
+
+# ---------------------------------------------------------------- Table 1
+
+def table1_params(level: int = 4, stiffness: float | None = None, max_steps: int | None = None,
+                  protocol: dict | None = None):
+    """make_params for the six Table 1 cases (the growth protocol of ``TABLE1_PROTOCOL``)."""
+    proto = TABLE1_PROTOCOL if protocol is None else protocol
+
+    def make(pt):
+        a, v = pt
+        p = RunParams().replace("target", a=a, v=v).replace("initial", level=level)
+        for sec, ch in proto.items():
+            p = p.replace(sec, **ch)
+        if stiffness is not None:
+            p = p.replace("container", stiffness=stiffness)
+        if max_steps is not None:
+            p = p.replace("stepper", max_steps=max_steps)
+        return p
+    return make
+
+
+def _num(x):
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) else None
+
+
+def invalid_reason(s: dict | None) -> str | None:
+    """Why a run's result is not a result (None if it is valid)."""
+    if s is None:
+        return "no summary (not run)"
+    why = []
+    if not str(s.get("status", "")).startswith("finished"):
+        why.append(f"status {s.get('status')}")
+    if not s.get("converged"):
+        st = _num(s.get("stationarity"))
+        why.append("not converged" + (f" (stationarity {st:.1e} after {s.get('n_steps')} steps)"
+                                      if st is not None else ""))
+    n_si = s.get("self_intersections")
+    if n_si is None:
+        why.append("self-intersections not checked")
+    elif n_si > 0:
+        why.append(f"{n_si} self-intersecting triangle pairs")
+    return "; ".join(why) or None
+
+
+def table1_rows(summaries: dict) -> list[dict]:
+    """One dict per case with TABLE1_COLUMNS (None where undefined) plus 'valid' and 'reason'."""
+    rows = []
+    for (a, v), s in summaries.items():
+        s = s or {}
+        meas = s.get("measurements") or {}
+        row = {"a": a, "v": v, "e_b": _num(s.get("e_b"))}
+        row.update({k: _num(meas.get(k)) for k in MEASURES})
+        paper = PAPER_TABLE1.get((a, v), {})
+        row.update({f"{q}_paper": paper.get(q) for q in TABLE1_QUANTITIES})
+        row["converged"] = bool(s.get("converged", False))
+        row["self_intersections"] = s.get("self_intersections")
+        row["reason"] = invalid_reason(s if s else None)
+        row["valid"] = row["reason"] is None
+        row["wall_s"] = _num(s.get("wall_s"))
+        row["n_steps"] = s.get("n_steps")
+        row["n_vertices"] = s.get("n_vertices")
+        rows.append(row)
+    return rows
+
+
+def _csv_value(x):
+    if x is None:
+        return ""
+    if isinstance(x, bool):
+        return str(x).lower()
+    if isinstance(x, float):
+        return f"{x:.6g}"
+    return str(x)
+
+
+def write_table1_csv(rows: list[dict], path: str) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(TABLE1_COLUMNS)
+        for r in rows:
+            w.writerow([_csv_value(r.get(c)) for c in TABLE1_COLUMNS])
+
+
+def _cell(ours, paper, tol):
+    if ours is None:
+        return "— / " + (f"{paper:.2f}" if paper is not None else "—")
+    if paper is None:
+        return f"{ours:.3f}"
+    d = ours - paper
+    mark = "" if abs(d) <= tol else " ✗"
+    return f"{ours:.3f} / {paper:.2f} ({d:+.3f}){mark}"
+
+
+def write_table1_md(rows: list[dict], path: str, title: str = "Table 1", pictures: bool = True,
+                    notes: str = "") -> None:
+    """Markdown: this tool's values beside the paper's with differences (✗: |Δ| > 0.05 for e_b,
+    > 0.1 for the lengths); invalid cases are listed with their reason and no values; then each
+    valid case's pictures (paths relative to the md file)."""
+    base = os.path.dirname(os.path.abspath(path))
+    L = [f"# {title}", "",
+         "Cells: this tool / paper (difference). ✗ marks |Δ| > 0.05 for e_b and > 0.1 for the "
+         "lengths (the paper states ±0.05 for every entry). Cases that did not converge or whose "
+         "final shape intersects itself are **invalid** and shown without values.", ""]
+    if notes:
+        L += [notes, ""]
+    head = ["(a, v)"] + list(TABLE1_QUANTITIES) + ["steps", "wall [s]"]
+    L.append("| " + " | ".join(head) + " |")
+    L.append("|" + "---|" * len(head))
+    for r in rows:
+        name = f"({r['a']:g}, {r['v']:g})"
+        if not r["valid"]:
+            L.append(f"| {name} | **invalid**: {r['reason']} |" + " |" * (len(head) - 2))
+            continue
+        cells = [_cell(r[q], r[f"{q}_paper"], PAPER_ERROR if q == "e_b" else 2 * PAPER_ERROR)
+                 for q in TABLE1_QUANTITIES]
+        wall = f"{r['wall_s']:.0f}" if r.get("wall_s") is not None else ""
+        L.append(f"| {name} | " + " | ".join(cells) + f" | {r.get('n_steps', '')} | {wall} |")
+    valid = [r for r in rows if r["valid"]]
+    if valid:
+        diffs = {q: [r[q] - r[f"{q}_paper"] for r in valid if r[q] is not None and r[f"{q}_paper"] is not None]
+                 for q in TABLE1_QUANTITIES}
+        L += ["", "Largest |difference| over the valid cases: " + ", ".join(
+            f"{q} {max(map(abs, d)):.3f}" for q, d in diffs.items() if d) + "."]
+    L += ["", f"{len(valid)} of {len(rows)} cases valid."]
+    if pictures:
+        for r in rows:
+            d = os.path.join(base, case_name((r["a"], r["v"])))
+            L += ["", f"## (a, v) = ({r['a']:g}, {r['v']:g})" + ("" if r["valid"] else " — invalid, not a result"), ""]
+            for png, what in (("shape.png", "3D shape in the container (Fig. 1a)"),
+                              ("slice_energy.png", "vertical slice, bending energy density 2H² (Fig. 1b)"),
+                              ("slice_curvature.png", "mean curvature along the slice (Fig. 2 inset)")):
+                if os.path.exists(os.path.join(d, png)):
+                    L.append(f"![{what}]({case_name((r['a'], r['v']))}/{png})")
+    with open(path, "w") as f:
+        f.write("\n".join(L) + "\n")
+
+
+def make_case_figures(case_dir: str, container_radius: float = 1.0) -> None:
+    """shape.png (if the run did not render it), slice_energy.png, slice_curvature.png."""
+    from .figures import slice_curvature_figure, slice_energy_figure
+    from .plot import render_shape
+    vtu = os.path.join(case_dir, "shape.vtu")
+    if not os.path.exists(vtu):
+        return
+    if not os.path.exists(os.path.join(case_dir, "shape.png")):
+        render_shape(vtu, os.path.join(case_dir, "shape.png"), container_radius)
+    for fn, png in ((slice_energy_figure, "slice_energy.png"), (slice_curvature_figure, "slice_curvature.png")):
+        try:
+            fn(case_dir, os.path.join(case_dir, png))
+        except Exception as e:  # a picture must not lose the table
+            log.warning("%s: %s not drawn: %s", case_dir, png, e)
+
+
+def table1_command(args) -> int:
+    """``fenics-membrane table1``: run the six cases, write table1.csv and table1.md.
+    Exit code 0 if every case is valid (converged, no self-intersections), else 1."""
+    level = getattr(args, "level", None) or 4
+    out = args.out
+    make = table1_params(level, getattr(args, "stiffness", None), getattr(args, "max_steps", None))
+    summaries = run_grid(TABLE1_CASES, make, out, getattr(args, "workers", 1) or 1)
+    for pt in TABLE1_CASES:
+        make_case_figures(os.path.join(out, case_name(pt)), make(pt).container.radius)
+    rows = table1_rows(summaries)
+    write_table1_csv(rows, os.path.join(out, "table1.csv"))
+    p0 = make(TABLE1_CASES[0])
+    notes = (f"Icosphere level {level} ({rows[0].get('n_vertices') or '?'} vertices), container "
+             f"stiffness μ_c = {p0.container.stiffness:g}, seed depth {p0.initial.seed_depth:g}, "
+             f"ramp {p0.stepper.ramp_steps} steps, max {p0.stepper.max_steps} steps, tol {p0.stepper.tol:g}.")
+    write_table1_md(rows, os.path.join(out, "table1.md"), notes=notes)
+    n_bad = sum(not r["valid"] for r in rows)
+    print(f"table1: {len(rows) - n_bad}/{len(rows)} cases valid; "
+          f"{os.path.join(out, 'table1.csv')}, {os.path.join(out, 'table1.md')}")
+    return 0 if n_bad == 0 else 1
+
+
+# ---------------------------------------------------------------- phase diagram
+
+def parse_range(text: str) -> list[float]:
+    """'1.1:1.7:0.1' → [1.1, 1.2, …, 1.7] (inclusive, rounded to the step's decimals); a single
+    number gives one value; comma-separated values are taken as they are."""
+    try:
+        if ":" not in text:
+            return [float(t) for t in text.split(",")]
+        start, stop, step = (float(t) for t in text.split(":"))
+    except ValueError:
+        raise InputError(f"grid {text!r}: expected start:stop:step or numbers separated by commas") from None
+    if step <= 0 or stop < start:
+        raise InputError(f"grid {text!r}: need step > 0 and stop >= start")
+    n = int(math.floor((stop - start) / step + 1e-9)) + 1
+    dec = max(0, -int(math.floor(math.log10(step))) + 2)
+    return [round(start + i * step, dec) for i in range(n)]
+
+
+def write_phase_csv(rows: list[dict], path: str) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(PHASE_COLUMNS)
+        for r in rows:
+            w.writerow([_csv_value(r.get(c)) for c in PHASE_COLUMNS])
+
+
+def phase_rows(summaries: dict) -> list[dict]:
+    rows = []
+    for (a, v), s in summaries.items():
+        s = s or {}
+        rows.append({"a": a, "v": v, "shape_class": s.get("shape_class") or "unknown",
+                     "e_b": _num(s.get("e_b")), "converged": bool(s.get("converged", False)),
+                     "self_intersections": s.get("self_intersections"), "wall_s": _num(s.get("wall_s")),
+                     "valid": invalid_reason(s if s else None) is None})
+    return rows
+
+
+def phase_diagram_command(args) -> int:
+    """``fenics-membrane phase-diagram``: run the (a, v) grid, write phase_diagram.csv and
+    phase_diagram.png. Exit code 0 if every run point is valid, else 1."""
+    from .figures import phase_diagram_figure
+    a_vals, v_vals = parse_range(args.a), parse_range(args.v)
+    points = []
+    for a in a_vals:
+        for v in v_vals:
+            if v / a ** 1.5 > 1:
+                log.info("(a, v) = (%g, %g) skipped: reduced volume v/a^(3/2) = %.3f > 1", a, v, v / a ** 1.5)
+                print(f"note: (a, v) = ({a:g}, {v:g}) skipped, v/a^(3/2) = {v / a ** 1.5:.3f} > 1")
+                continue
+            points.append((a, v))
+    make = table1_params(getattr(args, "level", None) or 4, getattr(args, "stiffness", None),
+                         getattr(args, "max_steps", None))
+    summaries = run_grid(points, make, args.out, getattr(args, "workers", 1) or 1)
+    rows = phase_rows(summaries)
+    write_phase_csv(rows, os.path.join(args.out, "phase_diagram.csv"))
+    for r in rows:
+        r["run_dir"] = os.path.join(args.out, case_name((r["a"], r["v"])))
+    try:
+        phase_diagram_figure(rows, os.path.join(args.out, "phase_diagram.png"))
+    except Exception as e:
+        log.warning("phase diagram figure not drawn: %s", e)
+    n_bad = sum(not r["valid"] for r in rows)
+    print(f"phase-diagram: {len(rows) - n_bad}/{len(rows)} points valid; "
+          f"{os.path.join(args.out, 'phase_diagram.csv')}, {os.path.join(args.out, 'phase_diagram.png')}")
+    return 0 if n_bad == 0 else 1

@@ -1,0 +1,160 @@
+"""Sweeps (Table 1, phase diagram): the table writers on synthetic summaries, resumability, and
+the figures on one small real run made through ``run_grid`` (a spawned worker process)."""
+import csv
+import json
+import os
+import types
+
+import pytest
+
+from fenics_membrane import sweep
+from fenics_membrane.params import RunParams
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def synthetic_summary(a, v, shift=0.0, converged=True, n_si=0):
+    paper = sweep.PAPER_TABLE1[(a, v)]
+    return {"status": "finished", "a": a, "v": v, "a_target": a, "v_target": v,
+            "e_b": paper["e_b"] + shift, "converged": converged, "self_intersections": n_si,
+            "stationarity": 1e-7 if converged else 3e-3, "n_steps": 123, "wall_s": 45.0,
+            "n_vertices": 2562, "valid": converged and n_si == 0,
+            "measurements": {k: paper[k] + shift for k in ("L1", "L2", "L3", "h1", "h2", "h3")}}
+
+
+def test_paper_table_transcribed():
+    assert sweep.PAPER_TABLE1[(1.2, 0.8)] == {"L1": 0.76, "L2": 0.28, "L3": 0.95, "h1": 0.23,
+                                              "h2": 0.36, "h3": 0.97, "e_b": 1.98}
+    assert sweep.PAPER_TABLE1[(1.1, 0.9)]["e_b"] == 1.91
+    assert sorted(sweep.TABLE1_CASES) == sorted(sweep.PAPER_TABLE1)
+    assert sweep.case_name((1.2, 0.8)) == "a1.2_v0.8"
+
+
+def test_table1_csv_and_md(tmp_path):
+    summaries = {pt: synthetic_summary(*pt, shift=0.02) for pt in sweep.TABLE1_CASES}
+    summaries[(1.3, 0.8)] = synthetic_summary(1.3, 0.8, shift=0.3, n_si=4)
+    summaries[(1.1, 0.9)] = synthetic_summary(1.1, 0.9, converged=False)
+    summaries[(1.3, 0.9)]["measurements"]["L2"] = None
+    rows = sweep.table1_rows(summaries)
+    sweep.write_table1_csv(rows, str(tmp_path / "table1.csv"))
+    with open(tmp_path / "table1.csv") as f:
+        table = list(csv.reader(f))
+    assert table[0] == ["a", "v", "e_b", "L1", "L2", "L3", "h1", "h2", "h3",
+                        "e_b_paper", "L1_paper", "L2_paper", "L3_paper", "h1_paper", "h2_paper", "h3_paper",
+                        "converged", "self_intersections"]
+    assert len(table) == 7
+    by = {(float(r[0]), float(r[1])): dict(zip(table[0], r)) for r in table[1:]}
+    r = by[(1.2, 0.8)]
+    assert float(r["e_b"]) == pytest.approx(2.00) and float(r["e_b_paper"]) == 1.98
+    assert float(r["L3"]) - float(r["L3_paper"]) == pytest.approx(0.02)
+    assert r["converged"] == "true" and r["self_intersections"] == "0"
+    assert by[(1.3, 0.8)]["self_intersections"] == "4"
+    assert by[(1.1, 0.9)]["converged"] == "false"
+    assert by[(1.3, 0.9)]["L2"] == ""
+
+    sweep.write_table1_md(rows, str(tmp_path / "table1.md"))
+    md = (tmp_path / "table1.md").read_text()
+    line = next(l for l in md.splitlines() if l.startswith("| (1.2, 0.8)"))
+    assert "2.000 / 1.98 (+0.020)" in line and "0.970 / 0.95 (+0.020)" in line and "✗" not in line
+    bad = next(l for l in md.splitlines() if l.startswith("| (1.3, 0.8)"))
+    assert "**invalid**" in bad and "4 self-intersecting" in bad and "2.290" not in bad
+    nc = next(l for l in md.splitlines() if l.startswith("| (1.1, 0.9)"))
+    assert "**invalid**" in nc and "not converged" in nc
+    assert "4 of 6 cases valid" in md
+    # a difference beyond the tolerance is marked
+    rows2 = sweep.table1_rows({(1.2, 0.8): synthetic_summary(1.2, 0.8, shift=0.07)})
+    sweep.write_table1_md(rows2, str(tmp_path / "t2.md"), pictures=False)
+    line = next(l for l in (tmp_path / "t2.md").read_text().splitlines() if l.startswith("| (1.2, 0.8)"))
+    assert "2.050 / 1.98 (+0.070) ✗" in line     # e_b: |Δ| > 0.05
+    assert "0.830 / 0.76 (+0.070) |" in line      # L1: |Δ| ≤ 0.1
+
+
+def test_finished_case_is_skipped(tmp_path, monkeypatch):
+    make = sweep.table1_params(level=2, max_steps=5)
+    done = tmp_path / "a1.2_v0.8"
+    done.mkdir()
+    (done / "summary.json").write_text(json.dumps(synthetic_summary(1.2, 0.8)))
+
+    def no_pool(*a, **k):
+        raise AssertionError("a finished case was run again")
+    monkeypatch.setattr(sweep.cf, "ProcessPoolExecutor", no_pool)
+    out = sweep.run_grid([(1.2, 0.8)], make, str(tmp_path), workers=2)
+    assert out[(1.2, 0.8)]["e_b"] == 1.98
+    # ... but not when it was run with other parameters, nor when it did not finish
+    (done / "sweep_params.json").write_text(json.dumps(sweep._params_key(make((1.2, 0.8)))))
+    assert sweep.is_finished(str(done), make((1.2, 0.8)).replace("output", out=str(done)))
+    assert not sweep.is_finished(str(done), make((1.2, 0.8)).replace("container", stiffness=1e4))
+    s = synthetic_summary(1.2, 0.8)
+    s["status"] = "interrupted"
+    (done / "summary.json").write_text(json.dumps(s))
+    assert not sweep.is_finished(str(done))
+
+
+def test_parse_range():
+    assert sweep.parse_range("1.1:1.7:0.1") == [1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7]
+    assert sweep.parse_range("0.5:0.9:0.1") == [0.5, 0.6, 0.7, 0.8, 0.9]
+    assert sweep.parse_range("1.2") == [1.2]
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    """One confined level-2 run, 25 steps, through run_grid's spawned worker."""
+    out = tmp_path_factory.mktemp("grid")
+    make = sweep.table1_params(level=2, max_steps=25)
+    res = sweep.run_grid([(1.2, 0.8)], make, str(out), workers=1)
+    return out, res[(1.2, 0.8)]
+
+
+def _is_png(path):
+    with open(path, "rb") as f:
+        head = f.read(8)
+    return head == PNG_MAGIC and os.path.getsize(path) > 2000
+
+
+def test_figures_on_small_run(small_run, tmp_path):
+    from fenics_membrane.figures import phase_diagram_figure, slice_curvature_figure, slice_energy_figure
+    out, s = small_run
+    d = out / "a1.2_v0.8"
+    assert s["status"] == "finished" and s["n_steps"] == 25
+    assert (d / "run.log").stat().st_size > 0 and (d / "sweep_params.json").exists()
+    slice_energy_figure(str(d), str(tmp_path / "e.png"))
+    slice_curvature_figure(str(d), str(tmp_path / "h.png"))
+    phase_diagram_figure([{"a": 1.2, "v": 0.8, "shape_class": "unknown", "valid": False, "run_dir": str(d)}],
+                         str(tmp_path / "pd.png"))
+    for name in ("e.png", "h.png", "pd.png"):
+        assert _is_png(tmp_path / name), name
+    assert _is_png(d / "shape.png")   # the run's own 3D picture (container wireframe)
+
+
+def test_slice_data_interpolation(small_run):
+    """The point data along the slice are the linear interpolants of the vertex values."""
+    import numpy as np
+    from fenics_membrane.figures import load_run, slice_with_data
+    out, _ = small_run
+    run = load_run(str(out / "a1.2_v0.8"))
+    run["point_data"]["lin"] = run["x"] @ np.array([0.3, -0.2, 0.7]) + 1.0
+    rz, data = slice_with_data(run, names=("lin", "energy_density"))
+    e, u, _ = __import__("fenics_membrane.figures", fromlist=["_frame"])._frame(run["summary"]["shape_analysis"]["axis"])
+    X = np.outer(rz[:, 0], u) + np.outer(rz[:, 1], e)
+    np.testing.assert_allclose(data["lin"], X @ np.array([0.3, -0.2, 0.7]) + 1.0, atol=1e-6)
+    ed = run["point_data"]["energy_density"]
+    assert ed.min() - 1e-9 <= data["energy_density"].min() and data["energy_density"].max() <= ed.max() + 1e-9
+
+
+def test_table1_command_resumes(small_run, capsys):
+    """table1_command on a directory whose cases are all finished runs nothing and writes both
+    tables and the per-case figures."""
+    out, s = small_run
+    src = out / "a1.2_v0.8"
+    for pt in sweep.TABLE1_CASES:
+        d = out / sweep.case_name(pt)
+        if not d.exists():
+            d.mkdir()
+            ss = dict(s, a_target=pt[0], v_target=pt[1])
+            (d / "summary.json").write_text(json.dumps(ss))
+    args = types.SimpleNamespace(level=2, stiffness=None, workers=2, max_steps=25, out=str(out))
+    rc = sweep.table1_command(args)
+    assert rc == 1                          # 25 steps: not converged → invalid
+    assert (out / "table1.csv").exists() and (out / "table1.md").exists()
+    assert _is_png(src / "slice_energy.png") and _is_png(src / "slice_curvature.png")
+    assert "0/6 cases valid" in capsys.readouterr().out
