@@ -234,17 +234,43 @@ def evaluate_curve(disc: Discretisation, x: np.ndarray) -> Curve:
     return Curve(disc, np.asarray(x, float), L, z_off, psi, u, c, s, C, r, z)
 
 
-def _pull_back(cv: Curve, F: Jet) -> tuple[float, np.ndarray]:
-    """Σ_i w_i F_i and its gradient with respect to the parameters x."""
+def _pull_back_many(cv: Curve, Fs: list[Jet]) -> list[tuple[float, np.ndarray]]:
+    """Σ_i w_i F_i and its gradient with respect to the parameters x, for several F at once.
+
+    Chain rule: r = L(Q c − σ C), z = z_off + L Q s, C = w·c, ψ = πσ + S b, u = π + S' b.
+    """
     d = cv.disc
-    wF = d.w[:, None] * F.d
-    Fu, Fpsi, Fr, Fz, FC, FL = wF.T
-    FC_tot = FC.sum() - cv.L * (d.sigma @ Fr)
-    dpsi = Fpsi - cv.L * cv.s * (d.Q.T @ Fr) + cv.L * cv.c * (d.Q.T @ Fz) - d.w * cv.s * FC_tot
-    gL = FL.sum() + (Fr @ cv.r) / cv.L + (Fz @ (cv.z - cv.z_off)) / cv.L
-    gb = d.S.T @ dpsi + d.Sp.T @ Fu
-    parts = [[gL], gb] + ([[Fz.sum()]] if d.with_offset else [])
-    return float(d.w @ F.v), np.concatenate(parts)
+    wF = np.ascontiguousarray(np.moveaxis(d.w[None, :, None] * np.stack(
+        [np.broadcast_to(F.d, (d.n_nodes, _NSLOT)) for F in Fs]), 2, 0))  # (6, nF, M)
+    Fu, Fpsi, Fr, Fz, FC, FL = wF  # each (nF, M), contiguous
+    FC_tot = FC.sum(axis=1) - cv.L * (Fr @ d.sigma)
+    QtFr = Fr @ d.Q
+    QtFz = Fz @ d.Q
+    dpsi = Fpsi - cv.L * cv.s * QtFr + cv.L * cv.c * QtFz - (d.w * cv.s)[None, :] * FC_tot[:, None]
+    gL = FL.sum(axis=1) + (Fr @ cv.r) / cv.L + (Fz @ (cv.z - cv.z_off)) / cv.L
+    gb = dpsi @ d.S + Fu @ d.Sp
+    parts = [gL[:, None], gb] + ([Fz.sum(axis=1)[:, None]] if d.with_offset else [])
+    G = np.concatenate(parts, axis=1)
+    return [(float(d.w @ F.v), G[k]) for k, F in enumerate(Fs)]
+
+
+def _pull_back(cv: Curve, F: Jet) -> tuple[float, np.ndarray]:
+    return _pull_back_many(cv, [F])[0]
+
+
+def functionals(cv: Curve, mu_c: float | None = None, radius: float = 1.0):
+    """(E, A, V, P_c) with gradients in one pass; P_c is (0, 0) when mu_c is None."""
+    j = _speed_and_curvatures(cv)
+    K = j["k1"] + j["k2"]
+    rq = j["r"] * j["q"]
+    Fs = [np.pi * K * K * rq, 2.0 * np.pi * rq, np.pi * j["r"] * j["r"] * j["L"] * j["s"]]
+    if mu_c is not None:
+        g = jrelu(jsqrt(j["r"] * j["r"] + j["z"] * j["z"]) - radius)
+        Fs.append(0.5 * mu_c * 2.0 * np.pi * g * g * rq)
+    out = _pull_back_many(cv, Fs)
+    if mu_c is None:
+        out.append((0.0, np.zeros_like(out[0][1])))
+    return out
 
 
 def _speed_and_curvatures(cv: Curve):
@@ -294,19 +320,26 @@ def branch_pairs(cv: Curve, d_hat: float):
     mirror image (−r_j, z_j) of node j) and dsig_path the σ-length of the connecting path along the
     meridian (|σ_i − σ_j| directly, or through the nearer pole for the mirror pair).
     """
+    from scipy.spatial import cKDTree
+
     r, z, sig = cv.r, cv.z, cv.disc.sigma
+    pts = np.column_stack([r, z])
+    tree = cKDTree(pts)
     out = []
     for mirror in (False, True):
-        dr = r[:, None] + r[None, :] if mirror else r[:, None] - r[None, :]
-        d = np.hypot(dr, z[:, None] - z[None, :])
         if mirror:
-            path = np.minimum(sig[:, None] + sig[None, :], 2.0 - sig[:, None] - sig[None, :])
+            pairs = tree.sparse_distance_matrix(cKDTree(pts * [-1.0, 1.0]), d_hat, output_type="ndarray")
+            i, jj = pairs["i"], pairs["j"]
+            keep = i <= jj
+            i, jj = i[keep], jj[keep]
+            d = np.hypot(r[i] + r[jj], z[i] - z[jj])
+            path = np.minimum(sig[i] + sig[jj], 2.0 - sig[i] - sig[jj])
         else:
-            path = np.abs(sig[:, None] - sig[None, :])
-        iu = np.triu_indices(len(r), 0 if mirror else 1)
-        sel = d[iu] < d_hat
-        i, jj = iu[0][sel], iu[1][sel]
-        out.append((i, jj, np.full(len(i), mirror), d[i, jj], path[i, jj]))
+            pr = tree.query_pairs(d_hat, output_type="ndarray")
+            i, jj = (pr[:, 0], pr[:, 1]) if len(pr) else (np.zeros(0, int), np.zeros(0, int))
+            d = np.hypot(r[i] - r[jj], z[i] - z[jj])
+            path = np.abs(sig[i] - sig[jj])
+        out.append((i, jj, np.full(len(i), mirror), d, path))
     return tuple(np.concatenate(a) for a in zip(*out))
 
 
@@ -321,6 +354,8 @@ def repulsion_penalty(cv: Curve, mu_s: float, d_hat: float):
     d = cv.disc
     n = d.n_params
     i, j, mir, dist, path = branch_pairs(cv, d_hat)
+    far = cv.L * path > 2 * d_hat  # χ = 0 otherwise
+    i, j, mir, dist, path = i[far], j[far], mir[far], dist[far], path[far]
     if len(i) == 0 or mu_s == 0.0:
         return 0.0, np.zeros(n)
     dist = np.maximum(dist, 1e-14)
@@ -334,12 +369,9 @@ def repulsion_penalty(cv: Curve, mu_s: float, d_hat: float):
     sgn = np.where(mir, 1.0, -1.0)
     dr = cv.r[i] + sgn * cv.r[j]
     dz = cv.z[i] - cv.z[j]
-    Fr = np.zeros(d.n_nodes)
-    Fz = np.zeros(d.n_nodes)
-    np.add.at(Fr, i, coef * dr)
-    np.add.at(Fr, j, coef * dr * sgn)
-    np.add.at(Fz, i, coef * dz)
-    np.add.at(Fz, j, -coef * dz)
+    M = d.n_nodes
+    Fr = np.bincount(i, coef * dr, M) + np.bincount(j, coef * dr * sgn, M)
+    Fz = np.bincount(i, coef * dz, M) - np.bincount(j, coef * dz, M)
     FL = np.sum(ww * phi * (2 * cv.L * chi + cv.L ** 2 * dchi))
     # reuse the pull-back with a jet whose partials are already weighted (divide out w)
     Fd = np.zeros((d.n_nodes, _NSLOT))

@@ -62,13 +62,20 @@ class Repulsion:
 
 @dataclass(frozen=True)
 class Problem:
-    """Targets A* = a·4π, V* = v·4π/3 and the optional container and repulsion terms."""
+    """Targets A* = a·4π, V* = v·4π/3 and the optional container and repulsion terms.
+
+    arclength: add the gauge constraint C = ∫cos ψ dσ = 0, i.e. the curve is parametrised by
+    arclength. Without it the one-parameter reparametrisation family of ``axisym_curve`` is a
+    near-null direction along which the energy varies only by the discretisation error, which
+    gives several stationary points a few 1e-7 apart.
+    """
 
     disc: ac.Discretisation
     a: float
     v: float
     container: Container | None = None
     repulsion: Repulsion | None = None
+    arclength: bool = True
 
     def __post_init__(self):
         if not self.a > 0 or not self.v > 0:
@@ -87,27 +94,41 @@ class Problem:
     def V_target(self):
         return 4.0 * np.pi / 3.0 * self.v
 
-    def objective(self, x):
-        """(E + P_c + P_s)/(8π) and gradient."""
+    def evaluate(self, x):
+        """(f, ∇f, c, ∂c/∂x) with f = (E + P_c + P_s)/(8π), c = (A/A* − 1, V/V* − 1); cached on x."""
+        x = np.asarray(x, float)
+        key = x.tobytes()
+        cache = self.__dict__.setdefault("_cache", {})
+        if key in cache:
+            return cache[key]
         cv = ac.evaluate_curve(self.disc, x)
-        f, g = ac.bending_energy(cv)
-        if self.container is not None:
-            p, gp = ac.container_penalty(cv, self.container.mu_c)
-            f, g = f + p, g + gp
+        (E, gE), (A, gA), (V, gV), (P, gP) = ac.functionals(
+            cv, None if self.container is None else self.container.mu_c)
+        f, g = E + P, gE + gP
         if self.repulsion is not None and self.repulsion.mu_s > 0:
             p, gp = ac.repulsion_penalty(cv, self.repulsion.mu_s, self.repulsion.d_hat)
             f, g = f + p, g + gp
-        if not np.isfinite(f):
-            return 1e10, np.zeros_like(g)
-        return f / EIGHT_PI, g / EIGHT_PI
+        if not np.isfinite(f) or not np.all(np.isfinite(g)):
+            f, g = 1e10, np.zeros_like(g)
+        c = [A / self.A_target - 1.0, V / self.V_target - 1.0]
+        J = [gA / self.A_target, gV / self.V_target]
+        if self.arclength:
+            c.append(cv.C)
+            gC = np.zeros_like(gA)
+            gC[1:1 + len(self.disc.k)] = self.disc.S.T @ (-self.disc.w * cv.s)
+            J.append(gC)
+        out = (f / EIGHT_PI, g / EIGHT_PI, np.array(c), np.vstack(J))
+        cache.clear()
+        cache[key] = out
+        return out
+
+    def objective(self, x):
+        """(E + P_c + P_s)/(8π) and gradient."""
+        return self.evaluate(x)[:2]
 
     def constraints(self, x):
-        """Relative residuals (A/A* − 1, V/V* − 1), shape (2,), and Jacobian (2, n)."""
-        cv = ac.evaluate_curve(self.disc, x)
-        A, gA = ac.area(cv)
-        V, gV = ac.volume(cv)
-        return (np.array([A / self.A_target - 1.0, V / self.V_target - 1.0]),
-                np.vstack([gA / self.A_target, gV / self.V_target]))
+        """Residuals (A/A* − 1, V/V* − 1[, C]), shape (2 or 3,), and Jacobian (2 or 3, n)."""
+        return self.evaluate(x)[2:]
 
 
 @dataclass
@@ -147,49 +168,89 @@ def _reduced_min_eig(H, J):
     return float(np.linalg.eigvalsh(Z.T @ H @ Z).min())
 
 
-def minimise(prob: Problem, x0, *, slsqp_iter=400, newton_iter=25, tol_grad=1e-9, tol_con=1e-11):
-    """Minimise prob from x0; returns (x, SolveInfo). Raises nothing: check ``info.converged``."""
-    x = np.asarray(x0, float).copy()
+def _slsqp(prob: Problem, x, slsqp_iter, slsqp_rounds, box):
+    """SLSQP in a sequence of boxes around the current point (a crude trust region that keeps the
+    first, steepest-descent-sized steps from throwing the curve across the axis)."""
     cons = {"type": "eq", "fun": lambda y: prob.constraints(y)[0], "jac": lambda y: prob.constraints(y)[1]}
     nit = 0
-    if slsqp_iter > 0:
+    box = np.full(len(x), float(box))
+    for rnd in range(slsqp_rounds):
+        bounds = list(zip(x - box, x + box))
+        bounds[0] = (max(x[0] - box[0], 1e-3), x[0] + box[0])
         res = minimize(lambda y: prob.objective(y), x, jac=True, method="SLSQP", constraints=[cons],
-                       options={"maxiter": slsqp_iter, "ftol": 1e-13})
-        x, nit = res.x, res.nit
-        log.debug("SLSQP: %s after %d iterations, f=%.10f", res.message, res.nit, res.fun)
-    f, g = prob.objective(x)
-    c, J = prob.constraints(x)
+                       bounds=bounds, options={"maxiter": slsqp_iter, "ftol": 1e-13})
+        nit += res.nit
+        if not np.all(np.isfinite(res.x)) or not res.fun < 1e9:
+            box *= 0.25
+            log.debug("SLSQP round %d left the admissible set; shrinking the box", rnd)
+            continue
+        lo, hi = np.array(bounds).T
+        on_edge = bool(np.any(np.isclose(res.x, lo) | np.isclose(res.x, hi)))
+        x = res.x
+        log.debug("SLSQP round %d: %s after %d iterations, f=%.10f, on box edge: %s",
+                  rnd, res.message, res.nit, res.fun, on_edge)
+        if res.status == 0 and not on_edge:
+            break
+    return x, nit
+
+
+def _newton(prob: Problem, x, newton_iter, tol_grad, tol_con):
+    """Newton–KKT iterations with backtracking on the KKT residual; returns (x, it, H, lam, kkt, c)."""
+    f, g, c, J = prob.evaluate(x)
     lam = _multipliers(g, J)
     kkt = np.linalg.norm(g + J.T @ lam)
-    it = 0
     H = None
     n = len(x)
-    for it in range(1, newton_iter + 1):
-        if kkt < tol_grad and np.abs(c).max() < tol_con:
-            it -= 1
-            break
+    it = 0
+    while it < newton_iter and not (kkt < tol_grad and np.abs(c).max() < tol_con):
+        it += 1
         H = _hessian(prob, x, lam)
-        Kmat = np.block([[H, J.T], [J, np.zeros((2, 2))]])
+        Kmat = np.block([[H, J.T], [J, np.zeros((len(c), len(c)))]])
         sol = np.linalg.lstsq(Kmat, -np.concatenate([g + J.T @ lam, c]), rcond=1e-14)[0]
         dx, dlam = sol[:n], sol[n:]
         merit0 = np.hypot(kkt, np.linalg.norm(c))
         t = 1.0
-        while t > 1e-4:
+        while t > 1e-3:
             xt = x + t * dx
-            ft, gt = prob.objective(xt)
-            ct, Jt = prob.constraints(xt)
+            ft, gt, ct, Jt = prob.evaluate(xt)
             lt = lam + t * dlam
             kt = np.linalg.norm(gt + Jt.T @ lt)
-            if np.isfinite(ft) and np.hypot(kt, np.linalg.norm(ct)) < merit0 * (1 - 1e-4 * t):
+            if ft < 1e9 and np.hypot(kt, np.linalg.norm(ct)) < merit0 * (1 - 1e-4 * t):
                 break
             t *= 0.5
         else:
-            log.debug("Newton polish: no decrease of the KKT residual at iteration %d", it)
+            log.debug("Newton: no decrease of the KKT residual at iteration %d", it)
             break
-        x, f, g, c, J, lam, kkt = xt, ft, gt, ct, Jt, lt, kt
+        x, f, g, c, J = xt, ft, gt, ct, Jt
         lam = _multipliers(g, J)
         kkt = np.linalg.norm(g + J.T @ lam)
         log.debug("Newton %d: f=%.12f kkt=%.2e con=%.2e step=%g", it, f, kkt, np.abs(c).max(), t)
+    return x, it, H, J, lam, kkt, c
+
+
+def minimise(prob: Problem, x0, *, newton_first=False, slsqp_iter=300, slsqp_rounds=12, box=0.5,
+             newton_iter=25, tol_grad=1e-9, tol_con=1e-11):
+    """Minimise prob from x0; returns (x, SolveInfo). Raises nothing: check ``info.converged``.
+
+    newton_first: try Newton–KKT from x0 first (good from a prolonged or continued solution) and
+    fall back to SLSQP + Newton when it fails or lands on a point whose reduced Hessian is not
+    positive (a saddle).
+    """
+    x = np.asarray(x0, float).copy()
+    nit = 0
+    done = False
+    if newton_first:
+        xn, it, H, J, lam, kkt, c = _newton(prob, x, newton_iter, tol_grad, tol_con)
+        done = kkt < tol_grad and np.abs(c).max() < tol_con
+        if done and H is not None and _reduced_min_eig(H, J) < 0:
+            done = False
+        if done:
+            x = xn
+    if not done:
+        x, nit = _slsqp(prob, x, slsqp_iter, slsqp_rounds, box)
+        x, it, H, J, lam, kkt, c = _newton(prob, x, newton_iter, tol_grad, tol_con)
+    if H is None:  # already converged on entry: one Hessian for the second-order check
+        H = _hessian(prob, x, lam)
     converged = bool(kkt < tol_grad and np.abs(c).max() < tol_con)
-    mineig = _reduced_min_eig(H, J) if H is not None else np.nan
-    return x, SolveInfo(converged, float(kkt), float(np.abs(c).max()), nit, it, lam, mineig)
+    return x, SolveInfo(converged, float(kkt), float(np.abs(c).max()), nit, it, lam,
+                        _reduced_min_eig(H, J))
