@@ -115,6 +115,7 @@ class StepperParams:
     ramp_steps: int = 0            # steps over which A, V go linearly from start to targets
     normal_switch_steps: int = 3   # steps of tangential-dominated motion before normal-only
     min_angle_deg: float = 5.0     # smallest triangle angle allowed
+    anderson_depth: int = 5        # Anderson mixing of normal-only steps (0: off)
 
     def __post_init__(self):
         _check(self.scheme in ("bgn", "dziuk"), f"scheme must be bgn or dziuk, got {self.scheme!r}")

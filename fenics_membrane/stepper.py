@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import surface
+from .acceleration import AndersonMixer, project_constraints
 from .container import Container
 from .errors import DivergenceError
 from .model import DiscreteModel
@@ -67,6 +68,7 @@ class Stepper:
         self.params, self.solver = params, solver
         self.cells = model.cells
         self.schemes = {name: cls() for name, cls in SCHEMES.items()}
+        self.mixer = AndersonMixer(params.anderson_depth)
 
     # ------------------------------------------------------------------ pieces
     def geometry(self, x) -> Geometry:
@@ -217,6 +219,23 @@ class Stepper:
                               min_angle, phase])
         return xn
 
+    def _accelerate(self, x_prev, x_step, state):
+        """Anderson-mixed point if it is valid and not worse than the plain step."""
+        xa = self.mixer.mix(x_prev, x_step)
+        if xa is None:
+            return x_step
+        A_t, V_t = self.targets(state, 1.0)
+        xa = project_constraints(xa, self.cells, A_t, V_t)
+        ok = (np.all(np.isfinite(xa))
+              and np.all(np.einsum("ij,ij->i", surface.face_area_vectors(xa, self.cells),
+                                   surface.face_area_vectors(x_step, self.cells)) > 0)
+              and self.total_energy(xa) <= state.energy + self.params.energy_slack * abs(state.energy) * 0.1)
+        if not ok:
+            self.mixer.reset()
+            return x_step
+        state.energy = self.total_energy(xa)
+        return xa
+
     # ------------------------------------------------------------------ loop
     def run(self, x, state: StepState | None = None, on_step=None, on_progress=None):
         """Step until converged or ``max_steps``; ``on_step(x, state)`` after each step."""
@@ -229,7 +248,12 @@ class Stepper:
             if ramp_done and state.stationarity < p.tol:
                 state.converged = True
                 break
+            x_prev, was_normal = x, state.phase == "normal" and p.scheme != "dziuk"
             x = self.step(x, state)
+            if was_normal and state.phase == "normal" and p.anderson_depth > 0:
+                x = self._accelerate(x_prev, x, state)
+            else:
+                self.mixer.reset()
             if on_step is not None:
                 on_step(x, state)
             if on_progress is not None:

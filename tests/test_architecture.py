@@ -5,7 +5,7 @@ import pathlib
 PKG = pathlib.Path(__file__).resolve().parents[1] / "fenics_membrane"
 # pipeline order; errors/params/compat may be imported by anyone
 ORDER = ["surface", "intersection", "remesh", "curvature", "slice", "analysis", "mesh", "forms",
-         "model", "container", "contact", "scheme", "solver", "stepper", "io", "plot", "figures",
+         "model", "container", "contact", "scheme", "solver", "acceleration", "stepper", "io", "plot", "figures",
          "simulation", "sweep", "cli"]
 FREE = {"errors", "params", "compat", "__init__"}
 
