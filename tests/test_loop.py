@@ -270,3 +270,20 @@ def test_torus_energy():
     p = orders(1.0 / np.array(ns), err)
     assert np.all(p > 1.9), p
     assert abs(err[-1]) < 1.1e-3
+
+
+# ------------------------------------------------------------------ relaxation (smoke test)
+
+
+def test_relax_free_vesicle_meets_constraints_and_lowers_energy():
+    """42 control points, ν = 0.95: area and volume are met and e_b drops below the start net's."""
+    from validation.loop_relax import relax, spheroid_net
+    x, cells = spheroid_net(2, 0.95)
+    s = LoopSurface(cells, len(x), depth=4)
+    e0 = s.evaluate(x, gradient=False)["energy"] / (8 * np.pi)
+    r = relax(x, cells, 4 * np.pi, 0.95 * 4 * np.pi / 3, surface=s, max_inner=80, max_outer=8, ctol=1e-6)
+    assert r["constraint_residual"] < 1e-6
+    assert r["reduced_volume"] == pytest.approx(0.95, abs=1e-5)
+    assert 1.0 < r["e_b"] < e0
+    with pytest.raises(ValueError, match="isoperimetric"):
+        relax(x, cells, 4 * np.pi, 1.1 * 4 * np.pi / 3, surface=s)
