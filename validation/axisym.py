@@ -193,10 +193,10 @@ def free_branch(branch: str, nus, n_modes: int = 48, repulsion: Repulsion | None
     disc = ac.Discretisation(n_modes, symmetric=True)
     x = seed_free(disc, branch)
     out = []
-    for nu in nus:
+    for k, nu in enumerate(nus):
         t0 = time.perf_counter()
         prob = Problem(disc, 1.0, float(nu), repulsion=repulsion)
-        x, info = minimise(prob, x)
+        x, info = minimise(prob, x, newton_first=k > 0)
         rec = result_record(f"free-{branch}", prob, x, info, time.perf_counter() - t0)
         log.info("%s nu=%.4f e_b=%.10f converged=%s", branch, nu, rec["e_b"], info.converged)
         out.append((rec, x))
