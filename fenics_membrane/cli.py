@@ -117,17 +117,25 @@ def params_from_args(args):
     return p.replace("output", **outd) if outd else p
 
 
+def _is_root() -> bool:
+    """Rank 0 of an ``mpirun`` launch (or a serial run): the one rank that talks."""
+    from mpi4py import MPI
+    return MPI.COMM_WORLD.rank == 0
+
+
 def _cmd_run(args) -> int:
     p = params_from_args(args)
     from .simulation import run  # imports dolfinx: only now
     s = run(p, restart=args.restart, progress=not args.quiet)
     out = p.output.out
-    print(f"{'converged' if s['converged'] else 'NOT converged'} ({s['status']}) after {s['n_steps']} steps, "
-          f"{s['wall_s']:.1f} s: e_b = {s['e_b']:.6f}, a = {s['a']:.6f}, v = {s['v']:.6f}, "
-          f"stationarity = {s['stationarity']:.2e}")
-    print(f"summary: {os.path.join(out, 'summary.json')}  picture: {os.path.join(out, 'shape.png')}")
+    if _is_root():
+        print(f"{'converged' if s['converged'] else 'NOT converged'} ({s['status']}) after {s['n_steps']} steps, "
+              f"{s['wall_s']:.1f} s: e_b = {s['e_b']:.6f}, a = {s['a']:.6f}, v = {s['v']:.6f}, "
+              f"stationarity = {s['stationarity']:.2e}, self-intersections = {s['self_intersections']}")
+        print(f"summary: {os.path.join(out, 'summary.json')}  picture: {os.path.join(out, 'shape.png')}")
     if s["status"] == "interrupted":
-        print(f"interrupted; resume with: {PROG} run --restart {out}")
+        if _is_root():
+            print(f"interrupted; resume with: {PROG} run --restart {out}")
         return 130
     return 0 if s["status"] == "finished" else 1
 
@@ -144,7 +152,8 @@ def _cmd_check(args) -> int:
 
 def main(argv=None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    logging.getLogger("fenics_membrane").setLevel(logging.INFO)  # ffcx's INFO noise stays hidden
+    # ffcx's INFO noise stays hidden; under mpirun only rank 0 logs progress
+    logging.getLogger("fenics_membrane").setLevel(logging.INFO if _is_root() else logging.WARNING)
     try:
         args = build_parser().parse_args(argv)
         if args.command == "config":
@@ -161,7 +170,8 @@ def main(argv=None) -> int:
             return phase_diagram_command(args)
         return _cmd_run(args)
     except InputError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
+        if _is_root():
+            print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
 
 

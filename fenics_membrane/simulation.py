@@ -20,6 +20,7 @@ import sys
 import time
 
 import numpy as np
+from mpi4py import MPI
 
 from . import surface
 from .analysis import measure_shape
@@ -100,6 +101,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
     nothing about validity): it is never a result.
     """
     t_start = time.perf_counter()
+    root = MPI.COMM_WORLD.rank == 0   # replicated-data MPI: rank 0 writes, MUMPS runs on all
     out = p.output.out
     state = None
     if restart:
@@ -108,7 +110,8 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
     else:
         x, cells = initial_surface(p)
         check_feasible(p, x, cells)
-    os.makedirs(out, exist_ok=True)
+    if root:
+        os.makedirs(out, exist_ok=True)
 
     mesh = MembraneMesh(x, cells)
     x, cells = mesh.x0, mesh.cells
@@ -119,7 +122,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
         state = StepState(tau=p.stepper.tau0, area0=surface.surface_area(x, cells),
                           volume0=surface.enclosed_volume(x, cells))
     t_setup = time.perf_counter() - t_start
-    traj = TrajectoryWriter(out, restart=bool(restart)) if p.output.trajectory_every else None
+    traj = TrajectoryWriter(out, restart=bool(restart)) if (p.output.trajectory_every and root) else None
     ckpt = os.path.join(out, "checkpoint.npz")
     last_good = {"x": x}
 
@@ -127,22 +130,23 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
         last_good["x"] = xs
         if traj and st.step % p.output.trajectory_every == 0:
             traj.write(st.step, xs, cells)
-        if p.output.checkpoint_every and st.step % p.output.checkpoint_every == 0:
+        if root and p.output.checkpoint_every and st.step % p.output.checkpoint_every == 0:
             write_checkpoint(ckpt, xs, cells, st.to_dict(), p.to_dict())
 
     status = "finished"
     try:
         x, state = stepper.run(x, state, on_step=on_step,
-                               on_progress=(lambda s: _progress(s, p.stepper.max_steps)) if progress else None)
+                               on_progress=(lambda s: _progress(s, p.stepper.max_steps)) if (progress and root) else None)
     except KeyboardInterrupt:
         status = "interrupted"
         x = last_good["x"]
     except DivergenceError as e:
         status = f"diverged: {e}"
         x = last_good["x"]
-    if progress and sys.stderr.isatty():
+    if progress and root and sys.stderr.isatty():
         sys.stderr.write("\n")
-    write_checkpoint(ckpt, x, cells, state.to_dict(), p.to_dict())
+    if root:
+        write_checkpoint(ckpt, x, cells, state.to_dict(), p.to_dict())
     t_run = time.perf_counter() - t_start - t_setup
 
     stationarity, _ = stepper.residual(x, state)
@@ -166,6 +170,9 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
         "scheme": p.stepper.scheme, "phase": state.phase,
         **container.report(x, cells),
     }
+    summary["n_ranks"] = MPI.COMM_WORLD.size
+    if not root:  # the analysis is deterministic numpy on replicated data: done once, shared
+        return MPI.COMM_WORLD.bcast(None, root=0)
     summary["self_intersections"] = int(count_self_intersections(x, cells))
     summary["valid"] = summary["self_intersections"] == 0 and summary["converged"]
     if summary["self_intersections"]:
@@ -187,4 +194,4 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
         title = f"a={summary['a']:.3f} v={summary['v']:.3f} e_b={summary['e_b']:.4f}"
         render_shape(os.path.join(out, "shape.vtu"), os.path.join(out, "shape.png"),
                      p.container.radius if p.container.enabled else None, title)
-    return summary
+    return MPI.COMM_WORLD.bcast(summary, root=0)

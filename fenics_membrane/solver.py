@@ -1,5 +1,9 @@
 """PETSc linear solver for the step systems: sees matrices and options, never physics.
 
+Parallel runs are replicated-data: every rank holds the whole (small) CSR matrix and the
+right-hand sides; the matrix is handed to PETSc row-distributed over ``comm`` so that MUMPS
+factors it in parallel, and the solution is gathered back to every rank.
+
 The matrix is handed over as scipy CSR with a pattern that is fixed for a given mesh, so the
 PETSc Mat is created once and refilled in place: MUMPS then redoes only the numeric
 factorisation. One factorisation serves several right-hand sides (the multiplier solves).
@@ -17,9 +21,9 @@ from .params import SolverParams
 
 
 class LinearSolver:
-    """KSP (default: MUMPS LU) on a serial CSR matrix with in-place refills."""
+    """KSP (default: MUMPS LU) on a replicated CSR matrix with in-place refills."""
 
-    def __init__(self, params: SolverParams, comm=PETSc.COMM_SELF):
+    def __init__(self, params: SolverParams, comm=PETSc.COMM_WORLD):
         self.params = params
         self.comm = comm
         self._mat = None
@@ -39,18 +43,24 @@ class LinearSolver:
         if not A.has_sorted_indices:
             A.sort_indices()
         pattern = (A.shape, hash(A.indptr.tobytes()), hash(A.indices.tobytes()))
-        indptr, indices = A.indptr.astype(PETSc.IntType), A.indices.astype(PETSc.IntType)
+        n, size, rank = A.shape[0], self.comm.getSize(), self.comm.getRank()
+        r0, r1 = n * rank // size, n * (rank + 1) // size        # this rank's rows
+        indptr = (A.indptr[r0:r1 + 1] - A.indptr[r0]).astype(PETSc.IntType)
+        indices = A.indices[A.indptr[r0]:A.indptr[r1]].astype(PETSc.IntType)
+        data = A.data[A.indptr[r0]:A.indptr[r1]]
+        self._rows = (r0, r1)
         if self._mat is None or pattern != self._pattern:
             if self._mat is not None:
                 self.ksp.reset()
                 self._mat.destroy()
-            self._mat = PETSc.Mat().createAIJ(A.shape, csr=(indptr, indices, A.data), comm=self.comm)
+            self._mat = PETSc.Mat().createAIJ(((r1 - r0, n), (r1 - r0, n)), csr=(indptr, indices, data),
+                                              comm=self.comm)
             self._pattern = pattern
             self.ksp.setOperators(self._mat)
             self.ksp.setFromOptions()
         else:
             self._mat.zeroEntries()
-            self._mat.setValuesCSR(indptr, indices, A.data)
+            self._mat.setValuesCSR(indptr, indices, data)
             self._mat.assemble()
             self.ksp.setOperators(self._mat)
 
@@ -60,14 +70,17 @@ class LinearSolver:
         cols = rhs.reshape(rhs.shape[0], -1)
         out = np.empty_like(cols)
         b, z = self._mat.createVecs()
+        r0, r1 = self._rows
+        gather, z_all = PETSc.Scatter.toAll(z)
         for j in range(cols.shape[1]):
-            b.setArray(cols[:, j])
+            b.setArray(cols[r0:r1, j])
             self.ksp.solve(b, z)
             reason = self.ksp.getConvergedReason()
             if reason < 0:
                 raise SolverError(f"linear solve failed: KSP reason {reason}, "
                                   f"{self.ksp.getIterationNumber()} iterations, residual {self.ksp.getResidualNorm():.3e}")
-            out[:, j] = z.getArray()
+            gather.scatter(z, z_all, addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            out[:, j] = z_all.getArray()
         if not np.all(np.isfinite(out)):
             raise SolverError("linear solve returned NaN (singular step matrix?)")
         return out.reshape(rhs.shape)
