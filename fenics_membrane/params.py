@@ -58,7 +58,7 @@ class InitialParams:
     aspect: float | None = None    # c/a of the spheroid; None: the spheroid of the target ν
     level: int = 4                 # icosphere level (level 4 = 2562 vertices)
     mesh: str | None = None        # mesh file (any format meshio or gmsh reads)
-    seed_depth: float = 0.0        # axisymmetric inward dimple at the +z pole (growth seed)
+    seed_depth: float = 0.2        # inward dimple at +z (growth seed; confined sphere starts only)
 
     def __post_init__(self):
         _check(self.shape in ("sphere", "prolate", "oblate"),
@@ -112,7 +112,7 @@ class StepperParams:
     tau_growth: float = 2.0
     max_displacement: float = 0.5  # largest vertex move per step, in units of the mean edge
     energy_slack: float = 1e-5     # accepted relative energy increase per step (BGN snaps)
-    ramp_steps: int = 0            # steps over which A, V go linearly from start to targets
+    ramp_steps: int = 100          # steps over which A, V go linearly from start to targets
     normal_switch_steps: int = 3   # steps of tangential-dominated motion before normal-only
     min_angle_deg: float = 5.0     # smallest triangle angle allowed
     anderson_depth: int = 5        # Anderson mixing of normal-only steps (0: off)

@@ -5,8 +5,8 @@
     summary = run(RunParams().replace("target", a=1.2, v=0.8))
 
 Growth protocol (confined runs): start from the unit sphere (area 4π, touching the container)
-with an optional small inward dimple at the +z pole (``initial.seed_depth``, it selects one
-axisymmetric invagination), then move the targets linearly from the start's (A, V) to
+with a small inward Gaussian dimple at the +z pole (``initial.seed_depth``, default 0.2 of the
+radius, width 0.35 rad; it selects one axisymmetric invagination), then move the targets linearly from the start's (A, V) to
 (a·4π, v·4π/3) over ``stepper.ramp_steps`` steps while the flow relaxes, then relax at fixed
 targets to stationarity. Free runs start from the spheroid of the target reduced volume at the
 target area, so no ramp is needed.
@@ -53,7 +53,7 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
         c = x - x.mean(0)
         r = np.linalg.norm(c, axis=1).mean()
         x = c / r * np.array([1.0, 1.0, aspect])
-    if ini.seed_depth > 0:
+    if ini.seed_depth > 0 and p.container.enabled and ini.shape == "sphere":
         c = x - x.mean(0)
         r = np.linalg.norm(c, axis=1)
         theta = np.arccos(np.clip(c[:, 2] / r, -1, 1))
