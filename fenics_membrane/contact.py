@@ -1,0 +1,370 @@
+"""Self-contact barrier between sheets that are close in space but far on the surface (method
+note §2.2), lumped to vertices, in numpy.
+
+Potential (a lumped single surface integral of the IPC barrier of the gap to the other sheet):
+
+  P_s = (μ d̂ / 2) Σ_i m_i β(d_i / d̂),   β(s) = −(s − 1)² ln s  (0 < s < 1),  β = 0  (s ≥ 1)
+
+  * μ = ``ContactParams.stiffness`` has the units of a pressure. Two sheets at gap d press on
+    each other with the pressure p(d) = −μ β'(d/d̂) (each sheet carries half of P_s, hence the
+    ½), so a sheet pushed with pressure p comes to rest where −β'(d/d̂) = p/μ.
+  * d̂ = ``ContactParams.distance`` · h, h the mean edge length (passed in, or fixed from the
+    first mesh seen). β is the IPC barrier b(d) = −(d − d̂)² ln(d/d̂) (Li et al. 2020) scaled,
+    b(d) = d̂² β(d/d̂): C² at d̂, +∞ as d → 0.
+  * m_i lumped mass, d_i = min_{T ∈ C(i)} dist(x_i, T), the distance from vertex i to the
+    closest point of a *candidate* triangle (facet level, closest point on the triangle).
+  * C(i): triangles with no vertex in the k-ring of i (k = ``exclusion_rings``), whose normal
+    faces the vertex normal (ω_i · ν_T < 0), with i off the sheet along the normals,
+    (r·ν_T)(r·ω_i) < 0 for r = x_i − p_T (this admits both the gap outside the membrane, e.g. a
+    neck slit, and inside it, e.g. two flattened sheets), and dist < d̂.
+
+Exact gradient (Danskin: the closest point p = Σ λ_j y_j of T = (y_0, y_1, y_2) is optimal):
+  ∂P_s/∂x_i  += (μ/2) m_i β'(s_i) n_i,   ∂P_s/∂y_j −= (μ/2) m_i β'(s_i) λ_j n_i,   n_i = (x_i − p)/d_i
+  plus the mass variation (μ d̂/2) Σ_T (⅓ Σ_{j∈T} β_j) ∂|T|/∂x.
+The candidate set C(i) is piecewise constant in x (a pair switching on inside d̂ is a jump).
+
+Step limiting (``max_step_fraction``): a conservative continuous collision check, the one that
+guarantees no step carries one sheet through another.
+"""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+from . import surface
+from .params import ContactParams
+
+log = logging.getLogger(__name__)
+
+__all__ = ["SelfContact", "barrier", "barrier_derivative", "barrier_second_derivative",
+           "closest_point_triangle", "segment_segment_distance", "ring_keys"]
+
+
+# ---------------------------------------------------------------- barrier β(s), s = d/d̂
+
+def barrier(s):
+    """β(s) = −(s−1)² ln s for 0 < s < 1, 0 for s ≥ 1."""
+    s = np.asarray(s, float)
+    out = np.zeros_like(s)
+    a = s < 1
+    out[a] = -(s[a] - 1) ** 2 * np.log(s[a])
+    return out
+
+
+def barrier_derivative(s):
+    """β'(s) = −2(s−1) ln s − (s−1)²/s (≤ 0), 0 for s ≥ 1."""
+    s = np.asarray(s, float)
+    out = np.zeros_like(s)
+    a = s < 1
+    out[a] = -2 * (s[a] - 1) * np.log(s[a]) - (s[a] - 1) ** 2 / s[a]
+    return out
+
+
+def barrier_second_derivative(s):
+    """β''(s) = −2 ln s − 3 + 2/s + 1/s² (≥ 0), 0 for s ≥ 1."""
+    s = np.asarray(s, float)
+    out = np.zeros_like(s)
+    a = s < 1
+    out[a] = -2 * np.log(s[a]) - 3 + 2 / s[a] + 1 / s[a] ** 2
+    return out
+
+
+# ---------------------------------------------------------------- primitives
+
+def _dot(a, b):
+    return np.einsum("ij,ij->i", a, b)
+
+
+def closest_point_triangle(p, a, b, c):
+    """Closest points of triangles (a, b, c) to points p, all (M,3) (Ericson, RTCD §5.1.5).
+
+    Returns (q (M,3), lam (M,3)) with q = Σ lam_j (a, b, c)_j, lam ≥ 0, Σ lam = 1.
+    """
+    ab, ac = b - a, c - a
+    ap, bp, cp = p - a, p - b, p - c
+    d1, d2 = _dot(ab, ap), _dot(ac, ap)
+    d3, d4 = _dot(ab, bp), _dot(ac, bp)
+    d5, d6 = _dot(ab, cp), _dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    M = len(p)
+    lam = np.empty((M, 3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = va + vb + vc
+        v, w = vb / den, vc / den
+        lam[:] = np.stack([1 - v - w, v, w], 1)                       # interior
+        # Voronoi regions, applied in reverse of Ericson's order so the first test wins
+        m = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)                 # edge BC
+        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        lam[m] = np.stack([np.zeros(m.sum()), 1 - t[m], t[m]], 1)
+        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)                            # edge AC
+        t = d2 / (d2 - d6)
+        lam[m] = np.stack([1 - t[m], np.zeros(m.sum()), t[m]], 1)
+        lam[(d6 >= 0) & (d5 <= d6)] = (0, 0, 1)                          # vertex C
+        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)                            # edge AB
+        t = d1 / (d1 - d3)
+        lam[m] = np.stack([1 - t[m], t[m], np.zeros(m.sum())], 1)
+        lam[(d3 >= 0) & (d4 <= d3)] = (0, 1, 0)                          # vertex B
+        lam[(d1 <= 0) & (d2 <= 0)] = (1, 0, 0)                           # vertex A
+    q = lam[:, :1] * a + lam[:, 1:2] * b + lam[:, 2:] * c
+    return q, lam
+
+
+def segment_segment_distance(p1, q1, p2, q2):
+    """(M,) distances between segments p1q1 and p2q2 (M,3) (Ericson, RTCD §5.1.9)."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e, f = _dot(d1, d1), _dot(d2, d2), _dot(d2, r)
+    c, b = _dot(d1, r), _dot(d1, d2)
+    den = a * e - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(den > 1e-14 * a * e, np.clip((b * f - c * e) / den, 0, 1), 0.0)
+        t = (b * s + f) / e
+        lo, hi = t < 0, t > 1
+        s = np.where(lo, np.clip(-c / a, 0, 1), np.where(hi, np.clip((b - c) / a, 0, 1), s))
+        t = np.clip(t, 0, 1)
+    return np.linalg.norm(p1 + s[:, None] * d1 - p2 - t[:, None] * d2, axis=1)
+
+
+def ring_keys(cells: np.ndarray, n: int, k: int) -> np.ndarray:
+    """Sorted int64 keys i·n + j of all vertex pairs at graph distance ≤ k (i = j included)."""
+    e = surface.unique_edges(cells)
+    A = sparse.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                          shape=(n, n)).tocsr() + sparse.identity(n, format="csr")
+    R = A.copy()
+    for _ in range(k - 1):
+        R = R @ A
+        R.data[:] = 1.0
+    R = R.tocoo()
+    return np.sort(R.row.astype(np.int64) * n + R.col)
+
+
+def _member(keys, q):
+    """Boolean: q (int64) in the sorted array keys (needles sorted first: cache-friendly)."""
+    if not len(q):
+        return np.zeros(0, bool)
+    o = np.argsort(q)
+    pos = np.minimum(np.searchsorted(keys, q[o]), len(keys) - 1)
+    out = np.empty(len(q), bool)
+    out[o] = keys[pos] == q[o]
+    return out
+
+
+def _vertex_triangle_candidates(x, P, radius):
+    """Pairs (i, t) (int64 arrays) of vertices x (N,3) and triangles P (T,3,3) whose bounding
+    spheres (centroid, largest centroid–corner distance) come within ``radius``, i ∉ t not yet
+    excluded."""
+    cen = P.mean(1)
+    rad = np.linalg.norm(P - cen[:, None], axis=2).max(1)
+    sd = cKDTree(x).sparse_distance_matrix(cKDTree(cen), radius + rad.max(), output_type="ndarray")
+    keep = sd["v"] <= radius + rad[sd["j"]]
+    return sd["i"][keep].astype(np.int64), sd["j"][keep].astype(np.int64)
+
+
+# ---------------------------------------------------------------- the term
+
+class SelfContact:
+    """Self-contact barrier P_s for given parameters (disabled: all zeros), see module docstring.
+
+    Args:
+        params: ContactParams (stiffness μ, range ``distance`` in mean edge lengths, k rings).
+        h: mean edge length defining d̂ = distance · h; None: fixed from the first mesh seen.
+    """
+
+    def __init__(self, params: ContactParams, h: float | None = None):
+        self.params = params
+        self.h = h
+        self._rings = None        # (cells signature, keys)
+        self._last = None         # (x copy, cells signature, evaluation)
+
+    @property
+    def dhat(self) -> float:
+        return self.params.distance * self.h
+
+    # ------------------------------------------------------------ topology and candidates
+    def _setup(self, x, cells):
+        if self.h is None:
+            self.h = float(surface.edge_lengths(x, cells).mean())
+        sig = (cells.shape, hash(cells.tobytes()), len(x))
+        if self._rings is None or self._rings[0] != sig:
+            self._rings = (sig, ring_keys(cells, len(x), self.params.exclusion_rings))
+        return sig, self._rings[1]
+
+    def excluded(self, i, verts, n, keys):
+        """(M,) True where some vertex of verts (M,k) is in the k-ring of vertex i (M,)."""
+        out = np.zeros(len(i), bool)
+        for j in range(verts.shape[1]):
+            out |= _member(keys, i * n + verts[:, j])
+        return out
+
+    def pairs(self, x, cells) -> dict:
+        """Active vertex–triangle pairs, one per vertex: the closest candidate triangle.
+
+        Returns dict with i (P,) vertices, t (P,) triangles, d (P,) distances, lam (P,3)
+        barycentric coordinates of the closest point, n (P,3) unit vectors (x_i − p)/d_i.
+        """
+        x = np.asarray(x, float)
+        cells = np.asarray(cells, np.int64)
+        sig, keys = self._setup(x, cells)
+        if self._last is not None and self._last[1] == sig and np.array_equal(self._last[0], x):
+            return self._last[2]
+        dhat, n = self.dhat, len(x)
+        P = x[cells]
+        i, t = _vertex_triangle_candidates(x, P, dhat)
+        fa = surface.face_area_vectors(x, cells)
+        nu = fa / np.linalg.norm(fa, axis=1)[:, None]
+        om = surface.vertex_normals(x, cells)
+        keep = _dot(om[i], nu[t]) < 0                                   # sheets face each other
+        i, t = i[keep], t[keep]
+        sig_plane = _dot(x[i] - P[t, 0], nu[t])                         # = r·ν_T for any foot point
+        keep = (np.abs(sig_plane) < dhat) & (sig_plane * _dot(x[i] - P[t, 0], om[i]) < 0)
+        i, t = i[keep], t[keep]
+        keep = ~self.excluded(i, cells[t], n, keys)                     # not a k-ring neighbour
+        i, t = i[keep], t[keep]
+        q, lam = closest_point_triangle(x[i], P[t, 0], P[t, 1], P[t, 2])
+        r = x[i] - q
+        d = np.linalg.norm(r, axis=1)
+        keep = (d < dhat) & (d > 0) & (_dot(r, nu[t]) * _dot(r, om[i]) < 0)
+        i, t, d, lam, r = i[keep], t[keep], d[keep], lam[keep], r[keep]
+        order = np.lexsort((d, i))                                      # closest triangle per vertex
+        first = order[np.r_[True, i[order][1:] != i[order][:-1]]] if len(order) else order
+        out = {"i": i[first], "t": t[first], "d": d[first], "lam": lam[first],
+               "n": r[first] / d[first][:, None]}
+        self._last = (x.copy(), sig, out)
+        return out
+
+    # ------------------------------------------------------------ energy and derivatives
+    def energy(self, x, cells) -> float:
+        """P_s = (μ d̂/2) Σ_i m_i β(d_i/d̂)."""
+        if not self.params.enabled:
+            return 0.0
+        pr = self.pairs(x, cells)
+        m = surface.lumped_masses(x, cells)
+        return 0.5 * self.params.stiffness * self.dhat * float(np.sum(m[pr["i"]] * barrier(pr["d"] / self.dhat)))
+
+    def gradient(self, x, cells) -> np.ndarray:
+        """(N,3) exact gradient of P_s (for the current candidate set)."""
+        if not self.params.enabled:
+            return np.zeros_like(x)
+        pr = self.pairs(x, cells)
+        cells = np.asarray(cells)
+        N, mu, dhat = len(x), self.params.stiffness, self.dhat
+        m = surface.lumped_masses(x, cells)
+        s = pr["d"] / dhat
+        g = (0.5 * mu * m[pr["i"]] * barrier_derivative(s))[:, None] * pr["n"]   # (P,3) on x_i
+        idx = np.concatenate([pr["i"], cells[pr["t"]].T.ravel()])
+        val = np.concatenate([g] + [-pr["lam"][:, j:j + 1] * g for j in range(3)])
+        grad = np.stack([np.bincount(idx, val[:, a], minlength=N) for a in range(3)], 1)
+        beta = np.zeros(N)
+        beta[pr["i"]] = barrier(s)
+        w = beta[cells].sum(1) / 3.0
+        return grad + 0.5 * mu * dhat * surface.area_gradient(x, cells, w)
+
+    def normal_stiffness(self, x, cells) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) coefficients c_k and (N,3) directions ω_k of the normal Gauss–Newton block c_k ω_kω_kᵀ.
+
+        With γ_i = (μ/(2d̂)) m_i β''(s_i) ≥ 0 (the second derivative of pair i's term along n_i),
+          c_k = Σ_{pairs i} γ_i (n_i·ω_k)² [δ_ik + Σ_j λ_j² δ_{T_i(j),k}],
+        the diagonal of JᵀγJ for normal motion δx_k = ψ_k ω_k (J: the pair distance Jacobian;
+        couplings between the vertex and its triangle's vertices are dropped, i.e. explicit).
+        Use it like Container.normal_stiffness: add c_k ψ_k on the left of the normal step.
+        """
+        om = surface.vertex_normals(x, cells)
+        N = len(x)
+        if not self.params.enabled:
+            return np.zeros(N), om
+        pr = self.pairs(x, cells)
+        cells = np.asarray(cells)
+        m = surface.lumped_masses(x, cells)
+        gam = 0.5 * self.params.stiffness / self.dhat * m[pr["i"]] * barrier_second_derivative(pr["d"] / self.dhat)
+        c = np.bincount(pr["i"], gam * _dot(pr["n"], om[pr["i"]]) ** 2, minlength=N)
+        for j in range(3):
+            v = cells[pr["t"], j]
+            c += np.bincount(v, gam * pr["lam"][:, j] ** 2 * _dot(pr["n"], om[v]) ** 2, minlength=N)
+        return c, om
+
+    def report(self, x, cells) -> dict:
+        """contact_area Σ m_i over vertices within d̂ of the other sheet, contact_force
+        Σ_i (μ/2) m_i |β'(s_i)| (the total normal force the sheets exchange), min_gap
+        (inf if none within d̂), n_pairs (active vertices)."""
+        if not self.params.enabled:
+            return {"contact_area": 0.0, "contact_force": 0.0, "min_gap": float("inf"), "n_pairs": 0}
+        pr = self.pairs(x, cells)
+        m = surface.lumped_masses(x, cells)[pr["i"]]
+        f = 0.5 * self.params.stiffness * m * np.abs(barrier_derivative(pr["d"] / self.dhat))
+        return {"contact_area": float(m.sum()), "contact_force": float(f.sum()),
+                "min_gap": float(pr["d"].min()) if len(pr["d"]) else float("inf"),
+                "n_pairs": int(len(pr["i"]))}
+
+    # ------------------------------------------------------------ step limiting
+    def max_step_fraction(self, x, dx, cells, eta: float = 0.5, reach: float | None = None) -> float:
+        """Largest α ∈ (0, 1] such that along x + a·dx, 0 ≤ a ≤ α, no non-neighbouring
+        vertex–triangle or edge–edge pair comes closer than η times its current distance.
+
+        Conservative CCD: for a pair with current distance d₀ the distance along the step is
+        ≥ d₀ − a·u, u = max over the corner pairs of |dx_p − dx_q| (the closest points are convex
+        combinations of corners), so α_pair = (1 − η) d₀ / u is safe. Pairs are searched within
+        ρ = min(2 max|dx| / (1 − η), reach) (reach default 2·max(h, d̂)); pairs farther than ρ are
+        covered by α ≤ (1 − η) ρ / (2 max|dx|). Independent of ``enabled`` and of the facing
+        filter (a sheet passing through another has flipped facing); k-ring pairs are excluded.
+
+        Args:
+            x, dx: (N,3) positions and the full step. cells: (T,3).
+            eta: kept fraction of every pair distance, in (0, 1).
+        """
+        x = np.asarray(x, float)
+        dx = np.asarray(dx, float)
+        cells = np.asarray(cells, np.int64)
+        _, keys = self._setup(x, cells)
+        n = len(x)
+        M = float(np.linalg.norm(dx, axis=1).max()) if n else 0.0
+        if M == 0.0:
+            return 1.0
+        reach = 2.0 * max(self.h, self.dhat) if reach is None else reach
+        rho = min(2.0 * M / (1.0 - eta), reach)
+        alpha = min(1.0, (1.0 - eta) * rho / (2.0 * M))
+        P = x[cells]
+        sp = np.linalg.norm(dx, axis=1)
+        # vertex–triangle pairs: cheap bound d₀ ≥ |x_i − c_T| − r_T, u ≤ |dx_i| + max_T |dx|
+        i, t = _vertex_triangle_candidates(x, P, rho)
+        keep = np.all(cells[t] != i[:, None], axis=1)
+        i, t = i[keep], t[keep]
+        cen = P[t].mean(1)
+        lb = np.linalg.norm(x[i] - cen, axis=1) - np.linalg.norm(P[t] - cen[:, None], axis=2).max(1)
+        keep = (1 - eta) * lb < alpha * (sp[i] + sp[cells[t]].max(1))
+        i, t = i[keep], t[keep]
+        if len(i):
+            q, _ = closest_point_triangle(x[i], P[t, 0], P[t, 1], P[t, 2])
+            d0 = np.linalg.norm(x[i] - q, axis=1)
+            u = np.max([np.linalg.norm(dx[i] - dx[cells[t, j]], axis=1) for j in range(3)], axis=0)
+            keep = (1 - eta) * d0 < alpha * u
+            i, t, d0, u = i[keep], t[keep], d0[keep], u[keep]
+            keep = ~self.excluded(i, cells[t], n, keys)
+            alpha = min(alpha, _pair_alpha(d0[keep], u[keep], eta))
+        # edge–edge pairs, same filters
+        e = surface.unique_edges(cells)
+        mid = 0.5 * (x[e[:, 0]] + x[e[:, 1]])
+        half = 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
+        pp = cKDTree(mid).query_pairs(rho + 2 * half.max(), output_type="ndarray").astype(np.int64)
+        a, b = pp[:, 0], pp[:, 1]
+        ea, eb = e[a], e[b]
+        keep = ((ea[:, :1] != eb) & (ea[:, 1:] != eb)).all(1)
+        lb = np.linalg.norm(mid[a] - mid[b], axis=1) - half[a] - half[b]
+        keep &= (1 - eta) * lb < alpha * (sp[ea].max(1) + sp[eb].max(1))
+        ea, eb = ea[keep], eb[keep]
+        if len(ea):
+            d0 = segment_segment_distance(x[ea[:, 0]], x[ea[:, 1]], x[eb[:, 0]], x[eb[:, 1]])
+            u = np.max([np.linalg.norm(dx[ea[:, p]] - dx[eb[:, q]], axis=1) for p in (0, 1) for q in (0, 1)], axis=0)
+            keep = (1 - eta) * d0 < alpha * u
+            ea, eb, d0, u = ea[keep], eb[keep], d0[keep], u[keep]
+            keep = ~(self.excluded(ea[:, 0], eb, n, keys) | self.excluded(ea[:, 1], eb, n, keys))
+            alpha = min(alpha, _pair_alpha(d0[keep], u[keep], eta))
+        return float(alpha)
+
+
+def _pair_alpha(d0, u, eta):
+    """min over pairs of (1 − η) d₀ / u (1 where u = 0)."""
+    with np.errstate(divide="ignore"):
+        a = np.where(u > 0, (1.0 - eta) * d0 / u, np.inf)
+    return float(min(1.0, a.min())) if len(a) else 1.0
