@@ -24,6 +24,7 @@ from mpi4py import MPI
 
 from . import surface
 from .analysis import measure_shape
+from .classify import classify_shape
 from .container import Container
 from .intersection import count_self_intersections
 from .errors import DivergenceError, InputError
@@ -184,6 +185,9 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
         summary["axisymmetry_deviation"] = shape["axisymmetry_deviation"]
         summary["invagination"] = shape["invagination"]
         summary["shape_analysis"] = {k: shape[k] for k in ("reason", "axis", "measurements_spread", "profile")}
+        cls = classify_shape(x, cells, shape, container_radius=p.container.radius)
+        summary["shape_class"] = cls.pop("shape_class")
+        summary["shape_analysis"]["classification"] = cls
     normals = surface.vertex_normals(x, cells)
     write_vtu(os.path.join(out, "shape.vtu"), x, cells,
               {"energy_density": energy_density, "normal": normals,

@@ -4,7 +4,7 @@ import pathlib
 
 PKG = pathlib.Path(__file__).resolve().parents[1] / "fenics_membrane"
 # pipeline order; errors/params/compat may be imported by anyone
-ORDER = ["surface", "intersection", "remesh", "curvature", "slice", "analysis", "mesh", "forms",
+ORDER = ["surface", "intersection", "remesh", "curvature", "slice", "analysis", "classify", "mesh", "forms",
          "model", "container", "contact", "scheme", "solver", "acceleration", "stepper", "io", "plot", "figures",
          "simulation", "sweep", "cli"]
 FREE = {"errors", "params", "compat", "__init__"}
@@ -36,7 +36,7 @@ def test_imports_flow_one_way():
 
 
 def test_numpy_geometry_does_not_import_dolfinx():
-    for name in ["surface", "intersection", "remesh", "curvature", "slice", "analysis", "container",
+    for name in ["surface", "intersection", "remesh", "curvature", "slice", "analysis", "classify", "container",
                  "contact", "plot", "figures"]:
         path = PKG / f"{name}.py"
         if path.exists():
