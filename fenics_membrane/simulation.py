@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 from mpi4py import MPI
+from scipy.optimize import brentq
 
 from . import surface
 from .analysis import measure_shape
@@ -47,13 +48,22 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
     else:
         x, cells = surface.icosphere(ini.level)
     if ini.shape != "sphere":
+        c = x - x.mean(0)
+        unit = c / np.linalg.norm(c, axis=1).mean()
+        stretch = lambda aspect: unit * np.array([1.0, 1.0, aspect])
         aspect = ini.aspect
         if aspect is None:
+            # the spheroid *mesh* of the target ν (the smooth formula's aspect, corrected for the
+            # polyhedron), so that a free run starts on its constraints and needs no ramp
             nu = tg.reduced_volume if tg.reduced_volume is not None else 0.9
-            aspect = surface.spheroid_aspect(min(nu, 0.999999), ini.shape)
-        c = x - x.mean(0)
-        r = np.linalg.norm(c, axis=1).mean()
-        x = c / r * np.array([1.0, 1.0, aspect])
+            guess = surface.spheroid_aspect(min(nu, 0.999999), ini.shape)
+            lo, hi = (1.0 + 1e-9, 2 * guess) if ini.shape == "prolate" else (0.5 * guess, 1.0 - 1e-9)
+            f = lambda a: surface.reduced_volume(stretch(a), cells) - nu
+            if f(lo) * f(hi) < 0:
+                aspect = brentq(f, lo, hi, xtol=1e-14)
+            else:
+                aspect = guess
+        x = stretch(aspect)
     if ini.seed_depth > 0 and p.container.enabled and ini.shape == "sphere":
         c = x - x.mean(0)
         r = np.linalg.norm(c, axis=1)
