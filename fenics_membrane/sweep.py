@@ -45,7 +45,7 @@ PAPER_TABLE1 = {
     (1.2, 0.8): {"L1": 0.76, "L2": 0.28, "L3": 0.95, "h1": 0.23, "h2": 0.36, "h3": 0.97, "e_b": 1.98},
     (1.3, 0.8): {"L1": 0.69, "L2": 0.24, "L3": 1.08, "h1": 0.15, "h2": 0.35, "h3": 1.11, "e_b": 1.99},
 }
-TABLE1_CASES = [(a, v) for v in (0.8, 0.9) for a in (1.1, 1.2, 1.3)]
+TABLE1_CASES = [(a, v) for v in (0.9, 0.8) for a in (1.1, 1.2, 1.3)]   # the paper's row order
 TABLE1_QUANTITIES = ("e_b",) + MEASURES
 TABLE1_COLUMNS = (["a", "v"] + list(TABLE1_QUANTITIES) + [f"{q}_paper" for q in TABLE1_QUANTITIES]
                   + ["converged", "self_intersections"])
