@@ -1,0 +1,341 @@
+"""Mesh-quality operations on a closed oriented triangle surface (method note §1.5 fallback).
+
+Each operation takes and returns ``(x, cells)`` (x (N,3) float, cells (T,3) int, outward
+counter-clockwise) and keeps the surface closed, manifold, consistently oriented and free of
+new self-intersections:
+
+* ``flip_edges``: flip edge ab (faces abc, bad) to cd when the Delaunay criterion fails
+  (∠c + ∠d > π), the smallest angle of the pair rises, and the dihedral angle of both the old
+  and the new pair is below ``max_dihedral_deg`` (so the shape is kept).
+* ``split_edges``: split edges longer than ``factor``·target at the curved midpoint
+  m = (a+b)/2 − ((b−a)·(ω_a−ω_b))/8 · ω̄ (exact to O(h⁴) on a sphere; ω BGN vertex normals).
+* ``collapse_edges``: collapse edges shorter than ``factor``·target to the curved midpoint, if
+  the link condition holds (a and b share exactly the two opposite vertices), no triangle of
+  the new fan turns by more than ``max_normal_turn_deg`` or loses min-angle quality, and no
+  new edge is longer than the split threshold.
+* ``smooth_tangential``: x_i += λ (I − ω_iω_iᵀ)(c_i − x_i), c_i the area-weighted mean of the
+  centroids of the triangles at i (moves in the tangent plane only: O(δ²) off the surface).
+
+Batches of operations are applied at once on disjoint vertex neighbourhoods; any operation whose
+new triangles intersect another triangle (oracle ``intersection.find_self_intersections``) is
+undone and the batch re-applied. ``improve_mesh`` drives the passes; ``needs_remesh`` is the
+trigger.
+"""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from . import surface
+from .intersection import find_self_intersections
+
+log = logging.getLogger(__name__)
+
+__all__ = ["flip_edges", "split_edges", "collapse_edges", "smooth_tangential", "improve_mesh",
+           "needs_remesh", "edge_topology", "smallest_angle_deg"]
+
+
+# ---------------------------------------------------------------- topology
+
+def edge_topology(cells: np.ndarray, n: int) -> dict:
+    """Unique edges with their two faces and opposite vertices.
+
+    Returns dict: e (E,2) with e[:,0] → e[:,1] directed in face f1 (opposite vertex c) and
+    reversed in face f2 (opposite vertex d); keys (sorted int64 a·n+b of both directions);
+    valence (n,).
+    """
+    T = len(cells)
+    a = cells.ravel()
+    b = np.roll(cells, -1, axis=1).ravel()
+    opp = np.roll(cells, -2, axis=1).ravel()
+    face = np.repeat(np.arange(T), 3)
+    key = a.astype(np.int64) * n + b
+    order = np.argsort(key)
+    skey = key[order]
+    fwd = np.flatnonzero(a < b)
+    tw = order[np.searchsorted(skey, b[fwd].astype(np.int64) * n + a[fwd])]
+    return {"e": np.stack([a[fwd], b[fwd]], 1), "f1": face[fwd], "c": opp[fwd], "f2": face[tw],
+            "d": opp[tw], "keys": skey, "valence": np.bincount(a, minlength=n)}
+
+
+def _vertex_faces(cells, n):
+    """CSR (ptr, faces) of the triangles at each vertex."""
+    v = cells.ravel()
+    order = np.argsort(v, kind="stable")
+    ptr = np.r_[0, np.cumsum(np.bincount(v, minlength=n))]
+    return ptr, order // 3
+
+
+def _angles(p0, p1, p2):
+    """(M,3) interior angles (radians) of triangles (p0, p1, p2)."""
+    out = []
+    for a, b, c in ((p0, p1, p2), (p1, p2, p0), (p2, p0, p1)):
+        u, v = b - a, c - a
+        cs = np.einsum("ij,ij->i", u, v) / (np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1) + 1e-300)
+        out.append(np.arccos(np.clip(cs, -1, 1)))
+    return np.stack(out, 1)
+
+
+def _unit(v):
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+
+
+def _curved_midpoint(x, om, a, b):
+    """(M,3) edge midpoints lifted along the mean normal: (a+b)/2 − ((b−a)·(ω_a−ω_b))/8 ω̄."""
+    lift = -np.einsum("ij,ij->i", x[b] - x[a], om[a] - om[b]) / 8.0
+    return 0.5 * (x[a] + x[b]) + lift[:, None] * _unit(om[a] + om[b])
+
+
+# ---------------------------------------------------------------- applying a batch
+
+def _apply(x, cells, ops):
+    """Apply ops (dicts: remove face ids, add (k,3) faces with −1 = the op's new vertex,
+    move {v: pos}, new: position or None); undo ops whose new faces create intersections.
+    Returns (x, cells, number of ops applied), unused vertices removed."""
+    n0 = len(x)
+    while True:
+        X = x.copy()
+        keep = np.ones(len(cells), bool)
+        newv, add, tag = [], [], []
+        for k, op in enumerate(ops):
+            keep[op["remove"]] = False
+            f = np.array(op["add"], np.int64).reshape(-1, 3)
+            if op.get("new") is not None:
+                f[f < 0] = n0 + len(newv)
+                newv.append(op["new"])
+            for v, p in op.get("move", {}).items():
+                X[v] = p
+            add.append(f)
+            tag += [k] * len(f)
+        X = np.vstack([X] + [np.asarray(newv).reshape(-1, 3)])
+        C = np.vstack([cells[keep]] + add) if ops else cells
+        ftag = np.r_[-np.ones(int(keep.sum()), int), np.array(tag, int)]
+        hits = find_self_intersections(X, C) if ops else np.zeros((0, 2), int)
+        bad = set(ftag[hits[ftag[hits].max(1) >= 0]].ravel().tolist()) - {-1} if len(hits) else set()
+        if not bad:
+            break
+        log.debug("undoing %d of %d operations that create intersections", len(bad), len(ops))
+        ops = [op for k, op in enumerate(ops) if k not in bad]
+    used = np.zeros(len(X), bool)
+    used[C.ravel()] = True
+    new_index = np.cumsum(used) - 1
+    return X[used], new_index[C], len(ops)
+
+
+def _greedy(order, locks):
+    """Indices from ``order`` whose vertex lock sets (list of arrays) are pairwise disjoint."""
+    taken = set()
+    chosen = []
+    for k in order:
+        s = set(locks(k).tolist())
+        if s & taken:
+            continue
+        taken |= s
+        chosen.append(k)
+    return chosen
+
+
+# ---------------------------------------------------------------- operations
+
+def flip_edges(x, cells, max_dihedral_deg: float = 15.0, tol_deg: float = 1e-3):
+    """One batch of Delaunay / min-angle improving flips with small dihedral angles.
+
+    Returns (x, cells, number of flips)."""
+    n = len(x)
+    top = edge_topology(cells, n)
+    (a, b), c, d = top["e"].T, top["c"], top["d"]
+    xa, xb, xc, xd = x[a], x[b], x[c], x[d]
+    ang1, ang2 = _angles(xa, xb, xc), _angles(xb, xa, xd)
+    viol = ang1[:, 2] + ang2[:, 2] - np.pi
+    n1, n2 = _unit(np.cross(xb - xa, xc - xa)), _unit(np.cross(xa - xb, xd - xb))
+    m1, m2 = _unit(np.cross(xd - xa, xc - xa)), _unit(np.cross(xb - xd, xc - xd))
+    cmax = np.cos(np.radians(max_dihedral_deg))
+    dots = np.einsum
+    ok = (viol > np.radians(tol_deg)) & (dots("ij,ij->i", n1, n2) > cmax) & (dots("ij,ij->i", m1, m2) > cmax)
+    ok &= (dots("ij,ij->i", m1, n1 + n2) > 0) & (dots("ij,ij->i", m2, n1 + n2) > 0)
+    old_min = np.minimum(ang1.min(1), ang2.min(1))
+    new_min = np.minimum(_angles(xa, xd, xc).min(1), _angles(xd, xb, xc).min(1))
+    ok &= new_min > old_min
+    ok &= (top["valence"][a] > 3) & (top["valence"][b] > 3)
+    cd = c.astype(np.int64) * n + d
+    pos = np.minimum(np.searchsorted(top["keys"], cd), len(top["keys"]) - 1)
+    ok &= top["keys"][pos] != cd
+    cand = np.flatnonzero(ok)
+    cand = cand[np.argsort(-viol[cand])]
+    quad = np.stack([a, b, c, d], 1)
+    chosen = _greedy(cand, lambda k: quad[k])
+    ops = [{"remove": [top["f1"][k], top["f2"][k]], "add": [[a[k], d[k], c[k]], [d[k], b[k], c[k]]]}
+           for k in chosen]
+    return _apply(x, cells, ops)
+
+
+def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0):
+    """Split edges longer than factor·target at the curved midpoint (one batch, longest first).
+
+    Returns (x, cells, number of splits)."""
+    top = edge_topology(cells, len(x))
+    (a, b), c, d = top["e"].T, top["c"], top["d"]
+    L = np.linalg.norm(x[a] - x[b], axis=1)
+    cand = np.flatnonzero(L > factor * target)
+    cand = cand[np.argsort(-L[cand])]
+    quad = np.stack([a, b, c, d], 1)
+    chosen = _greedy(cand, lambda k: quad[k])
+    if not chosen:
+        return x, cells, 0
+    mid = _curved_midpoint(x, surface.vertex_normals(x, cells), a[chosen], b[chosen])
+    ops = [{"remove": [top["f1"][k], top["f2"][k]], "new": mid[s],
+            "add": [[a[k], -1, c[k]], [-1, b[k], c[k]], [b[k], -1, d[k]], [-1, a[k], d[k]]]}
+           for s, k in enumerate(chosen)]
+    return _apply(x, cells, ops)
+
+
+def collapse_edges(x, cells, target: float, factor: float = 0.8, split_factor: float = 4.0 / 3.0,
+                   max_normal_turn_deg: float = 30.0):
+    """Collapse edges shorter than factor·target to the curved midpoint (one batch, shortest
+    first), with the link condition and fold / quality / long-edge checks.
+
+    Returns (x, cells, number of collapses)."""
+    n = len(x)
+    top = edge_topology(cells, n)
+    (a, b), c, d = top["e"].T, top["c"], top["d"]
+    L = np.linalg.norm(x[a] - x[b], axis=1)
+    cand = np.flatnonzero(L < factor * target)
+    if not len(cand) or n <= 4:
+        return x, cells, 0
+    cand = cand[np.argsort(L[cand])]
+    ptr, vf = _vertex_faces(cells, n)
+    om = surface.vertex_normals(x, cells)
+    val = top["valence"]
+    cmin = np.cos(np.radians(max_normal_turn_deg))
+    taken = np.zeros(n, bool)
+    ops = []
+    for k in cand:
+        ia, ib = a[k], b[k]
+        fa, fb = vf[ptr[ia]:ptr[ia + 1]], vf[ptr[ib]:ptr[ib + 1]]
+        Na, Nb = set(cells[fa].ravel()) - {ia}, set(cells[fb].ravel()) - {ib}
+        ring = np.array(sorted(Na | Nb | {ia, ib}))
+        if taken[ring].any():
+            continue
+        if (Na & Nb) != {c[k], d[k]} or val[c[k]] <= 3 or val[d[k]] <= 3 or val[ia] + val[ib] - 4 < 3:
+            continue
+        p = _curved_midpoint(x, om, np.array([ia]), np.array([ib]))[0]
+        faces = np.unique(np.r_[fa, fb])
+        faces = faces[~np.isin(faces, [top["f1"][k], top["f2"][k]])]
+        old = cells[faces]
+        new = np.where(old == ib, ia, old)
+        X = x.copy()
+        X[ia] = p
+        nold = _unit(np.cross(x[old[:, 1]] - x[old[:, 0]], x[old[:, 2]] - x[old[:, 0]]))
+        nnew = np.cross(X[new[:, 1]] - X[new[:, 0]], X[new[:, 2]] - X[new[:, 0]])
+        if np.any(np.linalg.norm(nnew, axis=1) <= 0) or np.any(np.einsum("ij,ij->i", _unit(nnew), nold) < cmin):
+            continue
+        amin_old = _angles(*(x[old[:, j]] for j in range(3))).min()
+        amin_new = _angles(*(X[new[:, j]] for j in range(3))).min()
+        if amin_new < min(amin_old, np.radians(20.0)):
+            continue
+        nbrs = np.array(sorted((Na | Nb) - {ia, ib}))
+        if np.linalg.norm(x[nbrs] - p, axis=1).max() > split_factor * target:
+            continue
+        taken[ring] = True
+        ops.append({"remove": faces.tolist() + [top["f1"][k], top["f2"][k]], "add": new, "move": {ia: p}})
+    return _apply(x, cells, ops)
+
+
+def smooth_tangential(x, cells, lam: float = 0.5, max_normal_turn_deg: float = 30.0):
+    """One tangential smoothing step towards area-weighted centroids (folds and intersections
+    undone vertex-wise). Returns (x, cells, number of moved vertices)."""
+    n = len(x)
+    fa = surface.face_area_vectors(x, cells)
+    A = np.linalg.norm(fa, axis=1)
+    cen = x[cells].mean(1)
+    wsum = surface.scatter_to_vertices(cells, A, n)
+    cbar = surface.scatter_to_vertices(cells, A[:, None] * cen, n) / wsum[:, None]
+    om = surface.vertex_normals(x, cells)
+    dv = cbar - x
+    dv -= np.einsum("ij,ij->i", dv, om)[:, None] * om
+    dv *= lam
+    nold = fa / A[:, None]
+    cmin = np.cos(np.radians(max_normal_turn_deg))
+    amin_old = _angles(*(x[cells[:, j]] for j in range(3))).min(1)
+    T = len(cells)
+    before = find_self_intersections(x, cells)
+    before = set((before[:, 0] * T + before[:, 1]).tolist())
+    for _ in range(20):
+        X = x + dv
+        fn = surface.face_area_vectors(X, cells)
+        An = np.linalg.norm(fn, axis=1)
+        amin_new = _angles(*(X[cells[:, j]] for j in range(3))).min(1)
+        bad = (An <= 0) | (np.einsum("ij,ij->i", fn, nold) < cmin * An) | \
+              (amin_new < np.minimum(amin_old, np.radians(1.0)))
+        hits = find_self_intersections(X, cells)
+        hits = hits[[k not in before for k in (hits[:, 0] * T + hits[:, 1]).tolist()]]
+        badf = np.r_[np.flatnonzero(bad), hits.ravel()]
+        if not len(badf):
+            break
+        dv[np.unique(cells[badf])] = 0.0
+    else:
+        return x, cells, 0
+    return X, cells, int(np.count_nonzero(np.any(dv != 0, axis=1)))
+
+
+# ---------------------------------------------------------------- driver
+
+def smallest_angle_deg(x, cells) -> float:
+    """Smallest interior angle of the mesh in degrees."""
+    return float(surface.triangle_angles_deg(x, cells).min())
+
+
+def needs_remesh(x, cells, min_angle_deg: float = 15.0, max_edge_ratio: float | None = None) -> bool:
+    """True if some angle is below min_angle_deg (or, if given, longest/shortest edge > ratio)."""
+    if smallest_angle_deg(x, cells) < min_angle_deg:
+        return True
+    if max_edge_ratio is not None:
+        L = surface.edge_lengths(x, cells)
+        return bool(L.max() > max_edge_ratio * L.min())
+    return False
+
+
+def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: float = 20.0,
+                 max_passes: int = 10, split_factor: float = 4.0 / 3.0, collapse_factor: float = 0.8,
+                 max_dihedral_deg: float = 15.0, smooth_lam: float = 0.5, check: bool = True):
+    """Passes of split → collapse → flip → tangential smoothing until the smallest angle
+    reaches ``min_angle_deg`` with no edge left to split or collapse, or a pass changes no
+    connectivity and no longer raises the smallest angle.
+
+    Args:
+        x (N,3), cells (T,3): closed oriented surface.
+        target_edge: target edge length (default: the current mean edge length).
+        check: verify closed/oriented sphere topology at the end (surface.check_closed_sphere).
+    Returns:
+        (x, cells, report) with report = {passes, splits, collapses, flips, smoothed,
+        min_angle_before, min_angle_after, n_vertices_before, n_vertices_after}.
+    """
+    x = np.asarray(x, float)
+    cells = np.asarray(cells, np.int64)
+    target = float(surface.edge_lengths(x, cells).mean()) if target_edge is None else float(target_edge)
+    rep = {"passes": 0, "splits": 0, "collapses": 0, "flips": 0, "smoothed": 0,
+           "min_angle_before": smallest_angle_deg(x, cells), "n_vertices_before": len(x)}
+    last = rep["min_angle_before"]
+    for p in range(max_passes):
+        x, cells, ns = split_edges(x, cells, target, split_factor)
+        x, cells, nc = collapse_edges(x, cells, target, collapse_factor, split_factor)
+        nf = 0
+        for _ in range(5):
+            x, cells, k = flip_edges(x, cells, max_dihedral_deg)
+            nf += k
+            if not k:
+                break
+        x, cells, nm = smooth_tangential(x, cells, smooth_lam)
+        rep["passes"] = p + 1
+        rep["splits"] += ns; rep["collapses"] += nc; rep["flips"] += nf; rep["smoothed"] += nm
+        now = smallest_angle_deg(x, cells)
+        log.debug("remesh pass %d: %d splits, %d collapses, %d flips, min angle %.2f", p, ns, nc, nf, now)
+        if (now >= min_angle_deg and ns + nc == 0) or (ns + nc + nf == 0 and now - last < 0.05):
+            break
+        last = now
+    rep["min_angle_after"] = smallest_angle_deg(x, cells)
+    rep["n_vertices_after"] = len(x)
+    if check:
+        surface.check_closed_sphere(x, cells, "remeshed surface")
+    return x, cells, rep
