@@ -38,14 +38,13 @@ class Container:
         w = (g**2)[cells].sum(1) / 3.0
         return grad + 0.5 * mu * surface.area_gradient(x, cells, w)
 
-    def normal_stiffness(self, x, cells) -> tuple[np.ndarray, np.ndarray]:
-        """(N,) coefficients c_k = μ_c m_k 1_{g_k>0} and (N,3) directions x̂_k of the
-        Gauss–Newton block c_k x̂_k x̂_kᵀ."""
-        xhat = x / np.linalg.norm(x, axis=1)[:, None]
+    def hessian_blocks(self, x, cells) -> np.ndarray:
+        """(N,3,3) Gauss–Newton blocks μ_c m_k 1_{g_k>0} x̂_k x̂_kᵀ (the O(g) part dropped)."""
         if not self.params.enabled:
-            return np.zeros(len(x)), xhat
+            return np.zeros((len(x), 3, 3))
+        xhat = x / np.linalg.norm(x, axis=1)[:, None]
         c = self.params.stiffness * surface.lumped_masses(x, cells) * (self.gap(x) > 0)
-        return c, xhat
+        return c[:, None, None] * xhat[:, :, None] * xhat[:, None, :]
 
     def report(self, x, cells) -> dict:
         """Max radius, fraction of the area outside R (in contact), total wall force |Σ f|₁."""

@@ -12,7 +12,9 @@ Normal-only (final convergence), δX = ψ ω:
   (S ψ)_k + m_k δκ_k = 0,   (m_k + τ c_k (x̂_k·ω_k)²) ψ_k − τ (S δκ)_k = −τ F_k·ω_k
 Dziuk / Elliott–Stinner (full L² metric, vector curvature δκ⃗):
   K δX + M δκ⃗ = 0,   (M + τ C) δX − τ K δκ⃗ = −τ F
-C is the container's Gauss–Newton block c_k x̂_k x̂_kᵀ (c_k = μ_c m_k 1_{g_k>0}).
+C_k is the sum of the penalty terms' per-vertex Gauss–Newton blocks (3×3, PSD), e.g. the
+container's μ_c m_k 1_{g_k>0} x̂_k x̂_kᵀ; in the BGN rows it enters as (C_k ω_k)·δX_k, in the
+normal-only rows as ω_kᵀ C_k ω_k.
 """
 from __future__ import annotations
 
@@ -30,8 +32,7 @@ class Geometry:
     m: np.ndarray          # (N,) lumped masses
     omega: np.ndarray      # (N,3) BGN vertex normals
     kappa: np.ndarray      # (N,3) curvature vector κ⃗ of (1.1)
-    c: np.ndarray          # (N,) container Gauss–Newton coefficients
-    xhat: np.ndarray       # (N,3) radial directions
+    C: np.ndarray          # (N,3,3) penalty Gauss–Newton blocks (container, contact)
 
     @property
     def kappa_n(self) -> np.ndarray:
@@ -89,8 +90,8 @@ class BGNScheme(Scheme):
         s = K.data * np.einsum("ij,ij->i", geo.omega[K.row], geo.omega[K.col])
         r1, c1, v1 = _kron3(K)
         r2, c2, v2 = _diag3(n, geo.m[:, None] * geo.omega, 0, 0)       # m ω (transposed below)
-        xo = np.einsum("ij,ij->i", geo.xhat, geo.omega)
-        r3, c3, v3 = _diag3(n, geo.m[:, None] * geo.omega + tau * (geo.c * xo)[:, None] * geo.xhat, 3 * n, 0)
+        Co = np.einsum("kab,kb->ka", geo.C, geo.omega)
+        r3, c3, v3 = _diag3(n, geo.m[:, None] * geo.omega + tau * Co, 3 * n, 0)
         rows = np.concatenate([r1, c2, r3, 3 * n + K.row])
         cols = np.concatenate([c1, 3 * n + r2, c3, 3 * n + K.col])
         vals = np.concatenate([v1, v2, v3, -tau * s])
@@ -116,11 +117,11 @@ class NormalScheme(BGNScheme):
         n = len(geo.m)
         K = geo.K.tocoo()
         s = K.data * np.einsum("ij,ij->i", geo.omega[K.row], geo.omega[K.col])
-        xo = np.einsum("ij,ij->i", geo.xhat, geo.omega)
+        oCo = np.einsum("ka,kab,kb->k", geo.omega, geo.C, geo.omega)
         d = np.arange(n)
         rows = np.concatenate([K.row, d, n + d, n + K.row])
         cols = np.concatenate([K.col, n + d, d, n + K.col])
-        vals = np.concatenate([s, geo.m, geo.m + tau * geo.c * xo**2, -tau * s])
+        vals = np.concatenate([s, geo.m, geo.m + tau * oCo, -tau * s])
         return self._csr(rows, cols, vals, 2 * n)
 
     def rhs(self, geo, tau, F, geometric):
@@ -145,7 +146,7 @@ class DziukScheme(Scheme):
         k = np.repeat(np.arange(n), 9)
         a = np.tile(np.repeat(np.arange(3), 3), n)
         b = np.tile(np.arange(3), 3 * n)
-        C = tau * geo.c[k] * geo.xhat[k, a] * geo.xhat[k, b] + (a == b) * geo.m[k]
+        C = tau * geo.C[k, a, b] + (a == b) * geo.m[k]
         rows = np.concatenate([r, d3, 3 * n + 3 * k + a, 3 * n + r])
         cols = np.concatenate([c, 3 * n + d3, 3 * k + b, 3 * n + c])
         vals = np.concatenate([v, np.repeat(geo.m, 3), C, -tau * v])

@@ -128,7 +128,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
     x, cells = mesh.x0, mesh.cells
     model = DiscreteModel(mesh)
     container = Container(p.container)
-    stepper = Stepper(model, container, p.target, p.stepper, LinearSolver(p.solver))
+    stepper = Stepper(model, [container], p.target, p.stepper, LinearSolver(p.solver))
     if state is None:
         state = StepState(tau=p.stepper.tau0, area0=surface.surface_area(x, cells),
                           volume0=surface.enclosed_volume(x, cells))

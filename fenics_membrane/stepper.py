@@ -1,7 +1,7 @@
 """Adaptive implicit gradient flow with area/volume multipliers (method note §1.4, §1.7).
 
 One step on the frozen surface Γ^m:
- 1. assemble K and δE_h (dolfinx), normals, masses, container force (numpy);
+ 1. assemble K and δE_h (dolfinx), normals, masses, penalty forces (container, contact; numpy);
  2. factor the scheme's matrix once and solve for three right-hand sides: the force
     F₀ = δE_h + δP_c (with the geometric curvature residual), δA and δV;
  3. δX(λ) = δX₀ + λ_A δX_A + λ_V δX_V is affine in the multipliers: Newton on
@@ -24,7 +24,6 @@ import numpy as np
 
 from . import surface
 from .acceleration import AndersonMixer, project_constraints
-from .container import Container
 from .errors import DivergenceError
 from .model import DiscreteModel
 from .params import StepperParams, TargetParams
@@ -62,9 +61,11 @@ class StepState:
 class Stepper:
     """Drives positions x (N,3, dof order) towards a constrained stationary point."""
 
-    def __init__(self, model: DiscreteModel, container: Container, target: TargetParams,
+    def __init__(self, model: DiscreteModel, penalties: list, target: TargetParams,
                  params: StepperParams, solver: LinearSolver):
-        self.model, self.container, self.target = model, container, target
+        """``penalties``: terms with energy, gradient and hessian_blocks(x, cells) (container,
+        self-contact); a term with ``max_step_fraction(x, dx, cells)`` also limits the steps."""
+        self.model, self.penalties, self.target = model, list(penalties), target
         self.params, self.solver = params, solver
         self.cells = model.cells
         self.schemes = {name: cls() for name, cls in SCHEMES.items()}
@@ -74,17 +75,18 @@ class Stepper:
     def geometry(self, x) -> Geometry:
         K = self.model.stiffness(x)
         m = surface.lumped_masses(x, self.cells)
-        c, xhat = self.container.normal_stiffness(x, self.cells)
         return Geometry(x=x, K=K, m=m, omega=surface.vertex_normals(x, self.cells),
-                        kappa=-(K @ x) / m[:, None], c=c, xhat=xhat)
+                        kappa=-(K @ x) / m[:, None],
+                        C=sum(t.hessian_blocks(x, self.cells) for t in self.penalties))
 
     def total_energy(self, x, geo=None) -> float:
         """E_h + P_c: the merit function of the flow (the constraints hold exactly)."""
         kappa = None if geo is None else geo.kappa
-        return self.model.energy(x, kappa) + self.container.energy(x, self.cells)
+        return self.model.energy(x, kappa) + sum(t.energy(x, self.cells) for t in self.penalties)
 
     def base_force(self, geo) -> np.ndarray:
-        return self.model.bending_gradient(geo.x, geo.kappa) + self.container.gradient(geo.x, self.cells)
+        return self.model.bending_gradient(geo.x, geo.kappa) + sum(t.gradient(geo.x, self.cells)
+                                                                    for t in self.penalties)
 
     def targets(self, state: StepState, s: float) -> tuple[float, float | None]:
         """Ramped targets at progress s: linear from (area0, volume0) to (A*, V*)."""
@@ -167,6 +169,9 @@ class Stepper:
                 why = f"displacement {dmax:.2e} > {p.max_displacement} h"
             elif np.any(np.einsum("ij,ij->i", surface.face_area_vectors(xn, self.cells), n_old) <= 0):
                 why = "inverted triangle"
+            elif min((t.max_step_fraction(x, d, self.cells) for t in self.penalties
+                      if hasattr(t, "max_step_fraction")), default=1.0) < 1.0:
+                why = "step would carry a sheet too close to another"
             else:
                 W1 = self.total_energy(xn)
                 rise = W1 - W0

@@ -17,7 +17,8 @@ FREE = Container(ContainerParams(enabled=False))
 
 def relax(x, cells, target, **stepper):
     mesh = MembraneMesh(x, cells)
-    st = Stepper(DiscreteModel(mesh), FREE, target, StepperParams(**stepper), LinearSolver(SolverParams()))
+    stepper.setdefault("ramp_steps", 0)  # targets enforced from the first step
+    st = Stepper(DiscreteModel(mesh), [FREE], target, StepperParams(**stepper), LinearSolver(SolverParams()))
     x1, state = st.run(mesh.x0)
     return st, mesh.x0, x1, state
 
