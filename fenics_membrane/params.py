@@ -27,8 +27,8 @@ def _positive(name, value, meaning):
 @dataclass(frozen=True)
 class TargetParams:
     """Targets A* = a·4π and V* = v·4π/3; v = None holds the area only."""
-    a: float = 1.0
-    v: float | None = None
+    a: float = 1.0                 # target area A = a·4π
+    v: float | None = None         # target volume V = v·4π/3 (unset or "free": area only)
 
     def __post_init__(self):
         _positive("a", self.a, "area A = a·4π")
@@ -75,9 +75,9 @@ class InitialParams:
 @dataclass(frozen=True)
 class ContainerParams:
     """Soft spherical container P_c = (μ_c/2) ∫ (|x| − R)₊² dA (method note §2.1)."""
-    enabled: bool = True
-    radius: float = 1.0
-    stiffness: float = 1.0e3
+    enabled: bool = True           # false: a free membrane
+    radius: float = 1.0            # container radius R
+    stiffness: float = 1.0e3       # μ_c; 1e3 reproduces the paper's soft wall (Table 1)
 
     def __post_init__(self):
         _positive("container.radius", self.radius, "container radius R")
@@ -89,10 +89,10 @@ class ContactParams:
     """Self-contact penalty between sheets that are close in space but not on the surface
     (method note §2.2): active below the distance ``distance`` (in units of the mean edge
     length h), neighbours within ``exclusion_rings`` rings excluded."""
-    enabled: bool = False
-    stiffness: float = 1.0
-    distance: float = 1.0
-    exclusion_rings: int = 2
+    enabled: bool = False          # self-contact penalty on/off
+    stiffness: float = 1.0         # strength of the barrier
+    distance: float = 1.0          # barrier range d̂ in mean edge lengths h
+    exclusion_rings: int = 2       # surface neighbours within this many rings never interact
 
     def __post_init__(self):
         _positive("contact.stiffness", self.stiffness, "self-contact penalty strength")
@@ -134,19 +134,19 @@ class StepperParams:
 @dataclass(frozen=True)
 class SolverParams:
     """PETSc linear solver, options scoped by ``prefix`` (override with PETSC_OPTIONS)."""
-    prefix: str = "membrane_"
-    ksp_type: str = "preonly"
-    pc_type: str = "lu"
-    factor_solver: str = "mumps"
+    prefix: str = "membrane_"      # PETSc options prefix
+    ksp_type: str = "preonly"      # KSP type
+    pc_type: str = "lu"            # preconditioner (lu: direct solve)
+    factor_solver: str = "mumps"   # LU package (mumps, superlu_dist, petsc)
 
 
 @dataclass(frozen=True)
 class OutputParams:
     """Where and how often to write."""
-    out: str = "results/run"
+    out: str = "results/run"       # output directory
     trajectory_every: int = 10     # write the moving mesh every N accepted steps (0: never)
     checkpoint_every: int = 20
-    picture: bool = True
+    picture: bool = True           # render shape.png
 
 
 @dataclass(frozen=True)
@@ -198,20 +198,36 @@ class RunParams:
         return cls.from_dict(d)
 
 
+def _field_comments(cls) -> dict:
+    """The trailing ``# comment`` of each field line in the class source."""
+    import inspect
+    import re
+    out = {}
+    for line in inspect.getsource(cls).splitlines():
+        m = re.match(r"\s+(\w+):[^=]*=.*?#\s*(.*)$", line)
+        if m:
+            out[m.group(1)] = m.group(2)
+    return out
+
+
 def default_config_text() -> str:
     """Commented TOML with every option at its default."""
     lines = ["# fenics-membrane configuration (all values are the defaults).",
              "# Units: bending rigidity κ = 1, container radius R = 1.", ""]
     for f in dataclasses.fields(RunParams):
         obj = f.default_factory()
-        lines.append(f"[{f.name}]  # {type(obj).__doc__.splitlines()[0]}")
+        doc = " ".join(type(obj).__doc__.split())
+        lines.append(f"[{f.name}]")
+        lines.append(f"# {doc}")
+        notes = _field_comments(type(obj))
         for g in dataclasses.fields(obj):
             val = getattr(obj, g.name)
+            note = f"  # {notes[g.name]}" if g.name in notes else ""
             if val is None:
-                lines.append(f"# {g.name} = (unset)")
+                lines.append(f"# {g.name} = (unset){note}")
                 continue
             text = ("true" if val else "false") if isinstance(val, bool) else (
                 f'"{val}"' if isinstance(val, str) else repr(val))
-            lines.append(f"{g.name} = {text}")
+            lines.append(f"{g.name} = {text}{note}")
         lines.append("")
     return "\n".join(lines)
