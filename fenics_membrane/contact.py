@@ -21,7 +21,9 @@ Potential (a lumped single surface integral of the IPC barrier of the gap to the
 Exact gradient (Danskin: the closest point p = Σ λ_j y_j of T = (y_0, y_1, y_2) is optimal):
   ∂P_s/∂x_i  += (μ/2) m_i β'(s_i) n_i,   ∂P_s/∂y_j −= (μ/2) m_i β'(s_i) λ_j n_i,   n_i = (x_i − p)/d_i
   plus the mass variation (μ d̂/2) Σ_T (⅓ Σ_{j∈T} β_j) ∂|T|/∂x.
-The candidate set C(i) is piecewise constant in x (a pair switching on inside d̂ is a jump).
+P_s is piecewise smooth: C(i) is piecewise constant in x (the facing filter switching on
+inside d̂ is a jump), and d_i = min_T is only Lipschitz where two triangles tie for the closest
+point across a concave edge (e.g. exactly mirror-symmetric sheets). Both sets have measure zero.
 
 Step limiting (``max_step_fraction``): a conservative continuous collision check, the one that
 guarantees no step carries one sheet through another.

@@ -1,0 +1,225 @@
+"""Self-contact barrier (method note §2.2): exact gradient, neighbour exclusion, the step limiter
+never lets one sheet pass through another, and pressed sheets rest where the barrier pressure
+−μ β'(d/d̂) balances the applied pressure."""
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from fenics_membrane import surface
+from fenics_membrane.contact import (SelfContact, barrier, barrier_derivative,
+                                     barrier_second_derivative, closest_point_triangle)
+from fenics_membrane.intersection import count_self_intersections
+from fenics_membrane.params import ContactParams
+
+ON = ContactParams(enabled=True, stiffness=1.0, distance=1.0, exclusion_rings=2)
+
+
+def grid(n, h):
+    """Square patch [0, nh]² at z = 0 of 2n² triangles, normals +z."""
+    i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+    x = np.c_[i.ravel() * h, j.ravel() * h, np.zeros(i.size)]
+    v = (i * (n + 1) + j)[:-1, :-1].ravel()
+    cells = np.concatenate([np.stack([v, v + n + 1, v + n + 2], 1), np.stack([v, v + n + 2, v + 1], 1)])
+    return x, cells
+
+
+def two_sheets(n=8, h=0.1, gap=0.15, shift=(0.0, 0.0)):
+    """Two parallel patches facing each other across the gap (normals pointing into it)."""
+    x, c = grid(n, h)
+    y = x + np.array([shift[0], shift[1], gap])
+    return np.vstack([x, y]), np.vstack([c, c[:, ::-1] + len(x)]), len(x)
+
+
+def test_barrier_closed_forms():
+    s = np.linspace(0.05, 0.99, 50)
+    e = 1e-6
+    assert np.allclose(barrier_derivative(s), (barrier(s + e) - barrier(s - e)) / (2 * e), atol=1e-6)
+    assert np.allclose(barrier_second_derivative(s),
+                       (barrier_derivative(s + e) - barrier_derivative(s - e)) / (2 * e), rtol=1e-5)
+    # C² at s = 1, zero beyond, +∞ at 0, monotone
+    one = np.array([1.0, 1.5])
+    assert np.all(barrier(one) == 0) and np.all(barrier_derivative(one) == 0)
+    assert abs(barrier_second_derivative(np.array([1 - 1e-9]))[0]) < 1e-6
+    assert barrier(np.array([1e-12]))[0] > 20 and np.all(np.diff(barrier(s)) < 0)
+
+
+def test_closest_point_triangle_against_sampling():
+    rng = np.random.default_rng(3)
+    M = 300
+    p, a, b, c = (rng.normal(size=(M, 3)) for _ in range(4))
+    q, lam = closest_point_triangle(p, a, b, c)
+    d = np.linalg.norm(p - q, axis=1)
+    u = rng.random((4000, 2))
+    u = np.where(u.sum(1, keepdims=True) > 1, 1 - u, u)
+    L = np.c_[1 - u.sum(1), u]
+    pts = np.einsum("sk,mkj->msj", L, np.stack([a, b, c], 1))
+    best = np.linalg.norm(pts - p[:, None], axis=2).min(1)
+    assert np.all(d <= best + 1e-12) and np.all(best - d < 0.05)
+    assert lam.min() >= 0 and np.allclose(lam.sum(1), 1)
+
+
+def _sheets_perturbed():
+    x, c, _ = two_sheets(8, 0.1, 0.06, (0.031, 0.017))
+    return x + 0.01 * np.random.default_rng(0).normal(size=x.shape), c, 0.1
+
+
+def _curved_sheets():
+    """Two non-matching curved sheets facing each other with a varying gap."""
+    lo, c1 = grid(8, 0.1)
+    hi, c2 = grid(7, 0.11)
+    lo[:, 2] = 0.3 * ((lo[:, 0] - 0.4) ** 2 + (lo[:, 1] - 0.4) ** 2)
+    hi[:, :2] += 0.015
+    hi[:, 2] = 0.08 + 0.1 * ((hi[:, 0] - 0.4) ** 2 - (hi[:, 1] - 0.4) ** 2)
+    return np.vstack([lo, hi]), np.vstack([c1, c2[:, ::-1] + len(lo)]), 0.1
+
+
+@pytest.mark.parametrize("make", [_sheets_perturbed, _curved_sheets], ids=["facing-sheets", "curved-sheets"])
+def test_energy_gradient_taylor(make):
+    """|P(x+εv) − P(x) − ε ∇P·v| falls like ε² (exact gradient incl. the mass variation)."""
+    x, c, h = make()
+    sc = SelfContact(ON, h=h)
+    E, g = sc.energy(x, c), sc.gradient(x, c)
+    rep = sc.report(x, c)
+    assert E > 0 and rep["n_pairs"] > 20 and 0 < rep["min_gap"] < sc.dhat
+    v = np.random.default_rng(1).normal(size=x.shape) * sc.h
+    eps = 2e-3 * 0.5 ** np.arange(5)
+    r = np.array([abs(sc.energy(x + e * v, c) - E - e * np.sum(g * v)) for e in eps])
+    rates = np.log2(r[:-1] / r[1:])
+    assert np.all(rates > 1.8), rates
+    assert r[-1] < 1e-2 * abs(eps[-1] * np.sum(g * v))
+
+
+@pytest.mark.parametrize("shape", [("ico", 3), ("ico", 4), ("ell", 3)])
+def test_single_smooth_surface_has_no_contact(shape):
+    kind, lev = shape
+    x, c = surface.icosphere(lev) if kind == "ico" else surface.ellipsoid(lev, (1.0, 0.7, 1.3))
+    sc = SelfContact(ON)
+    assert sc.energy(x, c) == 0.0
+    assert np.all(sc.gradient(x, c) == 0.0)
+    assert sc.report(x, c)["n_pairs"] == 0
+    # a step far smaller than the mesh is never limited by the CCD on a smooth sphere
+    dx = 0.05 * sc.h * surface.vertex_normals(x, c)
+    assert sc.max_step_fraction(x, dx, c) == 1.0
+
+
+def test_sheets_touching_across_the_interior_are_detected():
+    """A flattened closed ellipsoid: the faces meet back to back (outward normals apart)."""
+    x, c = surface.ellipsoid(3, (1.0, 1.0, 0.05))
+    sc = SelfContact(ON)
+    rep = sc.report(x, c)
+    assert rep["n_pairs"] > 50 and rep["min_gap"] < sc.dhat and sc.energy(x, c) > 0
+
+
+def test_disabled_term_is_zero():
+    x, c, _ = two_sheets(4, 0.1, 0.03)
+    sc = SelfContact(ContactParams(enabled=False), h=0.1)
+    assert sc.energy(x, c) == 0.0 and not np.any(sc.gradient(x, c))
+    assert not np.any(sc.normal_stiffness(x, c)[0])
+
+
+def test_normal_stiffness_is_the_gauss_newton_curvature_of_a_rigid_approach():
+    """Aligned sheets, lower sheet translated by δ towards the upper one: P(δ) involves only the
+    pair distances (masses fixed), so d²P/dδ² = Σ_{k in the sheet} c_k exactly, and each
+    interior c_k = (μ/d̂) m_k β''(gap/d̂)."""
+    x, c, n = two_sheets(6, 0.1, 0.05)
+    sc = SelfContact(ON, h=0.1)
+    cgn, om = sc.normal_stiffness(x, c)
+    assert np.allclose(om[:n], [0, 0, 1])
+    k = 3 * 7 + 3                                 # an interior vertex of the lower sheet
+    m = surface.lumped_masses(x, c)
+    assert cgn[k] == pytest.approx(m[k] / sc.dhat * barrier_second_derivative(np.array([0.5]))[0], rel=1e-12)
+    e = 1e-4
+    P = lambda dz: sc.energy(x + np.r_[np.ones(n), np.zeros(n)][:, None] * np.array([0, 0, dz]), c)
+    fd = (P(e) - 2 * P(0) + P(-e)) / e**2
+    assert cgn[:n].sum() == pytest.approx(fd, rel=1e-5)
+
+
+def test_step_limiter_is_a_conservative_ccd():
+    """A step that would carry one sheet through the other is cut so that every gap keeps at
+    least η of its size, and a gap-opening or parallel step is not cut."""
+    x, c, n = two_sheets(6, 0.1, 0.08, (0.02, 0.03))
+    sc = SelfContact(ON, h=0.1)
+    dx = np.zeros_like(x)
+    dx[:n, 2] = 0.3 * x[:n, 0] / x[:n, 0].max()   # lower sheet tilts up through the upper one
+    a = sc.max_step_fraction(x, dx, c, eta=0.5)
+    assert count_self_intersections(x + dx, c) > 0
+    assert 0.5 * 0.5 * 0.08 / 0.3 < a <= 0.5 * 0.08 / 0.3 + 1e-12
+    for s in np.linspace(0, a, 6):
+        y = x + s * dx
+        assert np.max(y[:n, 2]) <= 0.08 - 0.5 * 0.08 + 1e-12
+        assert count_self_intersections(y, c) == 0
+    away = np.zeros_like(x)
+    away[:n, 2] = -0.03
+    assert sc.max_step_fraction(x, away, c) == 1.0
+    glide = np.zeros_like(x)
+    glide[:, 0] = 0.04                              # both sheets slide together
+    assert sc.max_step_fraction(x, glide, c) == 1.0
+
+
+def _press(x, c, sc, F, mobile, steps=80, tau=0.2):
+    """Explicit mass-scaled gradient steps on P_s − F·x (z components of the mobile vertices),
+    cut by max_step_fraction and then by Armijo backtracking (trial fraction at most twice the
+    last accepted one); the oracle checks every step."""
+    m = surface.lumped_masses(x, c)
+    phi = lambda y: sc.energy(y, c) - np.sum(F * y)
+    cut, last = 0, 1.0
+    for _ in range(steps):
+        g = sc.gradient(x, c) - F
+        dx = np.zeros_like(x)
+        dx[mobile, 2] = -tau * g[mobile, 2] / m[mobile]
+        a = sc.max_step_fraction(x, dx, c)
+        cut += a < 1
+        a = min(a, 2 * last)
+        f0 = phi(x)
+        while phi(x + a * dx) > f0 + 1e-4 * a * np.sum(g * dx) and a > 1e-12:   # Armijo
+            a *= 0.5
+        x, last = x + a * dx, a
+        assert count_self_intersections(x, c) == 0
+    return x, cut
+
+
+def _balance(p, mu):
+    """s* with −μ β'(s*) = p, from the closed form of β' (independent of the module)."""
+    return brentq(lambda s: -mu * (-2 * (s - 1) * np.log(s) - (s - 1) ** 2 / s) - p, 1e-6, 1 - 1e-9)
+
+
+P_APPLIED = 2.0                                   # s* ≈ 0.4 for μ = 1
+
+
+def test_pressed_aligned_sheets_never_cross_and_rest_at_the_barrier_balance():
+    """Constant pressure p on both sheets towards each other (a step of τ = 0.2 would cross
+    them at once). They never intersect and rest at the gap d* with −μ β'(d*/d̂) = p, flat,
+    exchanging the force p·A."""
+    h, mu = 0.1, 1.0
+    x, c, n = two_sheets(6, h, 0.15)
+    sc = SelfContact(ON, h=h)
+    m = surface.lumped_masses(x, c)
+    F = np.zeros_like(x)
+    F[:, 2] = P_APPLIED * m * np.r_[np.ones(n), -np.ones(n)]
+    x, cut = _press(x, c, sc, F, np.arange(2 * n))
+    assert cut > 0
+    gap = x[n:, 2].mean() - x[:n, 2].mean()
+    assert gap / sc.dhat == pytest.approx(_balance(P_APPLIED, mu), rel=0.01)
+    assert np.ptp(x[:n, 2]) < 0.01 * gap
+    assert sc.report(x, c)["contact_force"] == pytest.approx(P_APPLIED * m[:n].sum(), rel=0.01)
+
+
+def test_pressed_sheet_on_a_non_matching_wall():
+    """A smaller, laterally shifted sheet (non-matching vertices) pressed onto a fixed one:
+    no crossing, and the interior gap is the balance gap to within a few per cent."""
+    h, mu = 0.1, 1.0
+    a_x, a_c = grid(8, h)
+    b_x, b_c = grid(5, h)
+    b_x = b_x + np.array([2 * h + 0.033, 2 * h + 0.021, 0.15])
+    x, c, n = np.vstack([a_x, b_x]), np.vstack([a_c, b_c[:, ::-1] + len(a_x)]), len(a_x)
+    sc = SelfContact(ON, h=h)
+    m = surface.lumped_masses(x, c)
+    F = np.zeros_like(x)
+    F[n:, 2] = -P_APPLIED * m[n:]
+    x, cut = _press(x, c, sc, F, np.arange(n, len(x)))
+    assert cut > 0
+    inner = n + np.flatnonzero(np.all((b_x[:, :2] > b_x[:, :2].min(0) + 1.5 * h)
+                                      & (b_x[:, :2] < b_x[:, :2].max(0) - 1.5 * h), axis=1))
+    gap = x[inner, 2].mean()
+    assert gap / sc.dhat == pytest.approx(_balance(P_APPLIED, mu), rel=0.03)
+    assert np.ptp(x[inner, 2]) < 0.05 * gap
