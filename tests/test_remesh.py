@@ -1,0 +1,98 @@
+"""Mesh-quality operations: every one keeps a closed oriented intersection-free sphere; the
+driver raises the smallest angle of a distorted icosphere and keeps vertices on the sphere."""
+import numpy as np
+import pytest
+
+from fenics_membrane import remesh, surface
+from fenics_membrane.intersection import count_self_intersections
+
+
+def distorted_icosphere(level, stretch=2.0, noise=0.1):
+    """Icosphere pulled towards the poles (x·(1,1,s) projected back) plus a tangential random
+    jitter of noise·h, projected: every vertex on the unit sphere, no fold, small angles."""
+    x, c = surface.icosphere(level)
+    h = surface.edge_lengths(x, c).mean()
+    y = x * np.array([1.0, 1.0, stretch])
+    y /= np.linalg.norm(y, axis=1)[:, None]
+    d = np.random.default_rng(1).normal(size=x.shape) * noise * h
+    d -= np.einsum("ij,ij->i", d, y)[:, None] * y
+    y += d
+    return y / np.linalg.norm(y, axis=1)[:, None], c, h
+
+
+def assert_valid(x, c):
+    surface.check_closed_sphere(x, c)
+    assert surface.enclosed_volume(x, c) > 0
+    assert count_self_intersections(x, c) == 0
+
+
+@pytest.fixture(scope="module")
+def bad():
+    x, c, h = distorted_icosphere(3)
+    assert_valid(x, c)
+    assert remesh.smallest_angle_deg(x, c) < 10
+    return x, c, h
+
+
+@pytest.mark.parametrize("op", ["split", "collapse", "flip", "smooth"])
+def test_each_operation_keeps_a_closed_oriented_sphere(bad, op):
+    x, c, h = bad
+    if op == "split":
+        y, d, k = remesh.split_edges(x, c, target=0.8 * h)
+        assert len(y) == len(x) + k
+    elif op == "collapse":
+        y, d, k = remesh.collapse_edges(x, c, target=1.1 * h)
+        assert len(y) == len(x) - k
+    elif op == "flip":
+        y, d, k = remesh.flip_edges(x, c)
+        assert len(y) == len(x)
+    else:
+        y, d, k = remesh.smooth_tangential(x, c)
+        assert np.array_equal(d, c)
+    assert k > 0
+    assert_valid(y, d)
+    # no operation takes vertices off the sphere by more than O(h²)
+    assert np.abs(np.linalg.norm(y, axis=1) - 1).max() < 0.5 * h**2
+
+
+def test_flip_restores_a_delaunay_edge():
+    """Flip one edge of an icosphere by hand (non-Delaunay, small dihedral): flip_edges undoes it."""
+    x, c = surface.icosphere(3)
+    top = remesh.edge_topology(c, len(x))
+    k = 100
+    a, b, cc, d = top["e"][k, 0], top["e"][k, 1], top["c"][k], top["d"][k]
+    bad = c.copy()
+    bad[top["f1"][k]] = [a, d, cc]
+    bad[top["f2"][k]] = [d, b, cc]
+    assert_valid(x, bad)
+    y, fixed, n = remesh.flip_edges(x, bad)
+    assert n >= 1
+    assert_valid(y, fixed)
+    assert remesh.smallest_angle_deg(y, fixed) == pytest.approx(remesh.smallest_angle_deg(x, c), abs=1e-9)
+    assert np.array_equal(np.sort(surface.unique_edges(fixed), 0), np.sort(surface.unique_edges(c), 0))
+
+
+def test_improve_mesh_raises_the_smallest_angle(bad):
+    x, c, h = bad
+    assert remesh.needs_remesh(x, c, min_angle_deg=15)
+    y, d, rep = remesh.improve_mesh(x, c, min_angle_deg=25, max_passes=4)
+    assert_valid(y, d)
+    assert rep["min_angle_before"] < 10 and rep["min_angle_after"] > 25
+    assert rep["min_angle_after"] == pytest.approx(remesh.smallest_angle_deg(y, d))
+    assert not remesh.needs_remesh(y, d, min_angle_deg=15)
+    assert np.abs(np.linalg.norm(y, axis=1) - 1).max() < 0.5 * h**2
+    assert surface.surface_area(y, d) == pytest.approx(4 * np.pi, rel=0.02)
+
+
+@pytest.mark.parametrize("level", [3, 4])
+def test_good_icosphere_is_left_on_the_sphere(level):
+    """A good mesh needs no remeshing, and improve_mesh moves its vertices off the sphere by
+    a small multiple of h² only (tangential moves of size δ leave it by δ²/2)."""
+    x, c = surface.icosphere(level)
+    h = surface.edge_lengths(x, c).mean()
+    assert not remesh.needs_remesh(x, c, min_angle_deg=20)
+    y, d, rep = remesh.improve_mesh(x, c)
+    assert_valid(y, d)
+    assert rep["splits"] == rep["collapses"] == rep["flips"] == 0
+    assert np.abs(np.linalg.norm(y, axis=1) - 1).max() < 0.02 * h**2
+    assert rep["min_angle_after"] > rep["min_angle_before"] - 0.1
