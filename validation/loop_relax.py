@@ -49,7 +49,7 @@ def _check_targets(area, volume):
 
 
 def relax(x0, cells, area, volume, *, container_mu=0.0, container_radius=1.0, depth=6, quad_degree=4,
-          rho=1e2, ctol=1e-8, etol=1e-8, gtol=1e-6, max_outer=40, max_inner=400, ramp=0, surface=None):
+          rho=1e2, ctol=1e-7, etol=1e-6, gtol=1e-6, max_outer=40, max_inner=400, ramp=0, surface=None):
     """Relax the control net (x0 (N,3), cells (T,3)) to a constrained minimiser of e.
 
     Args:
