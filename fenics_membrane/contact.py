@@ -286,6 +286,22 @@ class SelfContact:
             c += np.bincount(v, gam * pr["lam"][:, j] ** 2 * _dot(pr["n"], om[v]) ** 2, minlength=N)
         return c, om
 
+    def hessian_blocks(self, x, cells) -> np.ndarray:
+        """(N,3,3) Gauss–Newton diagonal blocks H_k = Σ_{pairs i} γ_i n_in_iᵀ [δ_ik + Σ_j λ_j² δ_{T_i(j),k}]
+        (γ_i as in ``normal_stiffness``; ω_kᵀ H_k ω_k = c_k), the interface of Stepper penalties."""
+        N = len(x)
+        if not self.params.enabled:
+            return np.zeros((N, 3, 3))
+        pr = self.pairs(x, cells)
+        cells = np.asarray(cells)
+        m = surface.lumped_masses(x, cells)
+        gam = 0.5 * self.params.stiffness / self.dhat * m[pr["i"]] * barrier_second_derivative(pr["d"] / self.dhat)
+        nn = (gam[:, None, None] * pr["n"][:, :, None] * pr["n"][:, None, :]).reshape(-1, 9)
+        idx = np.concatenate([pr["i"], cells[pr["t"]].T.ravel()])
+        val = np.concatenate([nn] + [pr["lam"][:, j:j + 1] ** 2 * nn for j in range(3)])
+        H = np.stack([np.bincount(idx, val[:, a], minlength=N) for a in range(9)], 1)
+        return H.reshape(N, 3, 3)
+
     def report(self, x, cells) -> dict:
         """contact_area Σ m_i over vertices within d̂ of the other sheet, contact_force
         Σ_i (μ/2) m_i |β'(s_i)| (the total normal force the sheets exchange), min_gap
@@ -308,13 +324,16 @@ class SelfContact:
         ≥ d₀ − a·u, u = max over the corner pairs of |dx_p − dx_q| (the closest points are convex
         combinations of corners), so α_pair = (1 − η) d₀ / u is safe. Pairs are searched within
         ρ = min(2 max|dx| / (1 − η), reach) (reach default 2·max(h, d̂)); pairs farther than ρ are
-        covered by α ≤ (1 − η) ρ / (2 max|dx|). Independent of ``enabled`` and of the facing
-        filter (a sheet passing through another has flipped facing); k-ring pairs are excluded.
+        covered by α ≤ (1 − η) ρ / (2 max|dx|). Independent of the facing filter (a sheet
+        passing through another has flipped facing); k-ring pairs are excluded. A disabled term
+        does not limit (returns 1).
 
         Args:
             x, dx: (N,3) positions and the full step. cells: (T,3).
             eta: kept fraction of every pair distance, in (0, 1).
         """
+        if not self.params.enabled:
+            return 1.0
         x = np.asarray(x, float)
         dx = np.asarray(dx, float)
         cells = np.asarray(cells, np.int64)

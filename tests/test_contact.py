@@ -128,6 +128,9 @@ def test_normal_stiffness_is_the_gauss_newton_curvature_of_a_rigid_approach():
     k = 3 * 7 + 3                                 # an interior vertex of the lower sheet
     m = surface.lumped_masses(x, c)
     assert cgn[k] == pytest.approx(m[k] / sc.dhat * barrier_second_derivative(np.array([0.5]))[0], rel=1e-12)
+    H = sc.hessian_blocks(x, c)                    # the 3×3 form the Stepper takes
+    assert np.allclose(np.einsum("ki,kij,kj->k", om, H, om), cgn)
+    assert np.all(np.linalg.eigvalsh(H) > -1e-12)
     e = 1e-4
     P = lambda dz: sc.energy(x + np.r_[np.ones(n), np.zeros(n)][:, None] * np.array([0, 0, dz]), c)
     fd = (P(e) - 2 * P(0) + P(-e)) / e**2
