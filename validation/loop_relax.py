@@ -11,7 +11,7 @@ Lagrangian on the relative residuals c_A = A/A* − 1, c_V = V/V* − 1:
     L(x; λ) = e + λ_A c_A + λ_V c_V + (ρ/2)(c_A² + c_V²),
 
 minimised by a preconditioned L-BFGS (H₀ = cotan bilaplacian of the start net) for fixed λ,
-then λ ← λ + ρ c (ρ ×10 when |c| stalls). Converged
+then λ ← λ + ρ c (ρ ×10 when |c| stalls above ``ctol``, at most 1e8). Converged
 when max|c| < ``ctol`` and either e changed by less than ``etol`` over the last update or the
 gradient of e + λ·c (∞-norm over control points, scaled by N/(4π a), i.e. per unit limit area)
 is below ``gtol``. Confined runs use a continuation: the targets
@@ -114,7 +114,7 @@ def relax(x0, cells, area, volume, *, container_mu=0.0, container_radius=1.0, de
                 converged = True
                 break
             e_prev = e
-            if cres > 0.25 * prev:
+            if cres > 0.25 * prev and cres > ctol and rho_k < 1e8:
                 rho_k *= 10
             prev = cres
     r = surf.evaluate(x, gradient=False, container_mu=container_mu, container_radius=container_radius)
