@@ -55,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--aspect", type=_number(float), help="spheroid axis ratio c/a (default: from the target ν)")
     r.add_argument("--no-container", action="store_true", help="free membrane (no container)")
     r.add_argument("--stiffness", type=_number(float), help="container penalty μ_c")
+    r.add_argument("--contact", action="store_true", help="self-contact barrier between sheets")
+    r.add_argument("--remesh", type=_number(float), metavar="DEG",
+                   help="remesh when a triangle angle falls below DEG (0: never)")
     r.add_argument("--scheme", choices=["bgn", "dziuk"], help="time-stepping scheme")
     r.add_argument("--max-steps", type=_number(int), help="step limit")
     r.add_argument("--tol", type=_number(float), help="stationarity tolerance")
@@ -104,8 +107,11 @@ def params_from_args(args):
         p = p.replace("container", enabled=False)
     if args.stiffness is not None:
         p = p.replace("container", stiffness=args.stiffness)
+    if args.contact:
+        p = p.replace("contact", enabled=True)
     st = {k: v for k, v in (("scheme", args.scheme), ("max_steps", args.max_steps), ("tol", args.tol),
-                             ("ramp_steps", args.ramp_steps)) if v is not None}
+                             ("ramp_steps", args.ramp_steps), ("remesh_min_angle_deg", args.remesh))
+          if v is not None}
     p = p.replace("stepper", **st) if st else p
     outd = {}
     if args.out:

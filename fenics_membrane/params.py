@@ -116,6 +116,7 @@ class StepperParams:
     normal_switch_steps: int = 3   # steps of tangential-dominated motion before normal-only
     min_angle_deg: float = 5.0     # smallest triangle angle allowed
     anderson_depth: int = 5        # Anderson mixing of normal-only steps (0: off)
+    remesh_min_angle_deg: float = 0.0  # remesh when a triangle angle falls below this (0: never)
 
     def __post_init__(self):
         _check(self.scheme in ("bgn", "dziuk"), f"scheme must be bgn or dziuk, got {self.scheme!r}")

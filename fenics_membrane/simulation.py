@@ -26,6 +26,7 @@ from scipy.optimize import brentq
 from . import surface
 from .analysis import measure_shape
 from .classify import classify_shape
+from .contact import SelfContact
 from .container import Container
 from .intersection import count_self_intersections
 from .errors import DivergenceError, InputError
@@ -128,7 +129,10 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
     x, cells = mesh.x0, mesh.cells
     model = DiscreteModel(mesh)
     container = Container(p.container)
-    stepper = Stepper(model, [container], p.target, p.stepper, LinearSolver(p.solver))
+    contact = SelfContact(p.contact)
+    penalties = [container] + ([contact] if p.contact.enabled else [])
+    stepper = Stepper(model, penalties, p.target, p.stepper, LinearSolver(p.solver),
+                      model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
     if state is None:
         state = StepState(tau=p.stepper.tau0, area0=surface.surface_area(x, cells),
                           volume0=surface.enclosed_volume(x, cells))
@@ -137,12 +141,12 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
     ckpt = os.path.join(out, "checkpoint.npz")
     last_good = {"x": x}
 
-    def on_step(xs, st):
+    def on_step(xs, cs, st):
         last_good["x"] = xs
         if traj and st.step % p.output.trajectory_every == 0:
-            traj.write(st.step, xs, cells)
+            traj.write(st.step, xs, cs)
         if root and p.output.checkpoint_every and st.step % p.output.checkpoint_every == 0:
-            write_checkpoint(ckpt, xs, cells, st.to_dict(), p.to_dict())
+            write_checkpoint(ckpt, xs, cs, st.to_dict(), p.to_dict())
 
     status = "finished"
     try:
@@ -154,6 +158,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
     except DivergenceError as e:
         status = f"diverged: {e}"
         x = last_good["x"]
+    model, cells = stepper.model, stepper.cells   # remeshing happens before on_step: consistent
     if progress and root and sys.stderr.isatty():
         sys.stderr.write("\n")
     if root:
@@ -180,6 +185,9 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
         "min_angle_deg": float(angles.min()), "max_angle_deg": float(angles.max()),
         "scheme": p.stepper.scheme, "phase": state.phase,
         **container.report(x, cells),
+        "contact_enabled": p.contact.enabled,
+        **{k: v for k, v in contact.report(x, cells).items()},
+        "remeshes": state.remeshes,
     }
     summary["n_ranks"] = MPI.COMM_WORLD.size
     if not root:  # the analysis is deterministic numpy on replicated data: done once, shared

@@ -24,6 +24,7 @@ import numpy as np
 
 from . import surface
 from .acceleration import AndersonMixer, project_constraints
+from .remesh import improve_mesh, needs_remesh
 from .errors import DivergenceError
 from .model import DiscreteModel
 from .params import StepperParams, TargetParams
@@ -50,6 +51,8 @@ class StepState:
     ramp_s: float = 0.0         # ramp progress in [0, 1]
     ramp_ds: float = 0.0        # current ramp increment per step (adaptive)
     rejected: int = 0
+    remeshes: int = 0
+    target_edge: float = 0.0    # remeshing target edge length (0: the mean edge at the first remesh)
     snaps: int = 0              # accepted τ-independent energy rises (BGN tangential snaps)
     converged: bool = False
     history: list = field(default_factory=list)
@@ -62,14 +65,46 @@ class Stepper:
     """Drives positions x (N,3, dof order) towards a constrained stationary point."""
 
     def __init__(self, model: DiscreteModel, penalties: list, target: TargetParams,
-                 params: StepperParams, solver: LinearSolver):
+                 params: StepperParams, solver: LinearSolver, model_factory=None):
         """``penalties``: terms with energy, gradient and hessian_blocks(x, cells) (container,
-        self-contact); a term with ``max_step_fraction(x, dx, cells)`` also limits the steps."""
-        self.model, self.penalties, self.target = model, list(penalties), target
+        self-contact); a term with ``max_step_fraction(x, dx, cells)`` also limits the steps.
+        ``model_factory(x, cells) → DiscreteModel`` rebuilds the model after remeshing."""
+        self.penalties, self.target = list(penalties), target
         self.params, self.solver = params, solver
-        self.cells = model.cells
-        self.schemes = {name: cls() for name, cls in SCHEMES.items()}
+        self.model_factory = model_factory
         self.mixer = AndersonMixer(params.anderson_depth)
+        self._use(model)
+
+    def _use(self, model: DiscreteModel):
+        self.model, self.cells = model, model.cells
+        self.schemes = {name: cls() for name, cls in SCHEMES.items()}   # fresh CSR patterns
+        self.mixer.reset()
+
+    def maybe_remesh(self, x, state) -> np.ndarray:
+        """Flips/splits/collapses/smoothing (``remesh.improve_mesh``, target edge: the starting
+        mesh's mean edge) when a triangle angle falls below ``remesh_min_angle_deg`` or an edge
+        grows beyond 1.6 target edges (the growing invagination). Only during the ramp and the
+        BGN phase: normal-only steps keep the mesh, and remeshing there would restart the
+        tangential relaxation. κ⃗ is recomputed from (1.1) on the new mesh at the next step.
+        Returns the positions in the new model's dof order (0: never remesh)."""
+        p = self.params
+        if p.remesh_min_angle_deg <= 0 or self.model_factory is None or state.phase == "normal":
+            return x
+        if state.target_edge <= 0:
+            state.target_edge = float(np.mean(surface.edge_lengths(x, self.cells)))
+        too_long = surface.edge_lengths(x, self.cells).max() > 1.6 * state.target_edge
+        if not (too_long or needs_remesh(x, self.cells, p.remesh_min_angle_deg)):
+            return x
+        xn, cn, rep = improve_mesh(x, self.cells, target_edge=state.target_edge,
+                                   min_angle_deg=p.remesh_min_angle_deg + 5, max_passes=3)
+        if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
+            return x
+        state.remeshes += 1
+        log.info("step %d: remeshed (%d splits, %d collapses, %d flips; min angle %.1f° → %.1f°; %d → %d vertices)",
+                 state.step, rep["splits"], rep["collapses"], rep["flips"], rep["min_angle_before"],
+                 rep["min_angle_after"], rep["n_vertices_before"], rep["n_vertices_after"])
+        self._use(self.model_factory(xn, cn))
+        return self.model.mesh.x0.copy()
 
     # ------------------------------------------------------------------ pieces
     def geometry(self, x) -> Geometry:
@@ -259,8 +294,9 @@ class Stepper:
                 x = self._accelerate(x_prev, x, state)
             else:
                 self.mixer.reset()
+            x = self.maybe_remesh(x, state)
             if on_step is not None:
-                on_step(x, state)
+                on_step(x, self.cells, state)
             if on_progress is not None:
                 on_progress(state)
         else:
