@@ -110,7 +110,8 @@ def relax(x0, cells, area, volume, *, container_mu=0.0, container_radius=1.0, de
             cres = np.abs(c).max()
             log.info("stage %d/%d outer %d: e=%.8f |c|=%.2e |g|=%.2e rho=%.0e nit=%d (%s)", k + 1, len(stages),
                      outer, e, cres, gnorm, rho_k, res["nit"], res["message"])
-            if last and cres < ctol and (gnorm < gtol or abs(e - e_prev) < etol):
+            stalled = res["message"] == "line search failed"
+            if last and cres < ctol and (gnorm < gtol or (abs(e - e_prev) < etol and not stalled)):
                 converged = True
                 break
             e_prev = e
