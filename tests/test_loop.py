@@ -99,7 +99,6 @@ def test_c2_continuity_across_regular_patch_edges():
     assert len(inner) > 40
     t = np.linspace(0.05, 0.95, 7)
     checked = 0
-    patch_of = {tuple(sorted(cells[k][[0, 1]])): None for k in inner}  # noqa: F841 (documentation)
     edge_map = {}
     for k in inner:
         a, b, c = cells[k]
