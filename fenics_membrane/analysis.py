@@ -39,8 +39,11 @@ Measurements (``measure_profile``), on the longest closed polyline of the vertic
       above a wider part). If that drop is < neck_tol there is no neck and L2 = L3 = None.
     * L2 = w(z_n): width of the invagination at its narrowest point (the neck).
     * L3 = max_{z ≤ z_n} w(z): width at its broadest point (below the neck), at height z_b.
-    * h1 = mean over P± of (√(R² − r_P²) − z_P): vertical distance from each uppermost point up to
-      the container wall directly above it (0 when the membrane stays on the wall up to the rim).
+    * h1 = mean over P± of (R − z_P): how far the uppermost points have detached from the
+      container, measured down from the container's top on the axis (the definition the
+      axisymmetric reference uses too, validation/axisym.py). The alternative reading, the
+      vertical gap up to the wall directly above each point, mean(√(R² − r_P²) − z_P), is
+      reported as ``details["h1_wall"]``.
     * Inflection on each branch: walking from P± towards T, the first zero crossing of κ (from
       ≥ 0 to < 0, linearly interpolated) before the first sample with κ < −kappa_tol. None if
       there is none.
@@ -238,7 +241,8 @@ def measure_profile(rz: np.ndarray, container_radius: float = 1.0, ds: float = 0
     m["L1"] = rp - rm
     zc = [np.sqrt(container_radius**2 - rr**2) - zz for rr, zz in ((rp, zp), (rm, zm))
           if abs(rr) < container_radius]
-    m["h1"] = float(np.mean(zc)) if zc else None
+    m["h1"] = float(container_radius - 0.5 * (zp + zm))
+    det["h1_wall"] = float(np.mean(zc)) if zc else None
     bp, bm = arc[:kt + 1], arc[kt:]
     levels = np.linspace(z_tip, min(z[iP], z[iM]), n_levels + 2)[1:-1]
     w = _branch_width(r, z, bp, bm, levels)

@@ -52,6 +52,7 @@ class StepState:
     ramp_ds: float = 0.0        # current ramp increment per step (adaptive)
     rejected: int = 0
     remeshes: int = 0
+    remeshes_after_ramp: int = 0
     target_edge: float = 0.0    # remeshing target edge length (0: the mean edge at the first remesh)
     snaps: int = 0              # accepted τ-independent energy rises (BGN tangential snaps)
     converged: bool = False
@@ -83,12 +84,14 @@ class Stepper:
     def maybe_remesh(self, x, state) -> np.ndarray:
         """Flips/splits/collapses/smoothing (``remesh.improve_mesh``, target edge: the starting
         mesh's mean edge) when a triangle angle falls below ``remesh_min_angle_deg`` or an edge
-        grows beyond 1.6 target edges (the growing invagination). Only during the ramp and the
-        BGN phase: normal-only steps keep the mesh, and remeshing there would restart the
-        tangential relaxation. κ⃗ is recomputed from (1.1) on the new mesh at the next step.
+        grows beyond 1.6 target edges (the growing invagination). Only during the ramp and, at
+        most twice, in the BGN phase after it (each remesh restarts the tangential relaxation;
+        normal-only steps keep the mesh). κ⃗ is recomputed from (1.1) at the next step.
         Returns the positions in the new model's dof order (0: never remesh)."""
         p = self.params
         if p.remesh_min_angle_deg <= 0 or self.model_factory is None or state.phase == "normal":
+            return x
+        if not self.ramping(state) and state.remeshes_after_ramp >= 2:
             return x
         if state.target_edge <= 0:
             state.target_edge = float(np.mean(surface.edge_lengths(x, self.cells)))
@@ -100,6 +103,7 @@ class Stepper:
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
             return x
         state.remeshes += 1
+        state.remeshes_after_ramp += 0 if self.ramping(state) else 1
         log.info("step %d: remeshed (%d splits, %d collapses, %d flips; min angle %.1f° → %.1f°; %d → %d vertices)",
                  state.step, rep["splits"], rep["collapses"], rep["flips"], rep["min_angle_before"],
                  rep["min_angle_after"], rep["n_vertices_before"], rep["n_vertices_after"])

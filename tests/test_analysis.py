@@ -5,7 +5,7 @@ arc of radius ρ centred at C = (C_r, C_z), internally tangent to the unit circl
 and the bud circle of radius R_i centred at B = (0, z_c), externally tangent to the rim arc
 (|C − B| = R_i + ρ). It is C¹ with curvature +1, +1/ρ, −1/R_i, so with the definitions of
 ``fenics_membrane.analysis``: uppermost points (±C_r, C_z + ρ), L1 = 2C_r, neck L2 = 2(C_r − ρ),
-bud L3 = 2R_i, h1 = √(1 − C_r²) − (C_z + ρ), inflection = tangency point T2 = C + ρ(B − C)/|B − C|,
+bud L3 = 2R_i, h1 = 1 − (C_z + ρ), inflection = tangency point T2 = C + ρ(B − C)/|B − C|,
 h2 = C_z + ρ − T2_z, h3 = T2_z − (z_c − R_i).
 """
 import json
@@ -40,7 +40,7 @@ def bulb_profile(C=(0.4, 0.6), zc=0.0, h=0.015):
     P[0, 0] = 0.0
     T2 = C + rho * (B - C) / np.linalg.norm(B - C)
     zP = C[1] + rho
-    exact = dict(L1=2 * C[0], L2=2 * (C[0] - rho), L3=2 * Ri, h1=np.sqrt(1 - C[0] ** 2) - zP,
+    exact = dict(L1=2 * C[0], L2=2 * (C[0] - rho), L3=2 * Ri, h1=1 - zP,
                  h2=zP - T2[1], h3=T2[1] - (zc - Ri))
     return P, exact, dict(rho=rho, Ri=Ri, zc=zc)
 
