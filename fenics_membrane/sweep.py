@@ -33,7 +33,8 @@ log = logging.getLogger(__name__)
 __all__ = ["PAPER_TABLE1", "TABLE1_CASES", "TABLE1_PROTOCOL", "TABLE1_COLUMNS", "PHASE_COLUMNS",
            "case_name", "is_finished", "run_grid", "table1_params", "table1_rows",
            "write_table1_csv", "write_table1_md", "table1_command", "parse_range",
-           "phase_diagram_command", "write_phase_csv"]
+           "phase_diagram_command", "write_phase_csv", "PHASE_PROTOCOL", "PAPER_METASTABLE",
+           "phase_params", "phase_rows", "phase_figure", "two_sphere_nu"]
 
 # Table 1 of Kahraman, Stoop & Müller (paper.tex, tab:measurements), keyed by (a, v).
 # Measurement error stated there: ±0.05 for every entry, e_b included.
@@ -53,7 +54,18 @@ PAPER_ERROR = 0.05          # the paper's stated measurement error
 # growth protocol for the six cases (fields of RunParams sections)
 TABLE1_PROTOCOL = {"initial": {"seed_depth": 0.2}, "stepper": {"ramp_steps": 100, "max_steps": 3000}}
 
-PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "converged", "self_intersections", "wall_s"]
+PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "converged", "self_intersections", "wall_s",
+                 "valid", "measured_class", "nu_two_sphere", "reduced_volume", "n_steps",
+                 "n_vertices", "stationarity", "sheets", "axisymmetry_deviation", "neck_aspect",
+                 "contact_area", "min_gap", "remeshes", "metastable_paper", "status", "reason"]
+# Phase-diagram protocol: the Table 1 growth protocol plus the self-contact barrier and
+# remeshing below 12° (see docs/phase_diagram.md); max_steps: a cap for the sweep.
+PHASE_PROTOCOL = {"initial": {"seed_depth": 0.2},
+                  "stepper": {"ramp_steps": 100, "max_steps": 300, "remesh_min_angle_deg": 12.0},
+                  "contact": {"enabled": True}}
+# points where the paper observed a metastable symmetry-broken (ellipsoid-like) state above an
+# axisymmetric global minimum (paper.tex, "High surface growth and symmetry breaking")
+PAPER_METASTABLE = {(1.5, 0.7), (1.6, 0.6)}
 
 
 # ---------------------------------------------------------------- running a grid
@@ -81,11 +93,15 @@ def read_summary(case_dir: str) -> dict | None:
         return None
 
 
-def is_finished(case_dir: str, p: RunParams | None = None) -> bool:
-    """True if ``case_dir`` holds a finished run (summary.json with status 'finished') made with
+def is_finished(case_dir: str, p: RunParams | None = None, accept_diverged: bool = False) -> bool:
+    """True if ``case_dir`` holds a finished run (summary.json with status 'finished'; with
+    ``accept_diverged`` also 'diverged: …', a deterministic end that a rerun repeats) made with
     the same parameters as ``p`` (when ``sweep_params.json`` records them)."""
     s = read_summary(case_dir)
-    if s is None or s.get("status") != "finished":
+    if s is None:
+        return False
+    st = str(s.get("status"))
+    if not (st == "finished" or (accept_diverged and st.startswith("diverged"))):
         return False
     if p is not None:
         path = os.path.join(case_dir, "sweep_params.json")
@@ -133,10 +149,11 @@ def _log_done(name, s, t0):
              s.get("self_intersections", "?"))
 
 
-def run_grid(points, make_params, out: str, workers: int = 1) -> dict:
+def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: bool = False) -> dict:
     """Run ``make_params(point)`` (a RunParams) for every point in ``OUT/case_name(point)``.
 
-    Points already finished with the same parameters are skipped (resumable). Runs go to a pool
+    Points already finished with the same parameters are skipped (resumable; with
+    ``accept_diverged`` also points whose run diverged). Runs go to a pool
     of ``workers`` spawned processes. Returns {point: summary dict} in the order of ``points``
     (a failed point has a summary with status 'error: …').
     """
@@ -147,7 +164,7 @@ def run_grid(points, make_params, out: str, workers: int = 1) -> dict:
     for pt in points:
         d = os.path.join(out, case_name(pt))
         p = make_params(pt).replace("output", out=d)
-        if is_finished(d, p):
+        if is_finished(d, p, accept_diverged):
             log.info("%s: finished earlier, skipped", case_name(pt))
             results[pt] = read_summary(d)
         else:
@@ -364,6 +381,36 @@ def parse_range(text: str) -> list[float]:
     return [round(start + i * step, dec) for i in range(n)]
 
 
+def two_sphere_nu(a: float, v: float) -> float | None:
+    """ν of the two-sphere estimate v = 1 − ν(a − 1)^{3/2} (paper eq. theoretical estimate):
+    the reduced volume the invagination would need. None at a ≤ 1."""
+    return (1 - v) / (a - 1) ** 1.5 if a > 1 else None
+
+
+def phase_params(level: int = 3, stiffness: float | None = None, max_steps: int | None = None,
+                 contact: bool | float | None = True, remesh_deg: float | None = None,
+                 protocol: dict | None = None):
+    """make_params for phase-diagram points: ``PHASE_PROTOCOL`` at icosphere ``level``.
+
+    ``contact``: True (every point, the default), False (never), or a number a₀: only points with
+    a ≥ a₀. ``remesh_deg``: remeshing threshold angle (0: off; None: the protocol's 12°).
+    """
+    proto = PHASE_PROTOCOL if protocol is None else protocol
+    base = table1_params(level, stiffness, max_steps, protocol={k: v for k, v in proto.items() if k != "contact"})
+
+    def make(pt):
+        p = base(pt)
+        on = proto.get("contact", {}).get("enabled", False) if contact is None else contact
+        if not isinstance(on, bool):
+            on = pt[0] >= float(on) - 1e-9
+        p = p.replace("contact", **{**{k: v for k, v in proto.get("contact", {}).items() if k != "enabled"},
+                                    "enabled": bool(on)})
+        if remesh_deg is not None:
+            p = p.replace("stepper", remesh_min_angle_deg=float(remesh_deg))
+        return p
+    return make
+
+
 def write_phase_csv(rows: list[dict], path: str) -> None:
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
@@ -372,21 +419,134 @@ def write_phase_csv(rows: list[dict], path: str) -> None:
             w.writerow([_csv_value(r.get(c)) for c in PHASE_COLUMNS])
 
 
-def phase_rows(summaries: dict) -> list[dict]:
+def phase_rows(summaries: dict, metastable=PAPER_METASTABLE) -> list[dict]:
+    """One dict per point with PHASE_COLUMNS. ``shape_class`` is the classifier's class of a valid
+    state (converged, no self-intersections), 'invalid' otherwise (a self-intersecting or
+    unconverged final state is not a result); ``measured_class`` is the classifier's verdict on
+    whatever state the run ended in."""
     rows = []
     for (a, v), s in summaries.items():
         s = s or {}
-        rows.append({"a": a, "v": v, "shape_class": s.get("shape_class") or "unknown",
+        cl = (s.get("shape_analysis") or {}).get("classification") or {}
+        reason = invalid_reason(s if s else None)
+        measured = s.get("shape_class") or "unknown"
+        rows.append({"a": a, "v": v, "shape_class": measured if reason is None else "invalid",
+                     "measured_class": measured,
                      "e_b": _num(s.get("e_b")), "converged": bool(s.get("converged", False)),
                      "self_intersections": s.get("self_intersections"), "wall_s": _num(s.get("wall_s")),
-                     "valid": invalid_reason(s if s else None) is None})
+                     "valid": reason is None, "reason": reason, "status": s.get("status"),
+                     "nu_two_sphere": two_sphere_nu(a, v), "reduced_volume": _num(s.get("reduced_volume")),
+                     "n_steps": s.get("n_steps"), "n_vertices": s.get("n_vertices"),
+                     "stationarity": _num(s.get("stationarity")), "sheets": cl.get("sheets"),
+                     "axisymmetry_deviation": _num(cl.get("axisymmetry_deviation")),
+                     "neck_aspect": _num(cl.get("neck_aspect")),
+                     "contact_area": _num(s.get("contact_area")), "min_gap": _num(s.get("min_gap")),
+                     "remeshes": s.get("remeshes"),
+                     "metastable_paper": any(abs(a - ma) < 1e-9 and abs(v - mv) < 1e-9 for ma, mv in metastable)})
     return rows
 
 
+def slit_azimuth(run: dict) -> float:
+    """Azimuth (``figures._frame`` convention) of the vertical plane perpendicular to the slit:
+    the plane through the axis and the *short* principal direction of the horizontal section at
+    the neck (0 for a round neck or when there is no neck)."""
+    import numpy as np
+    from .figures import _frame
+    from .slice import slice_plane
+    s = run["summary"]
+    axis = (s.get("shape_analysis") or {}).get("axis")
+    z = ((s.get("shape_analysis") or {}).get("profile") or {}).get("z_neck")
+    if axis is None or z is None:
+        return 0.0
+    e, u0, w0 = _frame(axis, 0.0)
+    loops = slice_plane(run["x"], run["cells"], z * e, e)
+    if not loops:
+        return 0.0
+    loop = min(loops, key=lambda lp: np.linalg.norm(lp.mean(0) - (lp.mean(0) @ e) * e))
+    c = loop - loop.mean(0)
+    c2 = np.column_stack([c @ u0, c @ w0])
+    val, vec = np.linalg.eigh(c2.T @ c2 / len(c2))
+    if val[1] < 1.3 ** 2 * max(val[0], 1e-300):
+        return 0.0
+    d = vec[:, 0]                                  # short axis of the neck section
+    return float(np.arctan2(d[1], d[0]))
+
+
+PHASE_STYLE = {"axisymmetric": "black", "ellipsoid-like": "0.4", "stomatocyte-like": "0.7",
+               "no-invagination": "tab:blue", "unknown": "tab:blue", "invalid": "red"}
+
+
+def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.65, 0.59)) -> str:
+    """Fig. 2: each state's vertical slice at its (a, v), ``scale`` per unit length, coloured by
+    its class (black axisymmetric, dark grey ellipsoid-like, light grey stomatocyte-like); the
+    slice of a non-axisymmetric state lies in the plane through the axis perpendicular to the
+    slit-like neck. Dotted: a point where the paper saw a metastable ellipsoid-like state;
+    red dashed with a cross: invalid state (not converged or self-intersecting; its measured
+    class in the label). Grey lines: v = 1 − ν(a − 1)^{3/2} for ``nus``."""
+    import numpy as np
+    from .figures import _plt, load_run, slice_with_data
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8.0, 6.2))
+    a_all = [r["a"] for r in rows] or [1.0, 1.7]
+    v_all = [r["v"] for r in rows] or [0.5, 0.9]
+    aa = np.linspace(1.0, max(a_all) + 0.1, 300)
+    for nu, ls in zip(nus, (":", "--", "-.")):
+        ax.plot(aa, 1 - nu * (aa - 1) ** 1.5, color="tab:orange", lw=0.8, ls=ls,
+                label=f"v = 1 − {nu:g}(a−1)^{{3/2}}")
+    seen = set()
+    for r in rows:
+        cls = r.get("shape_class") or "unknown"
+        colour = PHASE_STYLE.get(cls, "tab:blue")
+        try:
+            run = load_run(r["run_dir"])
+            rz, _ = slice_with_data(run, names=(), azimuth=slit_azimuth(run)
+                                    if r.get("measured_class") in ("ellipsoid-like", "stomatocyte-like") else 0.0)
+        except Exception:   # no shape.vtu (failed run), or a slice that misses the surface
+            ax.plot(r["a"], r["v"], "x", color="red", ms=6)
+            continue
+        P = np.vstack([rz, rz[:1]])
+        lab = cls if cls != "invalid" else "invalid (not a result)"
+        ls = ":" if r.get("metastable_paper") and cls != "invalid" else ("--" if cls == "invalid" else "-")
+        ax.plot(r["a"] + scale * P[:, 0], r["v"] + scale * P[:, 1], color=colour, lw=1.0 if cls != "invalid" else 0.6,
+                ls=ls, label=None if lab in seen else lab)
+        seen.add(lab)
+        if cls == "invalid":
+            ax.plot(r["a"], r["v"], "x", color="red", ms=4)
+            ax.text(r["a"], r["v"] - 1.25 * scale, (r.get("measured_class") or "?")[:5], fontsize=5,
+                    color="red", ha="center", va="top")
+    ax.set_xlim(min(a_all) - 0.08, max(a_all) + 0.08)
+    ax.set_ylim(min(v_all) - 0.08, max(v_all) + 0.08)
+    ax.set_aspect("equal")
+    ax.set_xlabel("scaled area a")
+    ax.set_ylabel("scaled volume v")
+    ax.legend(fontsize=7, loc="lower left")
+    ax.set_title("morphological phase diagram (dotted slice: paper's metastable point)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(png, dpi=150)
+    plt.close(fig)
+    return png
+
+
+def _contact_option(x):
+    """CLI --contact value: None/'on'/True → every point, 'off'/False → none, a number a₀ →
+    points with a ≥ a₀."""
+    if x is None or x is True or x in ("on", "true", "yes"):
+        return True
+    if x is False or x in ("off", "false", "no"):
+        return False
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        raise InputError(f"--contact {x!r}: expected on, off or a number a0") from None
+
+
 def phase_diagram_command(args) -> int:
-    """``fenics-membrane phase-diagram``: run the (a, v) grid, write phase_diagram.csv and
-    phase_diagram.png. Exit code 0 if every run point is valid, else 1."""
-    from .figures import phase_diagram_figure
+    """``fenics-membrane phase-diagram``: run the (a, v) grid (``PHASE_PROTOCOL``: seeded growth,
+    self-contact barrier, remeshing), write phase_diagram.csv and phase_diagram.png. Resumable:
+    points that finished (or diverged) with the same parameters are not run again.
+    Optional args (read with getattr): level (default 3), stiffness, max_steps, contact
+    (on/off/a₀), remesh (degrees), workers. Exit code 0 if every point is valid, else 1."""
+    t0 = time.perf_counter()
     a_vals, v_vals = parse_range(args.a), parse_range(args.v)
     points = []
     for a in a_vals:
@@ -396,18 +556,22 @@ def phase_diagram_command(args) -> int:
                 print(f"note: (a, v) = ({a:g}, {v:g}) skipped, v/a^(3/2) = {v / a ** 1.5:.3f} > 1")
                 continue
             points.append((a, v))
-    make = table1_params(getattr(args, "level", None) or 4, getattr(args, "stiffness", None),
-                         getattr(args, "max_steps", None))
-    summaries = run_grid(points, make, args.out, getattr(args, "workers", 1) or 1)
+    make = phase_params(getattr(args, "level", None) or 3, getattr(args, "stiffness", None),
+                        getattr(args, "max_steps", None), _contact_option(getattr(args, "contact", None)),
+                        getattr(args, "remesh", None))
+    summaries = run_grid(points, make, args.out, getattr(args, "workers", 1) or 1, accept_diverged=True)
     rows = phase_rows(summaries)
     write_phase_csv(rows, os.path.join(args.out, "phase_diagram.csv"))
     for r in rows:
         r["run_dir"] = os.path.join(args.out, case_name((r["a"], r["v"])))
     try:
-        phase_diagram_figure(rows, os.path.join(args.out, "phase_diagram.png"))
+        phase_figure(rows, os.path.join(args.out, "phase_diagram.png"))
     except Exception as e:
         log.warning("phase diagram figure not drawn: %s", e)
     n_bad = sum(not r["valid"] for r in rows)
-    print(f"phase-diagram: {len(rows) - n_bad}/{len(rows)} points valid; "
+    wall = time.perf_counter() - t0
+    with open(os.path.join(args.out, "sweep_wall.json"), "a") as f:
+        f.write(json.dumps({"points": len(rows), "wall_s": wall, "workers": getattr(args, "workers", 1)}) + "\n")
+    print(f"phase-diagram: {len(rows) - n_bad}/{len(rows)} points valid, {wall:.0f} s; "
           f"{os.path.join(args.out, 'phase_diagram.csv')}, {os.path.join(args.out, 'phase_diagram.png')}")
     return 0 if n_bad == 0 else 1

@@ -158,3 +158,70 @@ def test_table1_command_resumes(small_run, capsys):
     assert (out / "table1.csv").exists() and (out / "table1.md").exists()
     assert _is_png(src / "slice_energy.png") and _is_png(src / "slice_curvature.png")
     assert "0/6 cases valid" in capsys.readouterr().out
+
+
+def test_phase_rows_csv_synthetic(tmp_path):
+    """phase_rows/write_phase_csv on synthetic summaries: a self-intersecting or unconverged
+    state is 'invalid' (its measured class kept aside); ν of the two-sphere estimate."""
+    base = {"status": "finished", "e_b": 2.0, "converged": True, "self_intersections": 0,
+            "stationarity": 1e-7, "wall_s": 10.0, "n_steps": 50, "n_vertices": 642,
+            "contact_area": 0.01, "min_gap": 0.05, "remeshes": 3,
+            "shape_analysis": {"classification": {"sheets": 4, "axisymmetry_deviation": 0.01,
+                                                  "neck_aspect": 1.05}}}
+    summ = {(1.2, 0.8): dict(base, shape_class="axisymmetric"),
+            (1.6, 0.6): dict(base, shape_class="ellipsoid-like"),
+            (1.6, 0.9): dict(base, shape_class="stomatocyte-like", self_intersections=3),
+            (1.7, 0.9): dict(base, shape_class="axisymmetric", converged=False, stationarity=1e-2)}
+    rows = sweep.phase_rows(summ)
+    sweep.write_phase_csv(rows, str(tmp_path / "pd.csv"))
+    with open(tmp_path / "pd.csv") as f:
+        table = list(csv.reader(f))
+    assert table[0][:7] == ["a", "v", "shape_class", "e_b", "converged", "self_intersections", "wall_s"]
+    by = {(float(r[0]), float(r[1])): dict(zip(table[0], r)) for r in table[1:]}
+    assert by[(1.2, 0.8)]["shape_class"] == "axisymmetric" and by[(1.2, 0.8)]["valid"] == "true"
+    assert by[(1.6, 0.6)]["metastable_paper"] == "true" and by[(1.2, 0.8)]["metastable_paper"] == "false"
+    assert by[(1.6, 0.9)]["shape_class"] == "invalid" and by[(1.6, 0.9)]["measured_class"] == "stomatocyte-like"
+    assert "3 self-intersecting" in by[(1.6, 0.9)]["reason"]
+    assert by[(1.7, 0.9)]["shape_class"] == "invalid" and by[(1.7, 0.9)]["converged"] == "false"
+    assert float(by[(1.2, 0.8)]["nu_two_sphere"]) == pytest.approx(0.2 / 0.2 ** 1.5)
+    assert by[(1.2, 0.8)]["neck_aspect"] == "1.05" and by[(1.2, 0.8)]["sheets"] == "4"
+
+
+def test_phase_params():
+    p = sweep.phase_params(level=2, max_steps=7)((1.5, 0.7))
+    assert p.contact.enabled and p.stepper.remesh_min_angle_deg == 12 and p.stepper.max_steps == 7
+    assert p.initial.level == 2 and p.target.a == 1.5 and p.target.v == 0.7
+    only_high = sweep.phase_params(contact=1.4)
+    assert not only_high((1.3, 0.8)).contact.enabled and only_high((1.4, 0.8)).contact.enabled
+    assert sweep.phase_params(remesh_deg=0)((1.2, 0.8)).stepper.remesh_min_angle_deg == 0
+    assert sweep._contact_option("off") is False and sweep._contact_option("1.4") == 1.4
+    # a diverged run counts as done for the phase diagram (deterministic), not for Table 1
+
+
+def test_phase_diagram_command_tiny(tmp_path, capsys):
+    """End to end on a 2-point grid at level 2 with 6 steps and 2 workers: CSV, figure; a second
+    call runs nothing (resumable)."""
+    args = types.SimpleNamespace(a="1.2,1.5", v="0.8", level=2, workers=2, max_steps=6,
+                                 out=str(tmp_path))
+    rc = sweep.phase_diagram_command(args)
+    assert rc == 1                                   # 6 steps: not converged → invalid
+    with open(tmp_path / "phase_diagram.csv") as f:
+        table = list(csv.reader(f))
+    assert len(table) == 3 and table[0] == sweep.PHASE_COLUMNS
+    for r in table[1:]:
+        d = dict(zip(table[0], r))
+        assert d["shape_class"] == "invalid" and d["measured_class"] and d["n_steps"] == "6"
+    assert _is_png(tmp_path / "phase_diagram.png")
+    assert json.loads((tmp_path / "a1.5_v0.8" / "sweep_params.json").read_text())["contact"]["enabled"]
+    capsys.readouterr()
+
+    def no_pool(*a, **k):
+        raise AssertionError("a finished point was run again")
+    import pytest as _pt
+    mp = _pt.MonkeyPatch()
+    mp.setattr(sweep.cf, "ProcessPoolExecutor", no_pool)
+    try:
+        assert sweep.phase_diagram_command(args) == 1
+    finally:
+        mp.undo()
+    assert "0/2 points valid" in capsys.readouterr().out
