@@ -125,7 +125,9 @@ def symmetry_axis(x, cells, center=(0.0, 0.0, 0.0), container_radius: float = 1.
                   "angle_to_mean_vertex_normal_deg": ang}
 
 
-def _frame(axis, azimuth):
+def slice_frame(axis, azimuth=0.0):
+    """(ê, u, w): unit axis ê and the in-plane direction u of the vertical slice at ``azimuth``
+    (the plane spanned by ê and u), w = ê × u."""
     e = np.asarray(axis, float) / np.linalg.norm(axis)
     ref = np.eye(3)[int(np.argmin(np.abs(e)))]
     u0 = ref - (ref @ e) * e
@@ -144,7 +146,7 @@ def vertical_profile(x, cells, axis, azimuth: float = 0.0, center=(0.0, 0.0, 0.0
     counter-clockwise in the (r, z) plane, longest first.
     """
     c0 = np.asarray(center, float)
-    e, u, w = _frame(axis, azimuth)
+    e, u, w = slice_frame(axis, azimuth)
     loops = slice_plane(x, cells, c0, w)
     return [orient_ccw(drop_duplicate_points(np.column_stack([(P - c0) @ u, (P - c0) @ e])))
             for P in loops]
@@ -281,7 +283,7 @@ def axisymmetry(x, cells, axis, height: float, center=(0.0, 0.0, 0.0), ds: float
     "n_loops"} or None if the plane misses the surface.
     """
     c0 = np.asarray(center, float)
-    e, u, v = _frame(axis, 0.0)
+    e, u, v = slice_frame(axis, 0.0)
     o = c0 + height * e
     loops = slice_plane(x, cells, o, e)
     if not loops:

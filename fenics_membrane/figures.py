@@ -24,7 +24,7 @@ import os
 
 import numpy as np
 
-from .analysis import symmetry_axis
+from .analysis import slice_frame, symmetry_axis
 from .curvature import signed_area
 from .errors import InputError
 from .slice import slice_plane
@@ -58,17 +58,6 @@ def load_run(run_dir: str) -> dict:
             "summary": summary}
 
 
-def _frame(axis, azimuth=0.0):
-    """(ê, u, w): the same frame as ``analysis.vertical_profile`` (slice plane spanned by ê, u)."""
-    e = np.asarray(axis, float) / np.linalg.norm(axis)
-    ref = np.eye(3)[int(np.argmin(np.abs(e)))]
-    u0 = ref - (ref @ e) * e
-    u0 /= np.linalg.norm(u0)
-    v0 = np.cross(e, u0)
-    u = np.cos(azimuth) * u0 + np.sin(azimuth) * v0
-    return e, u, np.cross(e, u)
-
-
 def slice_with_data(run: dict, names=("energy_density", "mean_curvature"), azimuth: float = 0.0,
                     center=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, dict]:
     """The longest loop of the vertical slice as (M,2) (r, z), counter-clockwise, and the point
@@ -82,7 +71,7 @@ def slice_with_data(run: dict, names=("energy_density", "mean_curvature"), azimu
     if axis is None:
         axis, _ = symmetry_axis(x, cells, center)
     c0 = np.asarray(center, float)
-    e, u, w = _frame(axis, azimuth)
+    e, u, w = slice_frame(axis, azimuth)
     names = [n for n in names if n in pd]
     eps = 1e-9
     extra = [pd[n].reshape(len(x), -1)[:, 0] * eps for n in names]

@@ -38,6 +38,11 @@ class Geometry:
     def kappa_n(self) -> np.ndarray:
         return np.einsum("ij,ij->i", self.kappa, self.omega)
 
+    def normal_stiffness(self):
+        """K as COO and the values of S_ij = K_ij ω_i·ω_j on its pattern."""
+        K = self.K.tocoo()
+        return K, K.data * np.einsum("ij,ij->i", self.omega[K.row], self.omega[K.col])
+
 
 def _kron3(K: sp.coo_matrix):
     """Rows, cols, values of K ⊗ I₃ in interleaved (3i+a) numbering."""
@@ -86,8 +91,7 @@ class BGNScheme(Scheme):
 
     def matrix(self, geo, tau):
         n = len(geo.m)
-        K = geo.K.tocoo()
-        s = K.data * np.einsum("ij,ij->i", geo.omega[K.row], geo.omega[K.col])
+        K, s = geo.normal_stiffness()
         r1, c1, v1 = _kron3(K)
         r2, c2, v2 = _diag3(n, geo.m[:, None] * geo.omega, 0, 0)       # m ω (transposed below)
         Co = np.einsum("kab,kb->ka", geo.C, geo.omega)
@@ -115,8 +119,7 @@ class NormalScheme(BGNScheme):
 
     def matrix(self, geo, tau):
         n = len(geo.m)
-        K = geo.K.tocoo()
-        s = K.data * np.einsum("ij,ij->i", geo.omega[K.row], geo.omega[K.col])
+        K, s = geo.normal_stiffness()
         oCo = np.einsum("ka,kab,kb->k", geo.omega, geo.C, geo.omega)
         d = np.arange(n)
         rows = np.concatenate([K.row, d, n + d, n + K.row])
