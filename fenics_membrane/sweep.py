@@ -57,12 +57,17 @@ TABLE1_PROTOCOL = {"initial": {"seed_depth": 0.2}, "stepper": {"ramp_steps": 100
 PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "converged", "self_intersections", "wall_s",
                  "valid", "measured_class", "nu_two_sphere", "reduced_volume", "n_steps",
                  "n_vertices", "stationarity", "sheets", "axisymmetry_deviation", "neck_aspect",
-                 "contact_area", "min_gap", "remeshes", "metastable_paper", "status", "reason"]
-# Phase-diagram protocol: the Table 1 growth protocol plus the self-contact barrier and
-# remeshing below 12° (see docs/phase_diagram.md); max_steps: a cap for the sweep.
+                 "contact_area", "min_gap", "remeshes", "metastable_paper", "status", "reason",
+                 "classify_note"]
+# Phase-diagram protocol: the Table 1 growth protocol (seed 0.2, ramp 100) plus, for a ≥ 1.4
+# only (``HIGH_GROWTH_FROM``), the self-contact barrier and remeshing below 12°: at a = 1.6 the
+# ramp stalls on collapsing triangles without remeshing, while at a = 1.1 the barrier (neck
+# sheets within d̂) and remeshing stop the relaxation from converging (docs/phase_diagram.md).
+# max_steps: the sweep's cap per point.
 PHASE_PROTOCOL = {"initial": {"seed_depth": 0.2},
-                  "stepper": {"ramp_steps": 100, "max_steps": 300, "remesh_min_angle_deg": 12.0},
-                  "contact": {"enabled": True}}
+                  "stepper": {"ramp_steps": 100, "max_steps": 400},
+                  "high_growth": {"contact": {"enabled": True}, "stepper": {"remesh_min_angle_deg": 12.0}}}
+HIGH_GROWTH_FROM = 1.4
 # points where the paper observed a metastable symmetry-broken (ellipsoid-like) state above an
 # axisymmetric global minimum (paper.tex, "High surface growth and symmetry breaking")
 PAPER_METASTABLE = {(1.5, 0.7), (1.6, 0.6)}
@@ -388,27 +393,85 @@ def two_sphere_nu(a: float, v: float) -> float | None:
 
 
 def phase_params(level: int = 3, stiffness: float | None = None, max_steps: int | None = None,
-                 contact: bool | float | None = True, remesh_deg: float | None = None,
-                 protocol: dict | None = None):
-    """make_params for phase-diagram points: ``PHASE_PROTOCOL`` at icosphere ``level``.
+                 contact: bool | float | None = None, remesh_deg: float | None = None,
+                 protocol: dict | None = None, high_from: float = HIGH_GROWTH_FROM):
+    """make_params for phase-diagram points: ``PHASE_PROTOCOL`` at icosphere ``level``; points
+    with a ≥ ``high_from`` get the protocol's 'high_growth' settings (contact barrier, remeshing).
 
-    ``contact``: True (every point, the default), False (never), or a number a₀: only points with
-    a ≥ a₀. ``remesh_deg``: remeshing threshold angle (0: off; None: the protocol's 12°).
+    ``contact``: None (the protocol: a ≥ high_from), True (every point), False (never), or a
+    number a₀ (points with a ≥ a₀). ``remesh_deg``: remeshing threshold angle for every point
+    (0: off; None: the protocol, 12° for a ≥ high_from).
     """
     proto = PHASE_PROTOCOL if protocol is None else protocol
-    base = table1_params(level, stiffness, max_steps, protocol={k: v for k, v in proto.items() if k != "contact"})
+    high = proto.get("high_growth", {})
+    base = table1_params(level, stiffness, None,
+                         protocol={k: v for k, v in proto.items() if k != "high_growth"})
 
     def make(pt):
         p = base(pt)
-        on = proto.get("contact", {}).get("enabled", False) if contact is None else contact
-        if not isinstance(on, bool):
-            on = pt[0] >= float(on) - 1e-9
-        p = p.replace("contact", **{**{k: v for k, v in proto.get("contact", {}).items() if k != "enabled"},
-                                    "enabled": bool(on)})
+        is_high = pt[0] >= high_from - 1e-9
+        if is_high:
+            for sec, ch in high.items():
+                p = p.replace(sec, **ch)
+        if contact is not None:
+            on = contact if isinstance(contact, bool) else pt[0] >= float(contact) - 1e-9
+            p = p.replace("contact", enabled=bool(on))
         if remesh_deg is not None:
             p = p.replace("stepper", remesh_min_angle_deg=float(remesh_deg))
+        if max_steps is not None:
+            p = p.replace("stepper", max_steps=max_steps)
         return p
     return make
+
+
+STOMATOCYTE_BAND = 0.1   # least width (in R) of the band of axis-parallel lines crossing ≥ 6 sheets
+
+
+def six_sheet_band(run: dict, container_radius: float = 1.0, n_lines: int = 191) -> float:
+    """Width (units of R) of the widest set of axis-parallel lines (``classify.count_sheets``'s
+    lines, both slice planes) that cross ≥ 6 membrane sheets. ``classify`` calls a state
+    stomatocyte-like when a single line does; on a coarse mesh a neck wall that is nearly parallel
+    to the axis and zig-zags across one line gives 6 crossings on that line alone."""
+    import numpy as np
+    from .analysis import vertical_profile
+    from .classify import _vertical_line_crossings
+    axis = (run["summary"].get("shape_analysis") or {}).get("axis")
+    if axis is None:
+        return 0.0
+    offsets = np.linspace(-0.95, 0.95, n_lines) * container_radius
+    d = offsets[1] - offsets[0]
+    best = 0.0
+    for az in (0.0, np.pi / 2):
+        loops = vertical_profile(run["x"], run["cells"], np.asarray(axis, float), az)
+        if not loops:
+            continue
+        hit = sum(_vertical_line_crossings(lp, offsets) for lp in loops) >= 6
+        run_len = 0
+        for h in hit:          # longest run of consecutive lines (one side of the axis)
+            run_len = run_len + 1 if h else 0
+            best = max(best, run_len * d)
+    return float(best)
+
+
+def checked_class(run_dir: str, summary: dict) -> tuple[str, str | None]:
+    """(class, note): the run's ``shape_class``, except that a 'stomatocyte-like' verdict whose
+    six-sheet band is narrower than ``STOMATOCYTE_BAND`` is re-decided by the classifier's other
+    criteria (axisymmetry deviation, neck aspect)."""
+    from .classify import MAX_DEVIATION, MAX_NECK_ASPECT
+    from .figures import load_run
+    cls = summary.get("shape_class") or "unknown"
+    if cls != "stomatocyte-like":
+        return cls, None
+    try:
+        band = six_sheet_band(load_run(run_dir))
+    except Exception as e:   # no shape.vtu
+        return cls, f"six-sheet band not measured: {e}"
+    if band >= STOMATOCYTE_BAND:
+        return cls, f"six-sheet band {band:.2f} R"
+    c = (summary.get("shape_analysis") or {}).get("classification") or {}
+    dev, asp = c.get("axisymmetry_deviation"), c.get("neck_aspect")
+    round_ = dev is not None and dev < MAX_DEVIATION and (asp is None or asp < MAX_NECK_ASPECT)
+    return ("axisymmetric" if round_ else "ellipsoid-like"), f"classify said stomatocyte-like, six-sheet band only {band:.2f} R"
 
 
 def write_phase_csv(rows: list[dict], path: str) -> None:
@@ -419,17 +482,20 @@ def write_phase_csv(rows: list[dict], path: str) -> None:
             w.writerow([_csv_value(r.get(c)) for c in PHASE_COLUMNS])
 
 
-def phase_rows(summaries: dict, metastable=PAPER_METASTABLE) -> list[dict]:
+def phase_rows(summaries: dict, metastable=PAPER_METASTABLE, run_dirs: dict | None = None) -> list[dict]:
     """One dict per point with PHASE_COLUMNS. ``shape_class`` is the classifier's class of a valid
     state (converged, no self-intersections), 'invalid' otherwise (a self-intersecting or
     unconverged final state is not a result); ``measured_class`` is the classifier's verdict on
-    whatever state the run ended in."""
+    whatever state the run ended in (``checked_class`` when ``run_dirs`` {point: dir} is given;
+    ``classify_note`` says when it differs from the run's own ``shape_class``)."""
     rows = []
     for (a, v), s in summaries.items():
         s = s or {}
         cl = (s.get("shape_analysis") or {}).get("classification") or {}
         reason = invalid_reason(s if s else None)
-        measured = s.get("shape_class") or "unknown"
+        measured, note = s.get("shape_class") or "unknown", None
+        if run_dirs and (a, v) in run_dirs and s:
+            measured, note = checked_class(run_dirs[(a, v)], s)
         rows.append({"a": a, "v": v, "shape_class": measured if reason is None else "invalid",
                      "measured_class": measured,
                      "e_b": _num(s.get("e_b")), "converged": bool(s.get("converged", False)),
@@ -441,17 +507,17 @@ def phase_rows(summaries: dict, metastable=PAPER_METASTABLE) -> list[dict]:
                      "axisymmetry_deviation": _num(cl.get("axisymmetry_deviation")),
                      "neck_aspect": _num(cl.get("neck_aspect")),
                      "contact_area": _num(s.get("contact_area")), "min_gap": _num(s.get("min_gap")),
-                     "remeshes": s.get("remeshes"),
+                     "remeshes": s.get("remeshes"), "classify_note": note,
                      "metastable_paper": any(abs(a - ma) < 1e-9 and abs(v - mv) < 1e-9 for ma, mv in metastable)})
     return rows
 
 
 def slit_azimuth(run: dict) -> float:
-    """Azimuth (``figures._frame`` convention) of the vertical plane perpendicular to the slit:
+    """Azimuth (``analysis.slice_frame`` convention) of the vertical plane perpendicular to the slit:
     the plane through the axis and the *short* principal direction of the horizontal section at
     the neck (0 for a round neck or when there is no neck)."""
     import numpy as np
-    from .figures import _frame
+    from .analysis import slice_frame as _frame
     from .slice import slice_plane
     s = run["summary"]
     axis = (s.get("shape_analysis") or {}).get("axis")
@@ -528,9 +594,11 @@ def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.6
 
 
 def _contact_option(x):
-    """CLI --contact value: None/'on'/True → every point, 'off'/False → none, a number a₀ →
-    points with a ≥ a₀."""
-    if x is None or x is True or x in ("on", "true", "yes"):
+    """CLI --contact value: None → the protocol (a ≥ HIGH_GROWTH_FROM), 'on'/True → every point,
+    'off'/False → none, a number a₀ → points with a ≥ a₀."""
+    if x is None:
+        return None
+    if x is True or x in ("on", "true", "yes"):
         return True
     if x is False or x in ("off", "false", "no"):
         return False
@@ -560,7 +628,7 @@ def phase_diagram_command(args) -> int:
                         getattr(args, "max_steps", None), _contact_option(getattr(args, "contact", None)),
                         getattr(args, "remesh", None))
     summaries = run_grid(points, make, args.out, getattr(args, "workers", 1) or 1, accept_diverged=True)
-    rows = phase_rows(summaries)
+    rows = phase_rows(summaries, run_dirs={pt: os.path.join(args.out, case_name(pt)) for pt in points})
     write_phase_csv(rows, os.path.join(args.out, "phase_diagram.csv"))
     for r in rows:
         r["run_dir"] = os.path.join(args.out, case_name((r["a"], r["v"])))

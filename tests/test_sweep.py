@@ -134,7 +134,7 @@ def test_slice_data_interpolation(small_run):
     run = load_run(str(out / "a1.2_v0.8"))
     run["point_data"]["lin"] = run["x"] @ np.array([0.3, -0.2, 0.7]) + 1.0
     rz, data = slice_with_data(run, names=("lin", "energy_density"))
-    e, u, _ = __import__("fenics_membrane.figures", fromlist=["_frame"])._frame(run["summary"]["shape_analysis"]["axis"])
+    e, u, _ = __import__("fenics_membrane.analysis", fromlist=["slice_frame"]).slice_frame(run["summary"]["shape_analysis"]["axis"])
     X = np.outer(rz[:, 0], u) + np.outer(rz[:, 1], e)
     np.testing.assert_allclose(data["lin"], X @ np.array([0.3, -0.2, 0.7]) + 1.0, atol=1e-6)
     ed = run["point_data"]["energy_density"]
@@ -191,17 +191,22 @@ def test_phase_params():
     p = sweep.phase_params(level=2, max_steps=7)((1.5, 0.7))
     assert p.contact.enabled and p.stepper.remesh_min_angle_deg == 12 and p.stepper.max_steps == 7
     assert p.initial.level == 2 and p.target.a == 1.5 and p.target.v == 0.7
-    only_high = sweep.phase_params(contact=1.4)
-    assert not only_high((1.3, 0.8)).contact.enabled and only_high((1.4, 0.8)).contact.enabled
+    low = sweep.phase_params()((1.3, 0.8))     # below HIGH_GROWTH_FROM: the Table 1 protocol
+    assert not low.contact.enabled and low.stepper.remesh_min_angle_deg == 0
+    assert low.stepper.max_steps == sweep.PHASE_PROTOCOL["stepper"]["max_steps"]
+    assert sweep.phase_params()((1.4, 0.8)).contact.enabled
+    every = sweep.phase_params(contact=True)
+    assert every((1.1, 0.8)).contact.enabled and every((1.1, 0.8)).stepper.remesh_min_angle_deg == 0
     assert sweep.phase_params(remesh_deg=0)((1.2, 0.8)).stepper.remesh_min_angle_deg == 0
     assert sweep._contact_option("off") is False and sweep._contact_option("1.4") == 1.4
+    assert sweep._contact_option(None) is None
     # a diverged run counts as done for the phase diagram (deterministic), not for Table 1
 
 
 def test_phase_diagram_command_tiny(tmp_path, capsys):
     """End to end on a 2-point grid at level 2 with 6 steps and 2 workers: CSV, figure; a second
     call runs nothing (resumable)."""
-    args = types.SimpleNamespace(a="1.2,1.5", v="0.8", level=2, workers=2, max_steps=6,
+    args = types.SimpleNamespace(a="1.2,1.5", v="0.8", level=2, workers=2, max_steps=6, contact=None,
                                  out=str(tmp_path))
     rc = sweep.phase_diagram_command(args)
     assert rc == 1                                   # 6 steps: not converged → invalid
