@@ -42,3 +42,14 @@ def area_variation(V, X):
     """δA_h[χ⃗] = (∇X, ∇χ⃗) = ∫ ∇_s·χ⃗ dA (for the Taylor test against numpy)."""
     chi = ufl.TestFunction(V)
     return ufl.inner(ufl.grad(X), ufl.grad(chi)) * ufl.dx
+
+
+def lagrangian(V, kappa):
+    """L(X, κ⃗, Y⃗ = κ⃗) = ½(|κ⃗|², 1)^h − (κ⃗, κ⃗)^h − (∇X, ∇κ⃗), method note §1.1.
+
+    Its shape derivative at fixed nodal κ⃗ is δE_h (1.2): ``ufl.derivative(L, x, χ⃗)`` with
+    x = SpatialCoordinate (a CoordinateDerivative). (∇X, ∇Y⃗) is written ∫ tr ∇Y⃗, which equals
+    ∫ P : ∇Y⃗ because the rows of the tangential gradient are tangential.
+    """
+    dxv = lumped_dx(V.mesh)
+    return (0.5 * ufl.inner(kappa, kappa) - ufl.inner(kappa, kappa)) * dxv - ufl.tr(ufl.grad(kappa)) * ufl.dx

@@ -98,3 +98,17 @@ def test_container_penalty_taylor_and_zero_inside():
     d = rng.standard_normal(x.shape)
     rem = _taylor_remainders(lambda z: cont.energy(z, c), cont.gradient(y, c), y, d)
     assert np.all(np.log2(rem[:-1] / rem[1:]) > 1.8)
+
+
+def test_hand_written_gradient_equals_ufl_shape_derivative(perturbed_ellipsoid):
+    """(1.2) against UFL's automatic shape derivative of the Lagrangian (CoordinateDerivative)."""
+    import ufl
+    d, x, _ = perturbed_ellipsoid
+    kappa = d.curvature(x)
+    g = d.bending_gradient(x, kappa)          # also moves the geometry to x
+    K = fem.Function(d.mesh.V)
+    K.x.array[:] = kappa.ravel()
+    L = forms.lagrangian(d.mesh.V, K)
+    dL = ufl.derivative(L, ufl.SpatialCoordinate(d.mesh.msh), ufl.TestFunction(d.mesh.V))
+    auto = fem.petsc.assemble_vector(compat.form(dL)).getArray().reshape(-1, 3)
+    assert np.abs(auto - g).max() < 1e-12 * np.abs(g).max()
