@@ -97,9 +97,8 @@ def test_main_dispatch_without_command(capsys):
     assert "report" in capsys.readouterr().out
 
 
-@pytest.mark.slow
 def test_quick_report(tmp_path):
-    """The --quick path end to end (FEM L2-3, Loop k=3, axisym N=16): ~1-2 min on a loaded machine."""
+    """The --quick path end to end (FEM L2-3, Loop k=3, axisym N=16): ≈ 25 s on the loaded 2-core machine."""
     from validation.__main__ import main
     assert main(["report", "--out", str(tmp_path), "--quick", "--fem-free-dir", str(tmp_path / "none")]) == 0
     rows = list(csv.DictReader(open(tmp_path / "report.csv")))

@@ -1,7 +1,8 @@
 """Cross-method report: the same cases with the P1 FEM, the Loop reference and the axisymmetric one.
 
     python -m validation report --out DIR [--quick] [--fem-free-dir results/fem_free]
-                                [--confined-levels 3 4] [--reuse-confined 4=/path/t1_l4]
+                                [--confined-levels 3 4] [--optional-levels 5]
+                                [--reuse-confined 4=/path/t1_l4] [--loop-k 6] [--no-run]
 
 Methods (one record each; ``DIR/report.csv`` holds them all):
 
@@ -10,7 +11,9 @@ Methods (one record each; ``DIR/report.csv`` holds them all):
   reused: free runs are looked up first in ``--fem-free-dir`` (read only; a directory there
   without ``summary.json`` is a run in progress and that level is skipped, not duplicated), then
   in ``DIR/fem_free``; confined runs in the ``--reuse-confined LEVEL=DIR`` directories, then in
-  ``DIR/fem_confined_L<level>``. Missing runs are computed into DIR.
+  ``DIR/fem_confined_L<level>``. Missing runs are computed into DIR, except at the
+  ``--optional-levels`` (confined level 5 by default: ≈ 10–15 min per case on 2 loaded cores),
+  which are only read where a finished run exists.
 * ``fem_richardson`` — e_∞ = (4 e_fine − e_coarse)/3 from the two finest valid levels (order 2,
   h halves per level); its error bar is |e_∞ − e_fine|.
 * ``loop`` — ``loop_relax`` on a geodesic control net (free: ``spheroid_net(k, ν, branch)``;
@@ -167,9 +170,14 @@ def extrapolate(recs: list[dict]) -> dict | None:
         return None
     e = richardson(c["e_b"], f["e_b"])
     meas = {k: richardson(_num(c[k]), _num(f[k])) for k in MEASURES if c[k] != "" and f[k] != ""}
+    note = f"(4 e_L{f['level']} - e_L{c['level']})/3"
+    if len(ok) >= 3 and ok[-3]["level"] == c["level"] - 1 and ok[-3]["branch_reached"] == c["branch_reached"]:
+        d1, d2 = c["e_b"] - ok[-3]["e_b"], f["e_b"] - c["e_b"]
+        if d1 * d2 > 0:
+            note += f"; observed order log2(dE_{c['level'] - 1}{c['level']}/dE_{c['level']}{f['level']}) = {math.log2(d1 / d2):.2f}"
     return record(f["case"], "fem_richardson", f"{c['level']}-{f['level']}", e,
                   branch_reached=f["branch_reached"], converged=True, error_bar=abs(e - f["e_b"]),
-                  note=f"(4 e_L{f['level']} - e_L{c['level']})/3", **meas)
+                  note=note, **meas)
 
 
 # ---------------------------------------------------------------- Loop
@@ -270,6 +278,11 @@ def _fmt(x, nd=6):
     return "—" if not math.isfinite(x) else f"{x:.{nd}f}"
 
 
+def _pm(x):
+    x = _num(x)
+    return "" if not math.isfinite(x) else f" ± {abs(x):.0e}"
+
+
 def _dev(x, nd=1):
     x = _num(x)
     return "—" if not math.isfinite(x) else f"{x:+.{nd}e}"
@@ -335,6 +348,18 @@ def case_summary(case: str, recs: list[dict], by_case: dict) -> dict:
     return out
 
 
+def _other_refs(case: str, best: dict, by_case: dict) -> str:
+    """'; prolate ref 1.18…' when a result of an oblate start reached the other branch."""
+    if not case.startswith("free_"):
+        return ""
+    start, out = case.split("_")[1], ""
+    for br in sorted({r["branch_reached"] for r in best.values() if r["branch_reached"]} - {start}):
+        ref = reference_for({"case": case, "branch_reached": br}, by_case)
+        if ref is not None:
+            out += f"; {br} ref {_fmt(ref['e_b'], 7)}"
+    return out
+
+
 def write_md(records: list[dict], path: str, title: str = "Cross-method report") -> str:
     by_case: dict[str, list[dict]] = {}
     for r in records:
@@ -346,7 +371,8 @@ def write_md(records: list[dict], path: str, title: str = "Cross-method report")
              "Error bars: FEM∞ |e_∞ − e_finest| (Richardson difference), axisym |e(N) − e(N_prev)|. "
              "Spread: max − min over FEM∞, Loop and axisym values on the start branch.", ""]
     for kind, label in (("free_", "Free vesicles (a = 1, v = ν)"), ("confined_", f"Confined, Table 1 cases (μ_c = {MU_C:g})")):
-        cases = [c for c in by_case if c.startswith(kind)]
+        cases = [c for c in by_case if c.startswith(kind)
+                 and any(r["method"] != "axisym" for r in by_case[c])]   # references alone: no row
         if not cases:
             continue
         lines += [f"## {label}", "",
@@ -373,13 +399,15 @@ def write_md(records: list[dict], path: str, title: str = "Cross-method report")
             fr, lp, ax = b.get("fem_richardson"), b.get("loop"), b.get("axisym")
             lines.append(
                 f"| {c} | " + " | ".join(cells) +
-                f" | {_fmt(fr['e_b']) + ' ± ' + _dev(fr['error_bar'], 0) if fr else '—'}"
+                f" | {_fmt(fr['e_b']) + _pm(fr['error_bar']) if fr else '—'}"
                 f" | {(_fmt(lp['e_b']) + ' (' + str(lp['n_points']) + (', ' + lp['branch_reached'] if lp['branch_reached'] and lp['branch_reached'] != c.split('_')[1] else '') + ')') if lp else '—'}"
-                f" | {(_fmt(ax['e_b'], 7) + (' ± ' + _dev(ax['error_bar'], 0) if _num(ax['error_bar']) == _num(ax['error_bar']) and ax['error_bar'] != '' else '')) if ax else '—'}"
+                f" | {(_fmt(ax['e_b'], 7) + _pm(ax['error_bar']) + _other_refs(c, b, by_case)) if ax else '—'}"
                 f" | {_dev(s['dev'].get('fem_richardson'))} | {_dev(s['dev'].get('loop'))}"
-                f" | {_dev(s['spread'])} | {s['verdict']} |")
+                f" | {_fmt(s['spread'], 6) if math.isfinite(s['spread']) else '—'} | {s['verdict']} |")
             notes += [f"* {c}: {n}" for n in s["notes"]]
             notes += [f"* {c} FEM L{r['level']}: {r['note']}" for r in s["fem"] if str(r["note"]).startswith("INVALID")]
+            if fr and "observed order" in str(fr["note"]):
+                notes.append(f"* {c} FEM∞: {fr['note']}")
         lines += [""] + notes + ([""] if notes else [])
         if kind == "confined_":
             lines += ["Shape measures (finest valid FEM level, FEM∞ where two levels are valid, axisym):", "",
@@ -442,7 +470,7 @@ def plot_energy_error(records: list[dict], path: str) -> None:
 # ---------------------------------------------------------------- driver
 
 def build(out: str, *, quick: bool = False, fem_free_dirs=(), free_levels=(3, 4, 5),
-          confined_levels=(3, 4), reuse_confined=None, nus=FREE_NUS, branches=BRANCHES,
+          confined_levels=(3, 4), optional_levels=(), reuse_confined=None, nus=FREE_NUS, branches=BRANCHES,
           confined=TABLE1, loop_k: int = 6, loop_confined=((1.2, 0.8),), run: bool = True,
           loop_kw=None) -> list[dict]:
     """Run (or read) every case with every method and return the records."""
@@ -469,8 +497,9 @@ def build(out: str, *, quick: bool = False, fem_free_dirs=(), free_levels=(3, 4,
                 records.append(r)
     reuse_confined = reuse_confined or {}
     for a, v in confined:
-        fem = [r for L in confined_levels
-               if (r := fem_confined(a, v, L, os.path.join(out, f"fem_confined_L{L}"), reuse_confined, run)) is not None]
+        fem = [r for L in sorted(set(confined_levels) | set(optional_levels))
+               if (r := fem_confined(a, v, L, os.path.join(out, f"fem_confined_L{L}"), reuse_confined,
+                                     run and L not in optional_levels)) is not None]
         records += fem
         if (e := extrapolate(fem)) is not None:
             records.append(e)
@@ -493,6 +522,8 @@ def main(argv=None) -> int:
                     help="finished fem_study run directories to reuse (default results/fem_free)")
     ap.add_argument("--free-levels", type=int, nargs="+", default=[3, 4, 5])
     ap.add_argument("--confined-levels", type=int, nargs="+", default=[3, 4])
+    ap.add_argument("--optional-levels", type=int, nargs="+", default=[5],
+                    help="confined levels read where a finished run exists, never computed (default 5)")
     ap.add_argument("--reuse-confined", action="append", default=[], metavar="LEVEL=DIR",
                     help="Table 1 run directories (a1.2_v0.8/summary.json …) to reuse at LEVEL")
     ap.add_argument("--loop-k", type=int, default=6, help="geodesic net size (10k²+2 control points); 0: no Loop")
@@ -510,7 +541,7 @@ def main(argv=None) -> int:
     else:
         recs = build(a.out, fem_free_dirs=a.fem_free_dir or ["results/fem_free"],
                      free_levels=a.free_levels, confined_levels=a.confined_levels,
-                     reuse_confined=reuse, confined=() if a.no_confined else TABLE1,
+                     optional_levels=a.optional_levels, reuse_confined=reuse, confined=() if a.no_confined else TABLE1,
                      loop_k=a.loop_k, run=not a.no_run)
     write_csv(recs, os.path.join(a.out, "report.csv"))
     text = write_md(recs, os.path.join(a.out, "report.md"))
