@@ -215,6 +215,19 @@ def loop_result(case: str, out: str, k: int, run: bool = True, **kw) -> dict | N
     return d
 
 
+def loop_records(case: str, out: str, k: int, run: bool = True, **kw) -> list[dict]:
+    """Records of the Loop run at net size k (computed if missing) and of any other cached net of
+    the same case in ``out`` (e.g. a finer one run by hand), coarse to fine."""
+    import glob
+    ks = {k} | {int(p.rsplit("_k", 1)[1][:-5]) for p in glob.glob(os.path.join(out, f"{case}_k*.json"))}
+    recs = []
+    for kk in sorted(ks):
+        d = loop_result(case, out, kk, run and kk == k, **kw)
+        if d is not None:
+            recs.append(loop_record(case, d))
+    return recs
+
+
 def loop_record(case: str, d: dict) -> dict:
     note = f"|c| {d.get('constraint_residual', float('nan')):.1e}, {d.get('iterations')} L-BFGS its, {d.get('seconds', 0):.0f} s"
     if d.get("mu_c"):
@@ -343,8 +356,8 @@ def case_summary(case: str, recs: list[dict], by_case: dict) -> dict:
     out["spread"] = (max(same) - min(same)) if len(same) > 1 else float("nan")
     ok_f = abs(out["dev"].get("fem_richardson", np.nan)) <= TOL_FEM
     ok_l = abs(out["dev"].get("loop", np.nan)) <= TOL_LOOP
-    out["verdict"] = ("FEM∞ " + ("ok" if ok_f else "—" if "fem_richardson" not in out["dev"] else "OFF")
-                      + ", Loop " + ("ok" if ok_l else "—" if "loop" not in out["dev"] else "OFF"))
+    out["verdict"] = ("FEM∞ " + ("ok" if ok_f else "—" if "fem_richardson" not in out["dev"] else "MISS")
+                      + ", Loop " + ("ok" if ok_l else "—" if "loop" not in out["dev"] else "MISS"))
     return out
 
 
@@ -408,6 +421,16 @@ def write_md(records: list[dict], path: str, title: str = "Cross-method report")
             notes += [f"* {c} FEM L{r['level']}: {r['note']}" for r in s["fem"] if str(r["note"]).startswith("INVALID")]
             if fr and "observed order" in str(fr["note"]):
                 notes.append(f"* {c} FEM∞: {fr['note']}")
+            loops = [r for r in by_case[c] if r["method"] == "loop"]
+            if len(loops) > 1 and ax:
+                notes.append(f"* {c} Loop − axisym by net: " + ", ".join(
+                    f"{r['n_points']} points {_num(r['e_b']) - _num(ax['e_b']):+.2e}" for r in loops))
+            errs = [(int(r["level"]), _num(r["e_b"]) - _num(ref["e_b"])) for r in s["fem"]
+                    if r["converged"] in (True, "True") and (ref := reference_for(r, by_case)) is not None]
+            if len(errs) >= 2:
+                ratios = [e0 / e1 for (l0, e0), (l1, e1) in zip(errs, errs[1:]) if l1 == l0 + 1 and e1 != 0]
+                notes.append(f"* {c} FEM − axisym per level: " + ", ".join(f"L{L} {e:+.2e}" for L, e in errs)
+                             + (" (ratios " + ", ".join(f"{q:.2f}" for q in ratios) + "; 4 = order 2)" if ratios else ""))
         lines += [""] + notes + ([""] if notes else [])
         if kind == "confined_":
             lines += ["Shape measures (finest valid FEM level, FEM∞ where two levels are valid, axisym):", "",
@@ -435,7 +458,8 @@ def plot_energy_error(records: list[dict], path: str) -> None:
         by_case.setdefault(r["case"], []).append(r)
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     hs_all, es_all = [], []
-    for c, recs in by_case.items():
+    colours = plt.cm.tab20(np.linspace(0, 1, 20))
+    for i, (c, recs) in enumerate(by_case.items()):
         pts = []
         for r in sorted((q for q in recs if q["method"] == "fem"), key=lambda q: int(q["level"])):
             ref = reference_for(r, by_case)
@@ -448,7 +472,7 @@ def plot_energy_error(records: list[dict], path: str) -> None:
             continue
         h, e, ok = map(np.array, zip(*pts))
         style = "-" if c.startswith("free_") else "--"
-        line, = ax.loglog(h, e, style, marker="o", label=c, lw=1)
+        line, = ax.loglog(h, e, style, marker="o", label=c, lw=1, color=colours[(2 * i) % 20 + (2 * i) // 20 % 2])
         if (~ok).any():
             ax.loglog(h[~ok], e[~ok], "x", color=line.get_color(), ms=9)
         hs_all += list(h)
@@ -487,9 +511,7 @@ def build(out: str, *, quick: bool = False, fem_free_dirs=(), free_levels=(3, 4,
             if (e := extrapolate(fem)) is not None:
                 records.append(e)
             if loop_k:
-                d = loop_result(case, os.path.join(out, "loop"), loop_k, run, **loop_kw)
-                if d is not None:
-                    records.append(loop_record(case, d))
+                records += loop_records(case, os.path.join(out, "loop"), loop_k, run, **loop_kw)
     # axisymmetric references for both branches of every ν (a result may reach the other branch)
     for nu in nus:
         for branch in BRANCHES:
@@ -504,10 +526,8 @@ def build(out: str, *, quick: bool = False, fem_free_dirs=(), free_levels=(3, 4,
         if (e := extrapolate(fem)) is not None:
             records.append(e)
         if loop_k and (a, v) in loop_confined:
-            d = loop_result(confined_case(a, v), os.path.join(out, "loop"), loop_k, run,
-                            mu=MU_C, **loop_kw)
-            if d is not None:
-                records.append(loop_record(confined_case(a, v), d))
+            records += loop_records(confined_case(a, v), os.path.join(out, "loop"), loop_k, run,
+                                    mu=MU_C, **loop_kw)
         if (r := axisym_confined(a, v, MU_C, stored)) is not None:
             records.append(r)
     return records
