@@ -58,7 +58,7 @@ PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "converged", "self_intersection
                  "valid", "measured_class", "nu_two_sphere", "reduced_volume", "n_steps",
                  "n_vertices", "stationarity", "sheets", "axisymmetry_deviation", "neck_aspect",
                  "contact_area", "min_gap", "remeshes", "metastable_paper", "status", "reason",
-                 "classify_note"]
+                 "classify_note", "contact_enabled", "tol", "run_dir"]
 # Phase-diagram protocol: the Table 1 growth protocol (seed 0.2, ramp 100) plus, for a ≥ 1.4
 # only (``HIGH_GROWTH_FROM``), the self-contact barrier and remeshing below 12°: at a = 1.6 the
 # ramp stalls on collapsing triangles without remeshing, while at a = 1.1 the barrier (neck
@@ -68,6 +68,12 @@ PHASE_PROTOCOL = {"initial": {"seed_depth": 0.2},
                   "stepper": {"ramp_steps": 100, "max_steps": 400},
                   "high_growth": {"contact": {"enabled": True}, "stepper": {"remesh_min_angle_deg": 12.0}}}
 HIGH_GROWTH_FROM = 1.4
+# Second pass: a point below HIGH_GROWTH_FROM whose final state intersects itself (the neck
+# sheets cross at small v) is run again from scratch with the barrier on, in OUT/RETRY_DIR/.
+# With the barrier the stationarity residual levels off near 1e-4 while the energy is constant
+# to 8 digits (the barrier's active set switches), so that pass stops at RETRY_TOL.
+RETRY_DIR = "contact_retry"
+RETRY_TOL = 1e-4
 # points where the paper observed a metastable symmetry-broken (ellipsoid-like) state above an
 # axisymmetric global minimum (paper.tex, "High surface growth and symmetry breaking")
 PAPER_METASTABLE = {(1.5, 0.7), (1.6, 0.6)}
@@ -148,8 +154,9 @@ def _worker(params: dict, out: str) -> dict:
 
 
 def _log_done(name, s, t0):
+    w = _num(s.get("wall_s"))
     log.info("%s: %s in %.0f s: %s, e_b %s, %s self-intersections", name, s.get("status"),
-             time.perf_counter() - t0, "converged" if s.get("converged") else "NOT converged",
+             w if w is not None else time.perf_counter() - t0, "converged" if s.get("converged") else "NOT converged",
              f"{s['e_b']:.4f}" if isinstance(s.get("e_b"), (int, float)) else "-",
              s.get("self_intersections", "?"))
 
@@ -508,6 +515,8 @@ def phase_rows(summaries: dict, metastable=PAPER_METASTABLE, run_dirs: dict | No
                      "neck_aspect": _num(cl.get("neck_aspect")),
                      "contact_area": _num(s.get("contact_area")), "min_gap": _num(s.get("min_gap")),
                      "remeshes": s.get("remeshes"), "classify_note": note,
+                     "contact_enabled": s.get("contact_enabled"), "tol": _num(s.get("tol")),
+                     "run_dir": (run_dirs or {}).get((a, v)),
                      "metastable_paper": any(abs(a - ma) < 1e-9 and abs(v - mv) < 1e-9 for ma, mv in metastable)})
     return rows
 
@@ -552,7 +561,7 @@ def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.6
     import numpy as np
     from .figures import _plt, load_run, slice_with_data
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8.0, 6.2))
+    fig, ax = plt.subplots(figsize=(9.6, 6.2))
     a_all = [r["a"] for r in rows] or [1.0, 1.7]
     v_all = [r["v"] for r in rows] or [0.5, 0.9]
     aa = np.linspace(1.0, max(a_all) + 0.1, 300)
@@ -585,7 +594,7 @@ def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.6
     ax.set_aspect("equal")
     ax.set_xlabel("scaled area a")
     ax.set_ylabel("scaled volume v")
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     ax.set_title("morphological phase diagram (dotted slice: paper's metastable point)", fontsize=9)
     fig.tight_layout()
     fig.savefig(png, dpi=150)
@@ -627,11 +636,24 @@ def phase_diagram_command(args) -> int:
     make = phase_params(getattr(args, "level", None) or 3, getattr(args, "stiffness", None),
                         getattr(args, "max_steps", None), _contact_option(getattr(args, "contact", None)),
                         getattr(args, "remesh", None))
-    summaries = run_grid(points, make, args.out, getattr(args, "workers", 1) or 1, accept_diverged=True)
-    rows = phase_rows(summaries, run_dirs={pt: os.path.join(args.out, case_name(pt)) for pt in points})
+    workers = getattr(args, "workers", 1) or 1
+    summaries = run_grid(points, make, args.out, workers, accept_diverged=True)
+    run_dirs = {pt: os.path.join(args.out, case_name(pt)) for pt in points}
+    retry = [pt for pt in points if (summaries[pt] or {}).get("self_intersections")
+             and not make(pt).contact.enabled]
+    if retry:
+        def make_retry(pt):
+            return make(pt).replace("contact", enabled=True).replace("stepper", tol=RETRY_TOL)
+        log.info("%d self-intersecting point(s) again with the contact barrier: %s", len(retry),
+                 ", ".join(case_name(pt) for pt in retry))
+        rdir = os.path.join(args.out, RETRY_DIR)
+        for pt, s in run_grid(retry, make_retry, rdir, workers, accept_diverged=True).items():
+            summaries[pt] = dict(s or {}, retried_with_contact=True)
+            run_dirs[pt] = os.path.join(rdir, case_name(pt))
+    rows = phase_rows(summaries, run_dirs=run_dirs)
     write_phase_csv(rows, os.path.join(args.out, "phase_diagram.csv"))
     for r in rows:
-        r["run_dir"] = os.path.join(args.out, case_name((r["a"], r["v"])))
+        r["run_dir"] = run_dirs[(r["a"], r["v"])]
     try:
         phase_figure(rows, os.path.join(args.out, "phase_diagram.png"))
     except Exception as e:
