@@ -80,8 +80,12 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("phase-diagram", help="the morphological phase diagram over an (a, v) grid")
     d.add_argument("--a", default="1.1:1.7:0.1", help="a grid start:stop:step (inclusive)")
     d.add_argument("--v", default="0.5:0.9:0.1", help="v grid start:stop:step (inclusive)")
-    d.add_argument("--level", type=_number(int), default=4, help="icosphere level (default 4)")
+    d.add_argument("--level", type=_number(int), default=3, help="icosphere level (default 3)")
     d.add_argument("--workers", type=_number(int), default=1, help="parallel worker processes")
+    d.add_argument("--max-steps", type=_number(int), help="step limit per point")
+    d.add_argument("--stiffness", type=_number(float), help="container penalty μ_c")
+    d.add_argument("--contact", help="self-contact: on, off, or a0 (points with a ≥ a0; default 1.4)")
+    d.add_argument("--remesh", type=_number(float), metavar="DEG", help="remesh below DEG degrees")
     d.add_argument("--out", default="results/phase_diagram", help="output directory")
     return p
 

@@ -113,6 +113,7 @@ class StepperParams:
     max_displacement: float = 0.5  # largest vertex move per step, in units of the mean edge
     energy_slack: float = 1e-5     # accepted relative energy increase per step (BGN snaps)
     ramp_steps: int = 100          # steps over which A, V go linearly from start to targets
+    ramp_tau_max: float = 1.0e-2   # largest step size while the targets are still moving
     normal_switch_steps: int = 3   # steps of tangential-dominated motion before normal-only
     min_angle_deg: float = 5.0     # smallest triangle angle allowed
     anderson_depth: int = 5        # Anderson mixing of normal-only steps (0: off)

@@ -258,7 +258,7 @@ class Stepper:
         elif phase == "normal" and min_angle < 0.6 * state.switch_min_angle:
             state.phase, state.tangential_streak = "bgn", 0
             log.info("step %d: mesh quality fell (min angle %.1f°); back to BGN steps", state.step, min_angle)
-        state.tau = min(tau * p.tau_growth, p.tau_max)
+        state.tau = min(tau * p.tau_growth, p.tau_max if not self.ramping(state) else p.ramp_tau_max)
         state.history.append([state.step, tau, state.energy / (8 * math.pi), state.stationarity,
                               min_angle, phase])
         return xn
