@@ -6,8 +6,9 @@ neck), ``stomatocyte-like`` (a second invagination bulging into the first).
 
 Criteria, in this order:
 1. no invagination found by ``analysis.measure_shape`` (inner-arc depth < 0.05) → no-invagination;
-2. ``sheets``: the largest number of times a line parallel to the symmetry axis crosses the
-   vertical slices (two perpendicular planes through the axis; lines at offsets |r| < 0.95 R).
+2. ``sheets``: the largest number of times every line parallel to the symmetry axis within a
+   band 0.1 R wide crosses the vertical slices (two perpendicular planes through the axis;
+   lines at offsets |r| < 0.95 R; the band keeps one line grazing a wavy wall from counting).
    A closed surface without invagination gives 2, one invagination 4, an invagination with a
    second one bulging into it (with an overhang) 6 → ≥ 6: stomatocyte-like;
 3. ``axisymmetry_deviation`` (std/mean of the curvature of the horizontal slice through the
@@ -34,14 +35,19 @@ def _vertical_line_crossings(rz: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     return np.sum(a != b, axis=1)
 
 
-def count_sheets(x, cells, axis, container_radius: float = 1.0, n_lines: int = 191) -> int:
-    """Largest number of membrane sheets crossed by a line parallel to ``axis``."""
+def count_sheets(x, cells, axis, container_radius: float = 1.0, n_lines: int = 191,
+                 band: float = 0.1) -> int:
+    """Largest number of membrane sheets crossed by every line parallel to ``axis`` in a band
+    of width ``band``·R (a single line grazing a wavy neck wall does not count)."""
     offsets = np.linspace(-0.95, 0.95, n_lines) * container_radius
+    width = max(1, int(round(band * container_radius / (offsets[1] - offsets[0]))))
     best = 0
     for azimuth in (0.0, np.pi / 2):
         loops = vertical_profile(x, cells, axis, azimuth)   # several if the section is pinched
         if loops:
-            best = max(best, int(sum(_vertical_line_crossings(lp, offsets) for lp in loops).max()))
+            c = sum(_vertical_line_crossings(lp, offsets) for lp in loops)
+            robust = np.array([c[i:i + width].min() for i in range(len(c) - width + 1)])
+            best = max(best, int(robust.max()))
     return best
 
 
