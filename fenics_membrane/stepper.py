@@ -8,6 +8,9 @@ One step on the frozen surface Γ^m:
     (A(X+δX(λ)) − A*, V(X+δX(λ)) − V*) = 0 holds the constraints to round-off;
  4. accept or reject (finite, no inverted triangle, displacement ≤ limit, energy not up by more
     than ``energy_slack`` relative — BGN tangential "snaps" raise E_h slightly), adapt τ.
+Growth ramp: while the targets move, their increment per step shrinks on every rejection and
+τ is capped at ``ramp_tau_max`` (1e-2): the large-τ steps act as Picard iterations on the
+lagged terms and oscillate at a narrow neck, which stalled the ramp at a ≈ 1.25–1.3.
 Phases: BGN steps (B1, mesh-regularising) until the motion is tangential-dominated for a few
 steps in a row, then normal-only steps, whose residual falls geometrically (the method note's
 prototype found pure B1 creeps tangentially forever). Converged when the stationarity residual
