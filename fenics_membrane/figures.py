@@ -13,8 +13,7 @@ A run directory holds ``shape.vtu`` (point data ``energy_density`` = 2H², ``mea
   tip, up and down the left side) (Fig. 2 inset). Sign: the tool's H = −κ⃗·ω/2 with ω the
   outward normal, +1 on the unit sphere (so + on the container, − on the invagination); the
   paper's inset has the opposite sign.
-* ``phase_diagram_figure``: every state's vertical slice drawn small at its (a, v), coloured by
-  shape class, with the two-sphere estimate v = 1 − ν(a − 1)^{3/2} for ν = 1, 0.65, 0.59.
+(The phase-diagram figure, Fig. 2, is ``sweep.phase_figure``.)
 The 3D picture is ``plot.render_shape`` (container as a wireframe), in a subprocess.
 """
 from __future__ import annotations
@@ -29,8 +28,7 @@ from .curvature import signed_area
 from .errors import InputError
 from .slice import slice_plane
 
-__all__ = ["load_run", "slice_with_data", "slice_energy_figure", "slice_curvature_figure",
-           "phase_diagram_figure"]
+__all__ = ["load_run", "slice_with_data", "slice_energy_figure", "slice_curvature_figure"]
 
 
 def _plt():
@@ -210,38 +208,3 @@ CLASS_COLOURS = {"axisymmetric": "black", "ellipsoid-like": "0.35", "ellipsoid":
                  "stomatocyte-like": "0.65", "stomatocyte": "0.65", "unknown": "tab:blue"}
 
 
-def phase_diagram_figure(rows: list[dict], png: str, scale: float = 0.042,
-                         nus=(1.0, 0.65, 0.59)) -> str:
-    """Each row's vertical slice (row["run_dir"]) drawn at (a, v) (size ``scale`` per unit
-    radius), coloured by row["shape_class"]; invalid rows dashed; estimate curves for ``nus``."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.5, 5.5))
-    a_all = [r["a"] for r in rows] or [1.0, 1.7]
-    v_all = [r["v"] for r in rows] or [0.5, 0.9]
-    aa = np.linspace(1.0, max(a_all) + 0.1, 200)
-    for nu, ls in zip(nus, (":", "--", "-.")):
-        ax.plot(aa, 1 - nu * (aa - 1) ** 1.5, color="0.5", lw=0.8, ls=ls, label=f"v = 1 − {nu:g}(a−1)^{{3/2}}")
-    seen = set()
-    for r in rows:
-        colour = CLASS_COLOURS.get(r.get("shape_class") or "unknown", "tab:blue")
-        try:
-            rz, _ = slice_with_data(load_run(r["run_dir"]), names=())
-        except (InputError, OSError, ValueError):
-            ax.plot(r["a"], r["v"], "x", color="red")
-            continue
-        P = np.vstack([rz, rz[:1]])
-        lab = r.get("shape_class") or "unknown"
-        ax.plot(r["a"] + scale * P[:, 0], r["v"] + scale * P[:, 1], color=colour, lw=0.9,
-                ls="-" if r.get("valid", True) else ":", label=None if lab in seen else lab)
-        seen.add(lab)
-    ax.set_xlim(min(a_all) - 0.08, max(a_all) + 0.08)
-    ax.set_ylim(min(v_all) - 0.08, max(v_all) + 0.08)
-    ax.set_aspect("equal")
-    ax.set_xlabel("scaled area a")
-    ax.set_ylabel("scaled volume v")
-    ax.legend(fontsize=7, loc="lower left")
-    ax.set_title("morphological phase diagram (dotted slice: invalid run)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(png, dpi=130)
-    plt.close(fig)
-    return png

@@ -275,12 +275,17 @@ def _csv_value(x):
     return str(x)
 
 
-def write_table1_csv(rows: list[dict], path: str) -> None:
+def write_csv(rows: list[dict], path: str, columns) -> None:
+    """One row per record, the given columns in order (missing values empty)."""
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(TABLE1_COLUMNS)
+        w.writerow(columns)
         for r in rows:
-            w.writerow([_csv_value(r.get(c)) for c in TABLE1_COLUMNS])
+            w.writerow([_csv_value(r.get(c)) for c in columns])
+
+
+def write_table1_csv(rows: list[dict], path: str) -> None:
+    write_csv(rows, path, TABLE1_COLUMNS)
 
 
 def _cell(ours, paper, tol):
@@ -482,11 +487,7 @@ def checked_class(run_dir: str, summary: dict) -> tuple[str, str | None]:
 
 
 def write_phase_csv(rows: list[dict], path: str) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(PHASE_COLUMNS)
-        for r in rows:
-            w.writerow([_csv_value(r.get(c)) for c in PHASE_COLUMNS])
+    write_csv(rows, path, PHASE_COLUMNS)
 
 
 def phase_rows(summaries: dict, metastable=PAPER_METASTABLE, run_dirs: dict | None = None) -> list[dict]:

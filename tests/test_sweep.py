@@ -112,15 +112,15 @@ def _is_png(path):
 
 
 def test_figures_on_small_run(small_run, tmp_path):
-    from fenics_membrane.figures import phase_diagram_figure, slice_curvature_figure, slice_energy_figure
+    from fenics_membrane.figures import slice_curvature_figure, slice_energy_figure
     out, s = small_run
     d = out / "a1.2_v0.8"
     assert s["status"] == "finished" and s["n_steps"] == 25
     assert (d / "run.log").stat().st_size > 0 and (d / "sweep_params.json").exists()
     slice_energy_figure(str(d), str(tmp_path / "e.png"))
     slice_curvature_figure(str(d), str(tmp_path / "h.png"))
-    phase_diagram_figure([{"a": 1.2, "v": 0.8, "shape_class": "unknown", "valid": False, "run_dir": str(d)}],
-                         str(tmp_path / "pd.png"))
+    sweep.phase_figure([{"a": 1.2, "v": 0.8, "shape_class": "unknown", "valid": False, "run_dir": str(d)}],
+                       str(tmp_path / "pd.png"))
     for name in ("e.png", "h.png", "pd.png"):
         assert _is_png(tmp_path / name), name
     assert _is_png(d / "shape.png")   # the run's own 3D picture (container wireframe)
