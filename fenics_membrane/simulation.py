@@ -29,7 +29,7 @@ from .classify import classify_shape
 from .contact import SelfContact
 from .container import Container
 from .intersection import count_self_intersections
-from .errors import DivergenceError, InputError
+from .errors import DivergenceError, InputError, SolverError
 from .io import (TrajectoryWriter, read_checkpoint, read_surface, write_checkpoint,
                  write_summary, write_vtu)
 from .mesh import MembraneMesh
@@ -155,7 +155,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
     except KeyboardInterrupt:
         status = "interrupted"
         x = last_good["x"]
-    except DivergenceError as e:
+    except (DivergenceError, SolverError) as e:
         status = f"diverged: {e}"
         x = last_good["x"]
     model, cells = stepper.model, stepper.cells   # remeshing happens before on_step: consistent

@@ -28,7 +28,7 @@ import numpy as np
 from . import surface
 from .acceleration import AndersonMixer, project_constraints
 from .remesh import improve_mesh, needs_remesh
-from .errors import DivergenceError
+from .errors import DivergenceError, SolverError
 from .model import DiscreteModel
 from .params import StepperParams, TargetParams
 from .scheme import SCHEMES, Geometry
@@ -201,7 +201,11 @@ class Stepper:
         rise_prev = None
         for attempt in range(60):
             A_t, V_t = self.targets(state, state.ramp_s + ds)
-            xn, lam, F = self._trial(geo, scheme, tau, F0, A_t, V_t)
+            try:
+                xn, lam, F = self._trial(geo, scheme, tau, F0, A_t, V_t)
+            except (SolverError, np.linalg.LinAlgError) as e:   # e.g. MUMPS on a singular step
+                xn, lam, F = np.full_like(x, np.nan), np.zeros(2), F0
+                log.debug("step %d: %s", state.step + 1, e)
             d = xn - x
             dmax = float(np.max(np.linalg.norm(d, axis=1))) if np.all(np.isfinite(d)) else math.inf
             why = None
