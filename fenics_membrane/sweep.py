@@ -436,56 +436,6 @@ def phase_params(level: int = 3, stiffness: float | None = None, max_steps: int 
     return make
 
 
-STOMATOCYTE_BAND = 0.1   # least width (in R) of the band of axis-parallel lines crossing ≥ 6 sheets
-
-
-def six_sheet_band(run: dict, container_radius: float = 1.0, n_lines: int = 191) -> float:
-    """Width (units of R) of the widest set of axis-parallel lines (``classify.count_sheets``'s
-    lines, both slice planes) that cross ≥ 6 membrane sheets. ``classify`` calls a state
-    stomatocyte-like when a single line does; on a coarse mesh a neck wall that is nearly parallel
-    to the axis and zig-zags across one line gives 6 crossings on that line alone."""
-    import numpy as np
-    from .analysis import vertical_profile
-    from .classify import _vertical_line_crossings
-    axis = (run["summary"].get("shape_analysis") or {}).get("axis")
-    if axis is None:
-        return 0.0
-    offsets = np.linspace(-0.95, 0.95, n_lines) * container_radius
-    d = offsets[1] - offsets[0]
-    best = 0.0
-    for az in (0.0, np.pi / 2):
-        loops = vertical_profile(run["x"], run["cells"], np.asarray(axis, float), az)
-        if not loops:
-            continue
-        hit = sum(_vertical_line_crossings(lp, offsets) for lp in loops) >= 6
-        run_len = 0
-        for h in hit:          # longest run of consecutive lines (one side of the axis)
-            run_len = run_len + 1 if h else 0
-            best = max(best, run_len * d)
-    return float(best)
-
-
-def checked_class(run_dir: str, summary: dict) -> tuple[str, str | None]:
-    """(class, note): the run's ``shape_class``, except that a 'stomatocyte-like' verdict whose
-    six-sheet band is narrower than ``STOMATOCYTE_BAND`` is re-decided by the classifier's other
-    criteria (axisymmetry deviation, neck aspect)."""
-    from .classify import MAX_DEVIATION, MAX_NECK_ASPECT
-    from .figures import load_run
-    cls = summary.get("shape_class") or "unknown"
-    if cls != "stomatocyte-like":
-        return cls, None
-    try:
-        band = six_sheet_band(load_run(run_dir))
-    except Exception as e:   # no shape.vtu
-        return cls, f"six-sheet band not measured: {e}"
-    if band >= STOMATOCYTE_BAND:
-        return cls, f"six-sheet band {band:.2f} R"
-    c = (summary.get("shape_analysis") or {}).get("classification") or {}
-    dev, asp = c.get("axisymmetry_deviation"), c.get("neck_aspect")
-    round_ = dev is not None and dev < MAX_DEVIATION and (asp is None or asp < MAX_NECK_ASPECT)
-    return ("axisymmetric" if round_ else "ellipsoid-like"), f"classify said stomatocyte-like, six-sheet band only {band:.2f} R"
-
-
 def write_phase_csv(rows: list[dict], path: str) -> None:
     write_csv(rows, path, PHASE_COLUMNS)
 
@@ -494,16 +444,14 @@ def phase_rows(summaries: dict, metastable=PAPER_METASTABLE, run_dirs: dict | No
     """One dict per point with PHASE_COLUMNS. ``shape_class`` is the classifier's class of a valid
     state (converged, no self-intersections), 'invalid' otherwise (a self-intersecting or
     unconverged final state is not a result); ``measured_class`` is the classifier's verdict on
-    whatever state the run ended in (``checked_class`` when ``run_dirs`` {point: dir} is given;
-    ``classify_note`` says when it differs from the run's own ``shape_class``)."""
+    whatever state the run ended in; ``classify_note`` is the classifier's reason (its six-sheet
+    test already needs a band of lines 0.1 R wide, ``classify.count_sheets``)."""
     rows = []
     for (a, v), s in summaries.items():
         s = s or {}
         cl = (s.get("shape_analysis") or {}).get("classification") or {}
         reason = invalid_reason(s if s else None)
-        measured, note = s.get("shape_class") or "unknown", None
-        if run_dirs and (a, v) in run_dirs and s:
-            measured, note = checked_class(run_dirs[(a, v)], s)
+        measured, note = s.get("shape_class") or "unknown", cl.get("reason")
         rows.append({"a": a, "v": v, "shape_class": measured if reason is None else "invalid",
                      "measured_class": measured,
                      "e_b": _num(s.get("e_b")), "converged": bool(s.get("converged", False)),
