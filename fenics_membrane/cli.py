@@ -176,7 +176,7 @@ def main(argv=None) -> int:
             from .sweep import table1_command
             return table1_command(args)
         if args.command == "phase-diagram":
-            from .sweep import phase_diagram_command
+            from .phase_diagram import phase_diagram_command
             return phase_diagram_command(args)
         return _cmd_run(args)
     except InputError as e:

@@ -7,7 +7,7 @@ import types
 
 import pytest
 
-from fenics_membrane import sweep
+from fenics_membrane import phase_diagram, sweep
 from fenics_membrane.params import RunParams
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -91,9 +91,9 @@ def test_finished_case_is_skipped(tmp_path, monkeypatch):
 
 
 def test_parse_range():
-    assert sweep.parse_range("1.1:1.7:0.1") == [1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7]
-    assert sweep.parse_range("0.5:0.9:0.1") == [0.5, 0.6, 0.7, 0.8, 0.9]
-    assert sweep.parse_range("1.2") == [1.2]
+    assert phase_diagram.parse_range("1.1:1.7:0.1") == [1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7]
+    assert phase_diagram.parse_range("0.5:0.9:0.1") == [0.5, 0.6, 0.7, 0.8, 0.9]
+    assert phase_diagram.parse_range("1.2") == [1.2]
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +119,7 @@ def test_figures_on_small_run(small_run, tmp_path):
     assert (d / "run.log").stat().st_size > 0 and (d / "sweep_params.json").exists()
     slice_energy_figure(str(d), str(tmp_path / "e.png"))
     slice_curvature_figure(str(d), str(tmp_path / "h.png"))
-    sweep.phase_figure([{"a": 1.2, "v": 0.8, "shape_class": "unknown", "valid": False, "run_dir": str(d)}],
+    phase_diagram.phase_figure([{"a": 1.2, "v": 0.8, "shape_class": "unknown", "valid": False, "run_dir": str(d)}],
                        str(tmp_path / "pd.png"))
     for name in ("e.png", "h.png", "pd.png"):
         assert _is_png(tmp_path / name), name
@@ -172,8 +172,8 @@ def test_phase_rows_csv_synthetic(tmp_path):
             (1.6, 0.6): dict(base, shape_class="ellipsoid-like"),
             (1.6, 0.9): dict(base, shape_class="stomatocyte-like", self_intersections=3),
             (1.7, 0.9): dict(base, shape_class="axisymmetric", converged=False, stationarity=1e-2)}
-    rows = sweep.phase_rows(summ)
-    sweep.write_phase_csv(rows, str(tmp_path / "pd.csv"))
+    rows = phase_diagram.phase_rows(summ)
+    phase_diagram.write_phase_csv(rows, str(tmp_path / "pd.csv"))
     with open(tmp_path / "pd.csv") as f:
         table = list(csv.reader(f))
     assert table[0][:7] == ["a", "v", "shape_class", "e_b", "converged", "self_intersections", "wall_s"]
@@ -188,18 +188,18 @@ def test_phase_rows_csv_synthetic(tmp_path):
 
 
 def test_phase_params():
-    p = sweep.phase_params(level=2, max_steps=7)((1.5, 0.7))
+    p = phase_diagram.phase_params(level=2, max_steps=7)((1.5, 0.7))
     assert p.contact.enabled and p.stepper.remesh_min_angle_deg == 12 and p.stepper.max_steps == 7
     assert p.initial.level == 2 and p.target.a == 1.5 and p.target.v == 0.7
-    low = sweep.phase_params()((1.3, 0.8))     # below HIGH_GROWTH_FROM: the Table 1 protocol
+    low = phase_diagram.phase_params()((1.3, 0.8))     # below HIGH_GROWTH_FROM: the Table 1 protocol
     assert not low.contact.enabled and low.stepper.remesh_min_angle_deg == 0
-    assert low.stepper.max_steps == sweep.PHASE_PROTOCOL["stepper"]["max_steps"]
-    assert sweep.phase_params()((1.4, 0.8)).contact.enabled
-    every = sweep.phase_params(contact=True)
+    assert low.stepper.max_steps == phase_diagram.PHASE_PROTOCOL["stepper"]["max_steps"]
+    assert phase_diagram.phase_params()((1.4, 0.8)).contact.enabled
+    every = phase_diagram.phase_params(contact=True)
     assert every((1.1, 0.8)).contact.enabled and every((1.1, 0.8)).stepper.remesh_min_angle_deg == 0
-    assert sweep.phase_params(remesh_deg=0)((1.2, 0.8)).stepper.remesh_min_angle_deg == 0
-    assert sweep._contact_option("off") is False and sweep._contact_option("1.4") == 1.4
-    assert sweep._contact_option(None) is None
+    assert phase_diagram.phase_params(remesh_deg=0)((1.2, 0.8)).stepper.remesh_min_angle_deg == 0
+    assert phase_diagram._contact_option("off") is False and phase_diagram._contact_option("1.4") == 1.4
+    assert phase_diagram._contact_option(None) is None
     # a diverged run counts as done for the phase diagram (deterministic), not for Table 1
 
 
@@ -208,11 +208,11 @@ def test_phase_diagram_command_tiny(tmp_path, capsys):
     call runs nothing (resumable)."""
     args = types.SimpleNamespace(a="1.2,1.5", v="0.8", level=2, workers=2, max_steps=6, contact=None,
                                  out=str(tmp_path))
-    rc = sweep.phase_diagram_command(args)
+    rc = phase_diagram.phase_diagram_command(args)
     assert rc == 1                                   # 6 steps: not converged → invalid
     with open(tmp_path / "phase_diagram.csv") as f:
         table = list(csv.reader(f))
-    assert len(table) == 3 and table[0] == sweep.PHASE_COLUMNS
+    assert len(table) == 3 and table[0] == phase_diagram.PHASE_COLUMNS
     for r in table[1:]:
         d = dict(zip(table[0], r))
         assert d["shape_class"] == "invalid" and d["measured_class"] and d["n_steps"] == "6"
@@ -226,7 +226,7 @@ def test_phase_diagram_command_tiny(tmp_path, capsys):
     mp = _pt.MonkeyPatch()
     mp.setattr(sweep.cf, "ProcessPoolExecutor", no_pool)
     try:
-        assert sweep.phase_diagram_command(args) == 1
+        assert phase_diagram.phase_diagram_command(args) == 1
     finally:
         mp.undo()
     assert "0/2 points valid" in capsys.readouterr().out

@@ -1,0 +1,282 @@
+"""The morphological phase diagram (``fenics-membrane phase-diagram``, paper Fig. 2).
+
+Every grid point (a, v) is one ``simulation.run`` through ``sweep.run_grid`` (own directory,
+resumable, worker processes); the table ``phase_diagram.csv`` and the figure are written from the
+run directories. Protocol and its measured reasons: ``PHASE_PROTOCOL`` below, docs/phase_diagram.md.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time
+
+from .errors import InputError
+from .sweep import _num, case_name, invalid_reason, run_grid, table1_params, write_csv
+
+log = logging.getLogger(__name__)
+
+__all__ = ["PHASE_COLUMNS", "PHASE_PROTOCOL", "PAPER_METASTABLE", "parse_range",
+           "phase_diagram_command", "write_phase_csv", "phase_params", "phase_rows",
+           "phase_figure", "two_sphere_nu"]
+
+PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "converged", "self_intersections", "wall_s",
+                 "valid", "measured_class", "nu_two_sphere", "reduced_volume", "n_steps",
+                 "n_vertices", "stationarity", "sheets", "axisymmetry_deviation", "neck_aspect",
+                 "contact_area", "min_gap", "remeshes", "metastable_paper", "status", "reason",
+                 "classify_note", "contact_enabled", "tol", "run_dir"]
+# Phase-diagram protocol: the Table 1 growth protocol (seed 0.2, ramp 100) plus, for a ≥ 1.4
+# only (``HIGH_GROWTH_FROM``), the self-contact barrier and remeshing below 12°: at a = 1.6 the
+# ramp stalls on collapsing triangles without remeshing, while at a = 1.1 the barrier (neck
+# sheets within d̂) and remeshing stop the relaxation from converging (docs/phase_diagram.md).
+# max_steps: the sweep's cap per point.
+PHASE_PROTOCOL = {"initial": {"seed_depth": 0.2},
+                  "stepper": {"ramp_steps": 100, "max_steps": 400},
+                  "high_growth": {"contact": {"enabled": True}, "stepper": {"remesh_min_angle_deg": 12.0}}}
+HIGH_GROWTH_FROM = 1.4
+# Second pass: a point below HIGH_GROWTH_FROM whose final state intersects itself (the neck
+# sheets cross at small v) is run again from scratch with the barrier on, in OUT/RETRY_DIR/.
+# With the barrier the stationarity residual levels off near 1e-4 while the energy is constant
+# to 8 digits (the barrier's active set switches), so that pass stops at RETRY_TOL.
+RETRY_DIR = "contact_retry"
+RETRY_TOL = 1e-4
+# points where the paper observed a metastable symmetry-broken (ellipsoid-like) state above an
+# axisymmetric global minimum (paper.tex, "High surface growth and symmetry breaking")
+PAPER_METASTABLE = {(1.5, 0.7), (1.6, 0.6)}
+
+
+# ---------------------------------------------------------------- phase diagram
+
+def parse_range(text: str) -> list[float]:
+    """'1.1:1.7:0.1' → [1.1, 1.2, …, 1.7] (inclusive, rounded to the step's decimals); a single
+    number gives one value; comma-separated values are taken as they are."""
+    try:
+        if ":" not in text:
+            return [float(t) for t in text.split(",")]
+        start, stop, step = (float(t) for t in text.split(":"))
+    except ValueError:
+        raise InputError(f"grid {text!r}: expected start:stop:step or numbers separated by commas") from None
+    if step <= 0 or stop < start:
+        raise InputError(f"grid {text!r}: need step > 0 and stop >= start")
+    n = int(math.floor((stop - start) / step + 1e-9)) + 1
+    dec = max(0, -int(math.floor(math.log10(step))) + 2)
+    return [round(start + i * step, dec) for i in range(n)]
+
+
+def two_sphere_nu(a: float, v: float) -> float | None:
+    """ν of the two-sphere estimate v = 1 − ν(a − 1)^{3/2} (paper eq. theoretical estimate):
+    the reduced volume the invagination would need. None at a ≤ 1."""
+    return (1 - v) / (a - 1) ** 1.5 if a > 1 else None
+
+
+def phase_params(level: int = 3, stiffness: float | None = None, max_steps: int | None = None,
+                 contact: bool | float | None = None, remesh_deg: float | None = None,
+                 protocol: dict | None = None, high_from: float = HIGH_GROWTH_FROM):
+    """make_params for phase-diagram points: ``PHASE_PROTOCOL`` at icosphere ``level``; points
+    with a ≥ ``high_from`` get the protocol's 'high_growth' settings (contact barrier, remeshing).
+
+    ``contact``: None (the protocol: a ≥ high_from), True (every point), False (never), or a
+    number a₀ (points with a ≥ a₀). ``remesh_deg``: remeshing threshold angle for every point
+    (0: off; None: the protocol, 12° for a ≥ high_from).
+    """
+    proto = PHASE_PROTOCOL if protocol is None else protocol
+    high = proto.get("high_growth", {})
+    base = table1_params(level, stiffness, None,
+                         protocol={k: v for k, v in proto.items() if k != "high_growth"})
+
+    def make(pt):
+        p = base(pt)
+        is_high = pt[0] >= high_from - 1e-9
+        if is_high:
+            for sec, ch in high.items():
+                p = p.replace(sec, **ch)
+        if contact is not None:
+            on = contact if isinstance(contact, bool) else pt[0] >= float(contact) - 1e-9
+            p = p.replace("contact", enabled=bool(on))
+        if remesh_deg is not None:
+            p = p.replace("stepper", remesh_min_angle_deg=float(remesh_deg))
+        if max_steps is not None:
+            p = p.replace("stepper", max_steps=max_steps)
+        return p
+    return make
+
+
+def write_phase_csv(rows: list[dict], path: str) -> None:
+    write_csv(rows, path, PHASE_COLUMNS)
+
+
+def phase_rows(summaries: dict, metastable=PAPER_METASTABLE, run_dirs: dict | None = None) -> list[dict]:
+    """One dict per point with PHASE_COLUMNS. ``shape_class`` is the classifier's class of a valid
+    state (converged, no self-intersections), 'invalid' otherwise (a self-intersecting or
+    unconverged final state is not a result); ``measured_class`` is the classifier's verdict on
+    whatever state the run ended in; ``classify_note`` is the classifier's reason (its six-sheet
+    test already needs a band of lines 0.1 R wide, ``classify.count_sheets``)."""
+    rows = []
+    for (a, v), s in summaries.items():
+        s = s or {}
+        cl = (s.get("shape_analysis") or {}).get("classification") or {}
+        reason = invalid_reason(s if s else None)
+        measured, note = s.get("shape_class") or "unknown", cl.get("reason")
+        rows.append({"a": a, "v": v, "shape_class": measured if reason is None else "invalid",
+                     "measured_class": measured,
+                     "e_b": _num(s.get("e_b")), "converged": bool(s.get("converged", False)),
+                     "self_intersections": s.get("self_intersections"), "wall_s": _num(s.get("wall_s")),
+                     "valid": reason is None, "reason": reason, "status": s.get("status"),
+                     "nu_two_sphere": two_sphere_nu(a, v), "reduced_volume": _num(s.get("reduced_volume")),
+                     "n_steps": s.get("n_steps"), "n_vertices": s.get("n_vertices"),
+                     "stationarity": _num(s.get("stationarity")), "sheets": cl.get("sheets"),
+                     "axisymmetry_deviation": _num(cl.get("axisymmetry_deviation")),
+                     "neck_aspect": _num(cl.get("neck_aspect")),
+                     "contact_area": _num(s.get("contact_area")), "min_gap": _num(s.get("min_gap")),
+                     "remeshes": s.get("remeshes"), "classify_note": note,
+                     "contact_enabled": s.get("contact_enabled"), "tol": _num(s.get("tol")),
+                     "run_dir": (run_dirs or {}).get((a, v)),
+                     "metastable_paper": any(abs(a - ma) < 1e-9 and abs(v - mv) < 1e-9 for ma, mv in metastable)})
+    return rows
+
+
+def slit_azimuth(run: dict) -> float:
+    """Azimuth (``analysis.slice_frame`` convention) of the vertical plane perpendicular to the slit:
+    the plane through the axis and the *short* principal direction of the horizontal section at
+    the neck (0 for a round neck or when there is no neck)."""
+    import numpy as np
+    from .analysis import slice_frame as _frame
+    from .slice import slice_plane
+    s = run["summary"]
+    axis = (s.get("shape_analysis") or {}).get("axis")
+    z = ((s.get("shape_analysis") or {}).get("profile") or {}).get("z_neck")
+    if axis is None or z is None:
+        return 0.0
+    e, u0, w0 = _frame(axis, 0.0)
+    loops = slice_plane(run["x"], run["cells"], z * e, e)
+    if not loops:
+        return 0.0
+    loop = min(loops, key=lambda lp: np.linalg.norm(lp.mean(0) - (lp.mean(0) @ e) * e))
+    c = loop - loop.mean(0)
+    c2 = np.column_stack([c @ u0, c @ w0])
+    val, vec = np.linalg.eigh(c2.T @ c2 / len(c2))
+    if val[1] < 1.3 ** 2 * max(val[0], 1e-300):
+        return 0.0
+    d = vec[:, 0]                                  # short axis of the neck section
+    return float(np.arctan2(d[1], d[0]))
+
+
+PHASE_STYLE = {"axisymmetric": "black", "ellipsoid-like": "0.4", "stomatocyte-like": "0.7",
+               "no-invagination": "tab:blue", "unknown": "tab:blue", "invalid": "red"}
+
+
+def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.65, 0.59)) -> str:
+    """Fig. 2: each state's vertical slice at its (a, v), ``scale`` per unit length, coloured by
+    its class (black axisymmetric, dark grey ellipsoid-like, light grey stomatocyte-like); the
+    slice of a non-axisymmetric state lies in the plane through the axis perpendicular to the
+    slit-like neck. Dotted: a point where the paper saw a metastable ellipsoid-like state;
+    red dashed with a cross: invalid state (not converged or self-intersecting; its measured
+    class in the label). Grey lines: v = 1 − ν(a − 1)^{3/2} for ``nus``."""
+    import numpy as np
+    from .figures import _plt, load_run, slice_with_data
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9.6, 6.2))
+    a_all = [r["a"] for r in rows] or [1.0, 1.7]
+    v_all = [r["v"] for r in rows] or [0.5, 0.9]
+    aa = np.linspace(1.0, max(a_all) + 0.1, 300)
+    for nu, ls in zip(nus, (":", "--", "-.")):
+        ax.plot(aa, 1 - nu * (aa - 1) ** 1.5, color="tab:orange", lw=0.8, ls=ls,
+                label=f"v = 1 − {nu:g}(a−1)^{{3/2}}")
+    seen = set()
+    for r in rows:
+        cls = r.get("shape_class") or "unknown"
+        colour = PHASE_STYLE.get(cls, "tab:blue")
+        try:
+            run = load_run(r["run_dir"])
+            rz, _ = slice_with_data(run, names=(), azimuth=slit_azimuth(run)
+                                    if r.get("measured_class") in ("ellipsoid-like", "stomatocyte-like") else 0.0)
+        except Exception:   # no shape.vtu (failed run), or a slice that misses the surface
+            ax.plot(r["a"], r["v"], "x", color="red", ms=6)
+            continue
+        P = np.vstack([rz, rz[:1]])
+        lab = cls if cls != "invalid" else "invalid (not a result)"
+        ls = ":" if r.get("metastable_paper") and cls != "invalid" else ("--" if cls == "invalid" else "-")
+        ax.plot(r["a"] + scale * P[:, 0], r["v"] + scale * P[:, 1], color=colour, lw=1.0 if cls != "invalid" else 0.6,
+                ls=ls, label=None if lab in seen else lab)
+        seen.add(lab)
+        if cls == "invalid":
+            ax.plot(r["a"], r["v"], "x", color="red", ms=4)
+            ax.text(r["a"], r["v"] - 1.25 * scale, (r.get("measured_class") or "?")[:5], fontsize=5,
+                    color="red", ha="center", va="top")
+    ax.set_xlim(min(a_all) - 0.08, max(a_all) + 0.08)
+    ax.set_ylim(min(v_all) - 0.08, max(v_all) + 0.08)
+    ax.set_aspect("equal")
+    ax.set_xlabel("scaled area a")
+    ax.set_ylabel("scaled volume v")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    ax.set_title("morphological phase diagram (dotted slice: paper's metastable point)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(png, dpi=150)
+    plt.close(fig)
+    return png
+
+
+def _contact_option(x):
+    """CLI --contact value: None → the protocol (a ≥ HIGH_GROWTH_FROM), 'on'/True → every point,
+    'off'/False → none, a number a₀ → points with a ≥ a₀."""
+    if x is None:
+        return None
+    if x is True or x in ("on", "true", "yes"):
+        return True
+    if x is False or x in ("off", "false", "no"):
+        return False
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        raise InputError(f"--contact {x!r}: expected on, off or a number a0") from None
+
+
+def phase_diagram_command(args) -> int:
+    """``fenics-membrane phase-diagram``: run the (a, v) grid (``PHASE_PROTOCOL``: seeded growth,
+    self-contact barrier, remeshing), write phase_diagram.csv and phase_diagram.png. Resumable:
+    points that finished (or diverged) with the same parameters are not run again.
+    Optional args (read with getattr): level (default 3), stiffness, max_steps, contact
+    (on/off/a₀), remesh (degrees), workers. Exit code 0 if every point is valid, else 1."""
+    t0 = time.perf_counter()
+    a_vals, v_vals = parse_range(args.a), parse_range(args.v)
+    points = []
+    for a in a_vals:
+        for v in v_vals:
+            if v / a ** 1.5 > 1:
+                log.info("(a, v) = (%g, %g) skipped: reduced volume v/a^(3/2) = %.3f > 1", a, v, v / a ** 1.5)
+                print(f"note: (a, v) = ({a:g}, {v:g}) skipped, v/a^(3/2) = {v / a ** 1.5:.3f} > 1")
+                continue
+            points.append((a, v))
+    make = phase_params(getattr(args, "level", None) or 3, getattr(args, "stiffness", None),
+                        getattr(args, "max_steps", None), _contact_option(getattr(args, "contact", None)),
+                        getattr(args, "remesh", None))
+    workers = getattr(args, "workers", 1) or 1
+    summaries = run_grid(points, make, args.out, workers, accept_diverged=True)
+    run_dirs = {pt: os.path.join(args.out, case_name(pt)) for pt in points}
+    retry = [pt for pt in points if (summaries[pt] or {}).get("self_intersections")
+             and not make(pt).contact.enabled]
+    if retry:
+        def make_retry(pt):
+            return make(pt).replace("contact", enabled=True).replace("stepper", tol=RETRY_TOL)
+        log.info("%d self-intersecting point(s) again with the contact barrier: %s", len(retry),
+                 ", ".join(case_name(pt) for pt in retry))
+        rdir = os.path.join(args.out, RETRY_DIR)
+        for pt, s in run_grid(retry, make_retry, rdir, workers, accept_diverged=True).items():
+            summaries[pt] = dict(s or {}, retried_with_contact=True)
+            run_dirs[pt] = os.path.join(rdir, case_name(pt))
+    rows = phase_rows(summaries, run_dirs=run_dirs)
+    write_phase_csv(rows, os.path.join(args.out, "phase_diagram.csv"))
+    for r in rows:
+        r["run_dir"] = run_dirs[(r["a"], r["v"])]
+    try:
+        phase_figure(rows, os.path.join(args.out, "phase_diagram.png"))
+    except Exception as e:
+        log.warning("phase diagram figure not drawn: %s", e)
+    n_bad = sum(not r["valid"] for r in rows)
+    wall = time.perf_counter() - t0
+    with open(os.path.join(args.out, "sweep_wall.json"), "a") as f:
+        f.write(json.dumps({"points": len(rows), "wall_s": wall, "workers": getattr(args, "workers", 1)}) + "\n")
+    print(f"phase-diagram: {len(rows) - n_bad}/{len(rows)} points valid, {wall:.0f} s; "
+          f"{os.path.join(args.out, 'phase_diagram.csv')}, {os.path.join(args.out, 'phase_diagram.png')}")
+    return 0 if n_bad == 0 else 1
