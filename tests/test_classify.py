@@ -1,6 +1,5 @@
 """Shape classes on hand-made surfaces of revolution (and a stretched one)."""
 import numpy as np
-import pytest
 
 from fenics_membrane import surface
 from fenics_membrane.classify import classify_shape

@@ -1,15 +1,12 @@
 """The command line as a user runs it (subprocesses): messages word for word, exit codes,
 outputs, restart after interruption."""
 import json
-import os
 import signal
 import subprocess
 import sys
 import time
-import tomllib
 
 import meshio
-import numpy as np
 import pytest
 
 from fenics_membrane import surface

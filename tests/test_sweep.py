@@ -8,7 +8,6 @@ import types
 import pytest
 
 from fenics_membrane import phase_diagram, sweep
-from fenics_membrane.params import RunParams
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -1,6 +1,5 @@
 """validation.report: Richardson helper, CSV/MD/figure writing on synthetic records, --quick path."""
 import csv
-import math
 import os
 
 import pytest

@@ -89,7 +89,7 @@ def summary(free, nu_x, confined) -> str:
                          + " | ".join(_fmt(r[k]) for k in KEYS)
                          + f" | {r['converged']} | {_fmt(r['min_gap'], 3)} | {_fmt(r['max_radius'], 4)} |")
             if mu == min(m for (aa, vv, m) in confined if (aa, vv) == (a, v)) and (a, v) in PAPER:
-                lines.append(f"| paper | | | " + " | ".join(f"{p:.2f}" for p in PAPER[(a, v)]) + " | | | |")
+                lines.append("| paper | | | " + " | ".join(f"{p:.2f}" for p in PAPER[(a, v)]) + " | | | |")
         lines += ["", "Convergence of e_b in N (difference to the finest level):", ""]
         for (a, v, mu), recs in confined.items():
             cs = ax.convergence_study(recs)

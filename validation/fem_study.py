@@ -72,7 +72,7 @@ def main(argv=None):
         w.writeheader()
         w.writerows(rows)
     L0, L1 = sorted(a.levels)[-2:] if len(a.levels) > 1 else (a.levels[0], a.levels[0])
-    lines = [f"| branch | ν | " + " | ".join(f"e_b L{L}" for L in a.levels) +
+    lines = ["| branch | ν | " + " | ".join(f"e_b L{L}" for L in a.levels) +
              f" | e_∞ (L{L0},L{L1}) | tension | pressure | steps | wall s | min angle | final shape (axis ratio) |",
              "|" + "---|" * (len(a.levels) + 9)]
     for br in a.branches:

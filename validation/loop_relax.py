@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from fenics_membrane.surface import face_areas, lumped_masses, spheroid_aspect
+from fenics_membrane.surface import lumped_masses, spheroid_aspect
 
 from .loop import LoopSurface, geodesic_sphere
 
