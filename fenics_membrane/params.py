@@ -115,6 +115,7 @@ class StepperParams:
     ramp_steps: int = 100          # steps over which A, V go linearly from start to targets
     ramp_tau_max: float = 1.0e-2   # largest step size while the targets are still moving
     normal_switch_steps: int = 3   # steps of tangential-dominated motion before normal-only
+    bgn_stall_steps: int = 40      # after the ramp, BGN steps without a 0.7x drop of the residual before normal-only
     min_angle_deg: float = 5.0     # smallest triangle angle allowed
     anderson_depth: int = 5        # Anderson mixing of normal-only steps (0: off)
     remesh_min_angle_deg: float = 0.0  # remesh when a triangle angle falls below this (0: never)

@@ -13,7 +13,10 @@ Growth ramp: while the targets move, their increment per step shrinks on every r
 lagged terms and oscillate at a narrow neck, which stalled the ramp at a ≈ 1.25–1.3.
 Phases: BGN steps (B1, mesh-regularising) until the motion is tangential-dominated for a few
 steps in a row, then normal-only steps, whose residual falls geometrically (the method note's
-prototype found pure B1 creeps tangentially forever). Converged when the stationarity residual
+prototype found pure B1 creeps tangentially forever). BGN also hands over when it stalls: no
+0.7× drop of the residual in ``bgn_stall_steps`` post-ramp steps (at a narrow neck, level 5,
+(1.3, 0.8): τ pinned at 2.5e-3–2e-2 by energy rises, residual 5–7 for 400 steps; normal-only
+steps then converge to 1e-7 in 30 steps). Converged when the stationarity residual
 (``Scheme.stationarity``) is below ``tol``. Tension σ = λ_A, pressure p = −λ_V (δE + σδA − pδV = 0).
 The stepper never writes files: writers are passed in as callbacks.
 """
@@ -58,6 +61,8 @@ class StepState:
     remeshes_after_ramp: int = 0
     target_edge: float = 0.0    # remeshing target edge length (0: the mean edge at the first remesh)
     snaps: int = 0              # accepted τ-independent energy rises (BGN tangential snaps)
+    bgn_best: float = math.inf  # lowest residual of the current post-ramp BGN phase ...
+    bgn_best_step: int = 0      # ... and the step that reached it (stall detection)
     converged: bool = False
     history: list = field(default_factory=list)
 
@@ -259,11 +264,16 @@ class Stepper:
         if phase == "bgn":
             ramp = self.ramping(state)
             state.tangential_streak = state.tangential_streak + 1 if (tangential and not ramp) else 0
-            if state.tangential_streak >= p.normal_switch_steps:
+            if ramp or state.stationarity < 0.7 * state.bgn_best:
+                state.bgn_best, state.bgn_best_step = (math.inf if ramp else state.stationarity), state.step
+            stalled = not ramp and state.step - state.bgn_best_step >= p.bgn_stall_steps
+            if state.tangential_streak >= p.normal_switch_steps or stalled:
                 state.phase, state.switch_min_angle = "normal", min_angle
-                log.info("step %d: motion is tangential; switching to normal-only steps", state.step)
+                log.info("step %d: %s; switching to normal-only steps", state.step,
+                         "BGN steps stalled" if stalled else "motion is tangential")
         elif phase == "normal" and min_angle < 0.6 * state.switch_min_angle:
             state.phase, state.tangential_streak = "bgn", 0
+            state.bgn_best, state.bgn_best_step = math.inf, state.step
             log.info("step %d: mesh quality fell (min angle %.1f°); back to BGN steps", state.step, min_angle)
         state.tau = min(tau * p.tau_growth, p.tau_max if not self.ramping(state) else p.ramp_tau_max)
         state.history.append([state.step, tau, state.energy / (8 * math.pi), state.stationarity,
