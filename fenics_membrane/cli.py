@@ -3,6 +3,9 @@
   fenics-membrane run [options]      relax one membrane (summary.json, shape.vtu, shape.png, ...)
   fenics-membrane config             print the commented default configuration (TOML)
   fenics-membrane check MESH         count self-intersections of any triangle mesh
+  fenics-membrane table1             the paper's Table 1 (six confined cases)
+  fenics-membrane phase-diagram      the morphological phase diagram over an (a, v) grid
+  fenics-membrane fig3               the symmetry-broken states of Fig. 3, both branches
 
 Bad input gives one line ``fenics-membrane: error: ...`` and exit status 2; a failed run
 exit status 1; an interrupted run keeps its checkpoint (resume with ``--restart DIR``).
@@ -63,6 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--tol", type=_number(float), help="stationarity tolerance")
     r.add_argument("--ramp-steps", type=_number(int), help="growth ramp length in steps")
     r.add_argument("--seed-depth", type=_number(float), help="depth of the inward seed dimple at +z")
+    r.add_argument("--seed-aspect", type=_number(float),
+                   help="length/width of the seed dimple (> 1: a trough along x, the symmetry-broken seed)")
+    r.add_argument("--refine", type=_number(int), help="1-to-4 subdivisions of the initial mesh (e.g. a grown --mesh)")
     r.add_argument("--config", help="TOML configuration file (see 'fenics-membrane config')")
     r.add_argument("--out", help="output directory")
     r.add_argument("--restart", metavar="DIR", help="continue the run saved in DIR")
@@ -87,6 +93,11 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--contact", help="self-contact: on, off, or a0 (points with a ≥ a0; default 1.4)")
     d.add_argument("--remesh", type=_number(float), metavar="DEG", help="remesh below DEG degrees")
     d.add_argument("--out", default="results/phase_diagram", help="output directory")
+    f = sub.add_parser("fig3", help="the paper's symmetry-broken states (Fig. 3), both branches")
+    f.add_argument("--level", type=_number(int), default=4, help="final icosphere level (default 4; growth on level - 1)")
+    f.add_argument("--workers", type=_number(int), default=1, help="parallel worker processes")
+    f.add_argument("--max-steps", type=_number(int), help="step limit per stage")
+    f.add_argument("--out", default="results/fig3", help="output directory")
     return p
 
 
@@ -105,7 +116,8 @@ def params_from_args(args):
         t["v"] = args.volume
     p = p.replace("target", **t) if t else p
     ini = {k: v for k, v in (("level", args.level), ("mesh", args.mesh), ("shape", args.initial),
-                              ("aspect", args.aspect), ("seed_depth", args.seed_depth)) if v is not None}
+                              ("aspect", args.aspect), ("seed_depth", args.seed_depth),
+                              ("seed_aspect", args.seed_aspect), ("refine", args.refine)) if v is not None}
     p = p.replace("initial", **ini) if ini else p
     if args.no_container:
         p = p.replace("container", enabled=False)
@@ -178,6 +190,9 @@ def main(argv=None) -> int:
         if args.command == "phase-diagram":
             from .phase_diagram import phase_diagram_command
             return phase_diagram_command(args)
+        if args.command == "fig3":
+            from .named_states import fig3_command
+            return fig3_command(args)
         return _cmd_run(args)
     except InputError as e:
         if _is_root():

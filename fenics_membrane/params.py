@@ -59,6 +59,8 @@ class InitialParams:
     level: int = 4                 # icosphere level (level 4 = 2562 vertices)
     mesh: str | None = None        # mesh file (any format meshio or gmsh reads)
     seed_depth: float = 0.2        # inward dimple at +z (growth seed; confined sphere starts only)
+    seed_aspect: float = 1.0       # dimple length/width; > 1: a trough along x (seeds the symmetry-broken branch)
+    refine: int = 0                # 1-to-4 subdivisions of the initial mesh (curved midpoints), e.g. of a grown shape
 
     def __post_init__(self):
         _check(self.shape in ("sphere", "prolate", "oblate"),
@@ -70,6 +72,9 @@ class InitialParams:
             _check(self.shape != "prolate" or self.aspect > 1, f"a prolate aspect must be > 1, got {self.aspect}")
             _check(self.shape != "oblate" or self.aspect < 1, f"an oblate aspect must be < 1, got {self.aspect}")
         _check(0 <= self.seed_depth < 1, f"seed_depth (dimple depth) must be in [0, 1), got {self.seed_depth}")
+        _positive("seed_aspect", self.seed_aspect, "length/width of the seed dimple")
+        _check(isinstance(self.refine, int) and 0 <= self.refine <= 3,
+               f"refine (subdivisions of the initial mesh) must be an integer in 0..3, got {self.refine}")
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,8 @@ new self-intersections:
   the link condition holds (a and b share exactly the two opposite vertices), no triangle of
   the new fan turns by more than ``max_normal_turn_deg`` or loses min-angle quality, and no
   new edge is longer than the split threshold.
+* ``refine_uniform``: every triangle split into four at the curved edge midpoints (above),
+  e.g. to continue a shape grown on a coarse mesh at the next resolution.
 * ``smooth_tangential``: x_i += λ (I − ω_iω_iᵀ)(c_i − x_i), c_i the area-weighted mean of the
   centroids of the triangles at i (moves in the tangent plane only: O(δ²) off the surface).
 
@@ -280,6 +282,17 @@ def smooth_tangential(x, cells, lam: float = 0.5, max_normal_turn_deg: float = 3
 
 
 # ---------------------------------------------------------------- driver
+
+def refine_uniform(x, cells, times: int = 1):
+    """``times`` 1-to-4 subdivisions at the curved edge midpoints: (x, cells) with 4^times the triangles."""
+    for _ in range(times):
+        om = surface.vertex_normals(x, cells)
+        e = surface.unique_edges(cells)
+        n = len(x)
+        x, cells = surface.refine_midpoint(x, cells)
+        x[n:] = _curved_midpoint(x, om, e[:, 0], e[:, 1])
+    return x, cells
+
 
 def smallest_angle_deg(x, cells) -> float:
     """Smallest interior angle of the mesh in degrees."""

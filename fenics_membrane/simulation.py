@@ -6,7 +6,9 @@
 
 Growth protocol (confined runs): start from the unit sphere (area 4π, touching the container)
 with a small inward Gaussian dimple at the +z pole (``initial.seed_depth``, default 0.2 of the
-radius, width 0.35 rad; it selects one axisymmetric invagination), then move the targets linearly from the start's (A, V) to
+radius, width 0.35 rad; it selects one axisymmetric invagination; ``initial.seed_aspect`` > 1
+stretches it into a trough along x, widths 0.35·√aspect × 0.35/√aspect, the seed of the
+symmetry-broken branch), then move the targets linearly from the start's (A, V) to
 (a·4π, v·4π/3) over ``stepper.ramp_steps`` steps while the flow relaxes, then relax at fixed
 targets to stationarity. Free runs start from the spheroid of the target reduced volume at the
 target area, so no ramp is needed.
@@ -34,6 +36,7 @@ from .io import (TrajectoryWriter, read_checkpoint, read_surface, write_checkpoi
                  write_summary, write_vtu)
 from .mesh import MembraneMesh
 from .model import DiscreteModel
+from .remesh import refine_uniform
 from .params import RunParams
 from .solver import LinearSolver
 from .stepper import Stepper, StepState
@@ -65,11 +68,16 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
             else:
                 aspect = guess
         x = stretch(aspect)
+    if ini.refine:
+        x, cells = refine_uniform(x, cells, ini.refine)
     if ini.seed_depth > 0 and p.container.enabled and ini.shape == "sphere":
         c = x - x.mean(0)
         r = np.linalg.norm(c, axis=1)
         theta = np.arccos(np.clip(c[:, 2] / r, -1, 1))
-        x = x.mean(0) + c * (1 - ini.seed_depth * np.exp(-theta**2 / (2 * 0.35**2)))[:, None]
+        phi = np.arctan2(c[:, 1], c[:, 0])
+        wx, wy = 0.35 * np.sqrt(ini.seed_aspect), 0.35 / np.sqrt(ini.seed_aspect)
+        g = np.exp(-0.5 * theta**2 * (np.cos(phi)**2 / wx**2 + np.sin(phi)**2 / wy**2))
+        x = x.mean(0) + c * (1 - ini.seed_depth * g)[:, None]
     if p.container.enabled and ini.shape == "sphere" and not ini.mesh:
         scale = p.container.radius * np.sqrt(4 * np.pi / surface.surface_area(*surface.icosphere(ini.level)))
         x = x * scale  # the unit sphere: touches the container, grows by the ramp

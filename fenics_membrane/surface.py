@@ -30,7 +30,7 @@ def icosphere(level: int) -> tuple[np.ndarray, np.ndarray]:
                       [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]], np.int64)
     x /= np.linalg.norm(x, axis=1)[:, None]
     for _ in range(level):
-        x, cells = _refine_midpoint(x, cells)
+        x, cells = refine_midpoint(x, cells)
         x /= np.linalg.norm(x, axis=1)[:, None]
     return x, cells
 
@@ -44,13 +44,14 @@ def octasphere(level: int) -> tuple[np.ndarray, np.ndarray]:
     cells = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
                       [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]], np.int64)
     for _ in range(level):
-        x, cells = _refine_midpoint(x, cells)
+        x, cells = refine_midpoint(x, cells)
         x /= np.linalg.norm(x, axis=1)[:, None]
     return x, cells
 
 
-def _refine_midpoint(x, cells):
-    """Split each triangle into four by its edge midpoints."""
+def refine_midpoint(x, cells):
+    """Split each triangle into four by its edge midpoints; midpoint k of ``unique_edges(cells)``
+    is vertex N + k."""
     edges = np.sort(np.concatenate([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]]), axis=1)
     uniq, inv = np.unique(edges, axis=0, return_inverse=True)
     mid = x.shape[0] + inv.reshape(3, -1).T  # (T,3): midpoints of edges 01, 12, 20

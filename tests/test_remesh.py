@@ -96,3 +96,17 @@ def test_good_icosphere_is_left_on_the_sphere(level):
     assert rep["splits"] == rep["collapses"] == rep["flips"] == 0
     assert np.abs(np.linalg.norm(y, axis=1) - 1).max() < 0.02 * h**2
     assert rep["min_angle_after"] > rep["min_angle_before"] - 0.1
+
+
+def test_refine_uniform_curved_midpoints():
+    """4× the triangles, closed; on the unit sphere the curved midpoints stay 8× closer to it
+    than flat midpoints at level 2 (O(h⁴) against O(h²))."""
+    from fenics_membrane.remesh import refine_uniform
+    x, c = surface.icosphere(2)
+    x = x / np.linalg.norm(x, axis=1)[:, None]
+    y, d = refine_uniform(x, c)
+    yf, _ = surface.refine_midpoint(x, c)
+    assert len(d) == 4 * len(c) and len(y) == 4 * len(x) - 6
+    surface.check_closed_sphere(y, d)
+    err, err_flat = (np.abs(np.linalg.norm(z, axis=1) - 1).max() for z in (y, yf))
+    assert err < err_flat / 7, (err, err_flat)

@@ -68,3 +68,13 @@ def test_near_sphere_equilibrium_holds_both_constraints(scheme):
         # small deformations cost e_b − 1 ≈ 2(1 − ν) (method note §3.2), on top of the L3 offset
         assert 0.5 * 2 * (1 - nu) < e[-1] - 0.99556 < 2 * 2 * (1 - nu)
         assert surface.triangle_angles_deg(x1, st.cells).min() > 30
+
+
+@pytest.mark.parametrize("stall_steps, phase", [(0, "normal"), (1000, "bgn")])
+def test_bgn_stall_hands_over_to_normal_steps(stall_steps, phase):
+    """With the tangential-motion switch out of reach, only the stall rule (no 0.7× drop of
+    the residual in ``bgn_stall_steps`` post-ramp steps) moves BGN to normal-only steps."""
+    x, c = surface.ellipsoid(2, (1.0, 1.0, 1.3), area=4 * math.pi)
+    st, _, _, state = relax(x, c, TargetParams(1.0), max_steps=2, normal_switch_steps=10**6,
+                            bgn_stall_steps=stall_steps)
+    assert state.phase == phase

@@ -1,0 +1,225 @@
+"""The paper's symmetry-broken states (its Fig. 3) and both branches at its metastable points:
+``fenics-membrane fig3 --out DIR [--level 4] [--workers N]``.
+
+Every named (a, v) is grown from two seeds (``SEEDS``): the round dimple of the growth protocol
+(the axisymmetric branch) and a trough elongated along x (``initial.seed_aspect`` 3: the seed of
+the symmetry-broken branch). Two stages per run (``stage_params``):
+
+1. growth on icosphere level L − 1: the phase-diagram protocol at high growth (seed depth 0.2,
+   ramp 100 steps, self-contact barrier, remeshing below 12°), in DIR/<seed>_L<L-1>/a…_v…;
+2. its final shape subdivided once at curved edge midpoints (``remesh.refine_uniform``, 4× the
+   triangles: the vertex count of level L) and relaxed at fixed targets with the same barrier
+   and remeshing, in DIR/<seed>_L<L>/a…_v… . Stage 2 runs only from a stage-1 shape free of
+   self-intersections; its result counts only if it is valid (converged, 0 intersections).
+
+Writes DIR/named_states.csv (``NAMED_COLUMNS``, one row per (a, v, seed) at level L),
+DIR/named_states.md (the table, the two branches' energies per point, the pictures) and per run
+``shape.png`` (3D) and ``cuts.png``: the vertical cuts across the slit-like neck (the plane
+through the axis and the neck section's short axis, ``phase_diagram.slit_azimuth``) and along
+it — the paper's Fig. 3 (c)/(d) views.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import time
+
+import numpy as np
+
+from .analysis import MEASURES
+from .errors import InputError
+from .phase_diagram import phase_params, slit_azimuth
+from .sweep import _num, case_name, invalid_reason, run_grid, write_csv
+
+log = logging.getLogger(__name__)
+
+__all__ = ["NAMED_STATES", "SEEDS", "NAMED_COLUMNS", "stage_params", "named_rows", "cuts_figure",
+           "fig3_command"]
+
+# (a, v) → what the paper reports there (paper.tex, "High surface growth and symmetry breaking", Fig. 3)
+NAMED_STATES = {
+    (1.6, 0.7): "ellipsoid-like invagination with a slit neck (Fig. 3a)",
+    (1.6, 0.9): "stomatocyte-like second invagination (Fig. 3b-d)",
+    (1.5, 0.7): "metastable ellipsoid-like; axisymmetric global minimum",
+    (1.6, 0.6): "metastable ellipsoid-like; axisymmetric global minimum",
+}
+SEEDS = {"dimple": 1.0, "trough": 3.0}     # seed name → initial.seed_aspect
+STAGE_MAX_STEPS = 1500
+NAMED_COLUMNS = (["a", "v", "seed", "shape_class", "e_b", "converged", "self_intersections", "valid",
+                  "paper_state", "n_vertices", "n_steps", "stationarity", "sheets",
+                  "axisymmetry_deviation", "neck_aspect", "contact_area", "min_gap", "remeshes"]
+                 + list(MEASURES) + ["wall_s", "stage1_wall_s", "reason", "run_dir"])
+
+
+def stage_dir(out: str, seed: str, level: int) -> str:
+    return os.path.join(out, f"{seed}_L{level}")
+
+
+def stage_params(seed: str, level: int, out: str, max_steps: int | None = None):
+    """(make_stage1, make_stage2): make_params for run_grid (see the module docstring)."""
+    steps = max_steps or STAGE_MAX_STEPS
+    grow = phase_params(level - 1, max_steps=steps, contact=True, remesh_deg=12.0)
+
+    def stage1(pt):
+        return grow(pt).replace("initial", seed_aspect=SEEDS[seed])
+
+    def stage2(pt):
+        start = os.path.join(stage_dir(out, seed, level - 1), case_name(pt), "shape.vtu")
+        return (grow(pt).replace("initial", mesh=start, refine=1, seed_depth=0.0, level=level)
+                .replace("stepper", ramp_steps=0))
+    return stage1, stage2
+
+
+def named_rows(summaries: dict, run_dirs: dict, stage1: dict) -> list[dict]:
+    """One dict per (a, v, seed) with NAMED_COLUMNS; 'shape_class' is 'invalid' unless the
+    state is valid (converged, no self-intersections)."""
+    rows = []
+    for (a, v, seed), s in summaries.items():
+        s = s or {}
+        cl = (s.get("shape_analysis") or {}).get("classification") or {}
+        reason = invalid_reason(s if s else None)
+        meas = s.get("measurements") or {}
+        s1 = stage1.get((a, v, seed)) or {}
+        w1, w2 = _num(s1.get("wall_s")), _num(s.get("wall_s"))
+        row = {"a": a, "v": v, "seed": seed, "paper_state": NAMED_STATES.get((a, v), ""),
+               "shape_class": (s.get("shape_class") or "unknown") if reason is None else "invalid",
+               "e_b": _num(s.get("e_b")), "converged": bool(s.get("converged", False)),
+               "self_intersections": s.get("self_intersections"), "valid": reason is None,
+               "reason": reason, "n_vertices": s.get("n_vertices"), "n_steps": s.get("n_steps"),
+               "stationarity": _num(s.get("stationarity")), "sheets": cl.get("sheets"),
+               "axisymmetry_deviation": _num(cl.get("axisymmetry_deviation")),
+               "neck_aspect": _num(cl.get("neck_aspect")), "contact_area": _num(s.get("contact_area")),
+               "min_gap": _num(s.get("min_gap")), "remeshes": s.get("remeshes"),
+               "wall_s": (w1 or 0.0) + (w2 or 0.0) if (w1 or w2) else None, "stage1_wall_s": w1,
+               "run_dir": run_dirs.get((a, v, seed))}
+        row.update({k: _num(meas.get(k)) for k in MEASURES})
+        rows.append(row)
+    return rows
+
+
+def cuts_figure(run_dir: str, png: str, container_radius: float = 1.0) -> str:
+    """Vertical cuts across the slit (azimuth ``slit_azimuth``) and along it (+90°), coloured
+    by the bending energy density 2H² (the paper's Fig. 3 (c), (d))."""
+    from matplotlib.collections import LineCollection
+    from .figures import _plt, _title, load_run, slice_with_data
+    plt = _plt()
+    run = load_run(run_dir)
+    az = slit_azimuth(run)
+    fig, axes = plt.subplots(1, 2, figsize=(9.6, 4.8))
+    th = np.linspace(0, 2 * np.pi, 361)
+    lc = None
+    for ax, (label, phi) in zip(axes, (("across the neck's short axis", az), ("along the slit (+90°)", az + np.pi / 2))):
+        rz, data = slice_with_data(run, names=("energy_density",), azimuth=phi)
+        seg = np.stack([rz, np.roll(rz, -1, axis=0)], axis=1)
+        ed = data.get("energy_density")
+        if ed is not None:
+            vmax = float(np.percentile(ed, 98)) or 1.0
+            lc = LineCollection(seg, array=0.5 * (ed + np.roll(ed, -1)), cmap="viridis", linewidths=2.5,
+                                clim=(0, vmax))
+        else:
+            lc = LineCollection(seg, colors="k", linewidths=2)
+        ax.add_collection(lc)
+        ax.plot(container_radius * np.cos(th), container_radius * np.sin(th), color="0.6", lw=0.8, ls="--")
+        lim = 1.15 * max(container_radius, np.abs(rz).max())
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_aspect("equal")
+        ax.set_title(f"{label}: azimuth {np.degrees(phi) % 360:.0f}°", fontsize=9)
+    if lc is not None and lc.get_array() is not None:
+        fig.colorbar(lc, ax=list(axes), shrink=0.8, label="2H²")
+    s = run["summary"]
+    fig.suptitle(_title(s) + f"   class {s.get('shape_class')}", fontsize=9)
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return png
+
+
+def _pictures(run_dir: str) -> None:
+    from .plot import render_shape
+    vtu = os.path.join(run_dir, "shape.vtu")
+    if not os.path.exists(vtu):
+        return
+    if not os.path.exists(os.path.join(run_dir, "shape.png")):
+        render_shape(vtu, os.path.join(run_dir, "shape.png"), 1.0)
+    try:
+        cuts_figure(run_dir, os.path.join(run_dir, "cuts.png"))
+    except Exception as e:   # a picture must not lose the table
+        log.warning("%s: cuts.png not drawn: %s", run_dir, e)
+
+
+def _fmt(x, f=".4f"):
+    return "—" if x is None else format(x, f)
+
+
+def write_named_md(rows: list[dict], path: str, level: int, wall: float) -> None:
+    base = os.path.dirname(path)
+    L = [f"# The paper's symmetry-broken states (Fig. 3), level {level}", "",
+         "Command: `fenics-membrane fig3 --level %d --out DIR` (protocol: fenics_membrane/named_states.py). "
+         "Wall time of this call: %.0f s." % (level, wall), "",
+         "| (a, v) | seed | class | e_b | valid | vertices | steps | stationarity | axisym. dev. | neck aspect "
+         "| sheets | contact area | min gap | L1 | L2 | L3 | h1 | h2 | h3 | paper |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        L.append(f"| ({r['a']:g}, {r['v']:g}) | {r['seed']} | {r['shape_class']} | {_fmt(r['e_b'])} | "
+                 f"{'yes' if r['valid'] else 'no: ' + str(r['reason'])} | {r['n_vertices'] or '—'} | "
+                 f"{r['n_steps'] or '—'} | {_fmt(r['stationarity'], '.1e')} | "
+                 f"{_fmt(r['axisymmetry_deviation'], '.3f')} | {_fmt(r['neck_aspect'], '.2f')} | "
+                 f"{r['sheets'] if r['sheets'] is not None else '—'} | {_fmt(r['contact_area'], '.3f')} | "
+                 f"{_fmt(r['min_gap'], '.3f')} | " + " | ".join(_fmt(r[m], '.3f') for m in MEASURES)
+                 + f" | {r['paper_state']} |")
+    L += ["", "## Branches", "", "| (a, v) | paper | branch (seed → class) | e_b | lower |", "|---|---|---|---|---|"]
+    for pt, label in NAMED_STATES.items():
+        pr = [r for r in rows if (r["a"], r["v"]) == pt]
+        ok = [r for r in pr if r["valid"]]
+        low = min(ok, key=lambda r: r["e_b"]) if ok else None
+        for r in pr:
+            L.append(f"| ({pt[0]:g}, {pt[1]:g}) | {label} | {r['seed']} → {r['shape_class']} | {_fmt(r['e_b'])} | "
+                     f"{'◀' if r is low else ''} |")
+    L += [""]
+    for r in rows:
+        d = r["run_dir"]
+        if d and os.path.isdir(d):
+            rel = os.path.relpath(d, base)
+            L += [f"### ({r['a']:g}, {r['v']:g}), {r['seed']} seed: {r['shape_class']}", ""]
+            for png, what in (("shape.png", "3D"), ("cuts.png", "cuts across / along the slit")):
+                if os.path.exists(os.path.join(d, png)):
+                    L.append(f"![{what}]({rel}/{png})")
+            L.append("")
+    with open(path, "w") as f:
+        f.write("\n".join(L) + "\n")
+
+
+def fig3_command(args) -> int:
+    """``fenics-membrane fig3``: both seeds at the named points, two stages (module docstring).
+    Resumable (finished runs with the same parameters are skipped). Exit 0 if every run is valid."""
+    t0 = time.perf_counter()
+    level = getattr(args, "level", None) or 4
+    if level < 2:
+        raise InputError(f"--level must be >= 2 (stage 1 runs on level - 1), got {level}")
+    out, workers = args.out, getattr(args, "workers", 1) or 1
+    points = list(NAMED_STATES)
+    stage1, summaries, run_dirs = {}, {}, {}
+    makers = {seed: stage_params(seed, level, out, getattr(args, "max_steps", None)) for seed in SEEDS}
+    for seed, (make1, _) in makers.items():
+        for pt, s in run_grid(points, make1, stage_dir(out, seed, level - 1), workers, accept_diverged=True).items():
+            stage1[pt + (seed,)] = s
+    for seed, (_, make2) in makers.items():
+        ready = [pt for pt in points if str((stage1[pt + (seed,)] or {}).get("status")) == "finished"
+                 and (stage1[pt + (seed,)] or {}).get("self_intersections") == 0]
+        for pt in points:
+            if pt not in ready:
+                summaries[pt + (seed,)] = {"status": "not run: stage 1 ended "
+                                           + str((stage1[pt + (seed,)] or {}).get("status"))}
+        for pt, s in run_grid(ready, make2, stage_dir(out, seed, level), workers, accept_diverged=True).items():
+            summaries[pt + (seed,)] = s
+            run_dirs[pt + (seed,)] = os.path.join(stage_dir(out, seed, level), case_name(pt))
+            _pictures(run_dirs[pt + (seed,)])
+    keys = [pt + (seed,) for pt in points for seed in SEEDS]
+    rows = named_rows({k: summaries[k] for k in keys}, run_dirs, stage1)
+    write_csv(rows, os.path.join(out, "named_states.csv"), NAMED_COLUMNS)
+    wall = time.perf_counter() - t0
+    write_named_md(rows, os.path.join(out, "named_states.md"), level, wall)
+    n_bad = sum(not r["valid"] for r in rows)
+    print(f"fig3: {len(rows) - n_bad}/{len(rows)} runs valid, {wall:.0f} s; "
+          f"{os.path.join(out, 'named_states.csv')}, {os.path.join(out, 'named_states.md')}")
+    return 0 if n_bad == 0 else 1
