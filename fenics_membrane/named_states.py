@@ -11,6 +11,9 @@ the symmetry-broken branch). Two stages per run (``stage_params``):
    triangles: the vertex count of level L) and relaxed at fixed targets with the same barrier
    and remeshing, in DIR/<seed>_L<L>/a…_v… . Stage 2 runs only from a stage-1 shape free of
    self-intersections; its result counts only if it is valid (converged, 0 intersections).
+3. a third start, 'slit', tests whether a slit-like neck is a local minimum: the final level-L
+   dimple shape with its neck squeezed by a mode-2 deformation (``slit_start``), relaxed the
+   same way, in DIR/slit_L<L>/a…_v… .
 
 Writes DIR/named_states.csv (``NAMED_COLUMNS``, one row per (a, v, seed) at level L),
 DIR/named_states.md (the table, the two branches' energies per point, the pictures) and per run
@@ -33,7 +36,7 @@ from .sweep import _num, case_name, invalid_reason, run_grid, write_csv
 
 log = logging.getLogger(__name__)
 
-__all__ = ["NAMED_STATES", "SEEDS", "NAMED_COLUMNS", "stage_params", "named_rows", "cuts_figure",
+__all__ = ["NAMED_STATES", "SEEDS", "NAMED_COLUMNS", "BRANCHES", "slit_start", "stage_params", "named_rows", "cuts_figure",
            "fig3_command"]
 
 # (a, v) → what the paper reports there (paper.tex, "High surface growth and symmetry breaking", Fig. 3)
@@ -44,7 +47,10 @@ NAMED_STATES = {
     (1.6, 0.6): "metastable ellipsoid-like; axisymmetric global minimum",
 }
 SEEDS = {"dimple": 1.0, "trough": 3.0}     # seed name → initial.seed_aspect
+SLIT_SQUEEZE = 0.35                        # ε of the neck squeeze of the 'slit' start
+BRANCHES = tuple(SEEDS) + ("slit",)
 STAGE_MAX_STEPS = 1500
+GROWTH_RAMP_STEPS = 100                    # stage 1 ramp (the phase-diagram protocol's)
 NAMED_COLUMNS = (["a", "v", "seed", "shape_class", "e_b", "converged", "self_intersections", "valid",
                   "paper_state", "n_vertices", "n_steps", "stationarity", "sheets",
                   "axisymmetry_deviation", "neck_aspect", "contact_area", "min_gap", "remeshes"]
@@ -56,18 +62,40 @@ def stage_dir(out: str, seed: str, level: int) -> str:
 
 
 def stage_params(seed: str, level: int, out: str, max_steps: int | None = None):
-    """(make_stage1, make_stage2): make_params for run_grid (see the module docstring)."""
+    """(make_stage1, make_stage2): make_params for run_grid (see the module docstring); for
+    'slit' only stage 2 (from DIR/slit_L<L>/a…_v…/start.vtu, written by ``slit_start``)."""
     steps = max_steps or STAGE_MAX_STEPS
     grow = phase_params(level - 1, max_steps=steps, contact=True, remesh_deg=12.0)
 
     def stage1(pt):
-        return grow(pt).replace("initial", seed_aspect=SEEDS[seed])
+        return grow(pt).replace("initial", seed_aspect=SEEDS[seed]).replace("stepper", ramp_steps=GROWTH_RAMP_STEPS)
 
-    def stage2(pt):
-        start = os.path.join(stage_dir(out, seed, level - 1), case_name(pt), "shape.vtu")
-        return (grow(pt).replace("initial", mesh=start, refine=1, seed_depth=0.0, level=level)
+    def relax(pt, start, refine):
+        return (grow(pt).replace("initial", mesh=start, refine=refine, seed_depth=0.0, level=level)
                 .replace("stepper", ramp_steps=0))
-    return stage1, stage2
+
+    if seed == "slit":
+        return None, lambda pt: relax(pt, os.path.join(stage_dir(out, seed, level), case_name(pt), "start.vtu"), 0)
+    return stage1, lambda pt: relax(pt, os.path.join(stage_dir(out, seed, level - 1), case_name(pt), "shape.vtu"), 1)
+
+
+def slit_start(run_dir: str, vtu: str, eps: float = SLIT_SQUEEZE) -> bool:
+    """Write the final shape of ``run_dir`` with its neck squeezed towards a slit: in the frame
+    (ê, u, w) of its symmetry axis, x += ε g ((x·u) u − (x·w) w), g = exp(−((x·ê − z_neck)/0.2)²)
+    (a cos 2φ deformation centred on the neck). False if the run has no measured neck."""
+    from .analysis import slice_frame
+    from .figures import load_run
+    from .io import write_vtu
+    run = load_run(run_dir)
+    sa = run["summary"].get("shape_analysis") or {}
+    axis, z = sa.get("axis"), (sa.get("profile") or {}).get("z_neck")
+    if axis is None or z is None:
+        return False
+    e, u, w = slice_frame(axis)
+    x = run["x"]
+    g = np.exp(-((x @ e - z) / 0.2) ** 2)
+    write_vtu(vtu, x + eps * g[:, None] * (np.outer(x @ u, u) - np.outer(x @ w, w)), run["cells"])
+    return True
 
 
 def named_rows(summaries: dict, run_dirs: dict, stage1: dict) -> list[dict]:
@@ -199,22 +227,41 @@ def fig3_command(args) -> int:
     out, workers = args.out, getattr(args, "workers", 1) or 1
     points = list(NAMED_STATES)
     stage1, summaries, run_dirs = {}, {}, {}
-    makers = {seed: stage_params(seed, level, out, getattr(args, "max_steps", None)) for seed in SEEDS}
-    for seed, (make1, _) in makers.items():
-        for pt, s in run_grid(points, make1, stage_dir(out, seed, level - 1), workers, accept_diverged=True).items():
+    makers = {seed: stage_params(seed, level, out, getattr(args, "max_steps", None)) for seed in BRANCHES}
+
+    def usable(s):   # a start for the next stage: ended normally on its targets, no self-intersections
+        s = s or {}
+        on_target = all(isinstance(s.get(k), (int, float)) and isinstance(s.get(k + "_target"), (int, float))
+                        and abs(s[k] - s[k + "_target"]) <= 1e-6 * s[k + "_target"] for k in ("a", "v"))
+        return str(s.get("status")) == "finished" and s.get("self_intersections") == 0 and on_target
+
+    for seed in SEEDS:
+        for pt, s in run_grid(points, makers[seed][0], stage_dir(out, seed, level - 1), workers,
+                              accept_diverged=True).items():
             stage1[pt + (seed,)] = s
-    for seed, (_, make2) in makers.items():
-        ready = [pt for pt in points if str((stage1[pt + (seed,)] or {}).get("status")) == "finished"
-                 and (stage1[pt + (seed,)] or {}).get("self_intersections") == 0]
+    for seed in BRANCHES:
+        if seed == "slit":
+            ready = []
+            for pt in points:
+                d = os.path.join(stage_dir(out, seed, level), case_name(pt))
+                if usable(summaries.get(pt + ("dimple",))):
+                    os.makedirs(d, exist_ok=True)
+                    if slit_start(run_dirs[pt + ("dimple",)], os.path.join(d, "start.vtu")):
+                        ready.append(pt)
+            before = {pt: summaries.get(pt + ("dimple",)) for pt in points}
+        else:
+            ready = [pt for pt in points if usable(stage1[pt + (seed,)])]
+            before = {pt: stage1[pt + (seed,)] for pt in points}
         for pt in points:
             if pt not in ready:
-                summaries[pt + (seed,)] = {"status": "not run: stage 1 ended "
-                                           + str((stage1[pt + (seed,)] or {}).get("status"))}
-        for pt, s in run_grid(ready, make2, stage_dir(out, seed, level), workers, accept_diverged=True).items():
+                summaries[pt + (seed,)] = {"status": "not run: its start ended "
+                                           + str((before[pt] or {}).get("status"))}
+        for pt, s in run_grid(ready, makers[seed][1], stage_dir(out, seed, level), workers,
+                              accept_diverged=True).items():
             summaries[pt + (seed,)] = s
             run_dirs[pt + (seed,)] = os.path.join(stage_dir(out, seed, level), case_name(pt))
             _pictures(run_dirs[pt + (seed,)])
-    keys = [pt + (seed,) for pt in points for seed in SEEDS]
+    keys = [pt + (seed,) for pt in points for seed in BRANCHES]
     rows = named_rows({k: summaries[k] for k in keys}, run_dirs, stage1)
     write_csv(rows, os.path.join(out, "named_states.csv"), NAMED_COLUMNS)
     wall = time.perf_counter() - t0

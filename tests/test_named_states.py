@@ -2,12 +2,13 @@
 import csv
 import json
 import os
+import shutil
 import types
 
 import numpy as np
 import pytest
 
-from fenics_membrane import named_states
+from fenics_membrane import named_states, surface
 from fenics_membrane.params import RunParams
 from fenics_membrane.simulation import initial_surface
 
@@ -41,22 +42,49 @@ def test_trough_seed_is_elongated_along_x():
 
 
 def test_fig3_two_stages_tiny(tmp_path, monkeypatch, capsys):
-    """One named point, both seeds, 4 steps per stage on level 2 → 3: stage 2 starts from the
-    subdivided stage-1 shape (4V − 6 vertices unless it remeshed), CSV/markdown/pictures written."""
-    monkeypatch.setattr(named_states, "NAMED_STATES", {(1.6, 0.7): "test"})
-    args = types.SimpleNamespace(level=3, workers=2, max_steps=4, out=str(tmp_path))
+    """One named point, both seeds, 6 steps per stage on level 2 → 3 (2-step ramp): stage 2 starts from the
+    subdivided stage-1 shape (4V − 6 vertices unless it remeshed), the slit start from the
+    dimple's stage 2; CSV/markdown/pictures written."""
+    monkeypatch.setattr(named_states, "NAMED_STATES", {(1.02, 0.98): "test"})
+    monkeypatch.setattr(named_states, "GROWTH_RAMP_STEPS", 2)     # on the targets after 2-3 steps
+    # 6 steps grow no neck to squeeze: the slit start is the dimple's shape itself here
+    # (slit_start has its own test below)
+    monkeypatch.setattr(named_states, "slit_start",
+                        lambda run_dir, vtu: shutil.copy(os.path.join(run_dir, "shape.vtu"), vtu) and True)
+    args = types.SimpleNamespace(level=3, workers=2, max_steps=6, out=str(tmp_path))
     rc = named_states.fig3_command(args)
-    assert rc == 1                                       # 4 steps: not converged → not valid
+    assert rc == 1                                       # 6 steps: not converged → not valid
     with open(tmp_path / "named_states.csv") as f:
         table = list(csv.DictReader(f))
-    assert [(r["seed"], r["shape_class"]) for r in table] == [("dimple", "invalid"), ("trough", "invalid")]
+    assert [(r["seed"], r["shape_class"]) for r in table] == [(b, "invalid") for b in named_states.BRANCHES]
+    slit = json.loads((tmp_path / "slit_L3" / "a1.02_v0.98" / "summary.json").read_text())
+    assert slit["n_steps"] == 6 and slit["a"] == pytest.approx(1.02, rel=1e-9)
     for seed in named_states.SEEDS:
-        s1 = tmp_path / f"{seed}_L2" / "a1.6_v0.7"
-        s2 = tmp_path / f"{seed}_L3" / "a1.6_v0.7"
+        s1 = tmp_path / f"{seed}_L2" / "a1.02_v0.98"
+        s2 = tmp_path / f"{seed}_L3" / "a1.02_v0.98"
         j1, j2 = (json.loads((d / "summary.json").read_text()) for d in (s1, s2))
         assert j2["n_vertices"] > 3 * j1["n_vertices"]
-        assert j2["a"] == pytest.approx(1.6, rel=1e-9)
+        assert j2["a"] == pytest.approx(1.02, rel=1e-9)
         assert os.path.getsize(s2 / "cuts.png") > 2000 and os.path.getsize(s2 / "shape.png") > 2000
     md = (tmp_path / "named_states.md").read_text()
     assert "## Branches" in md and "trough" in md
-    assert "0/2 runs valid" in capsys.readouterr().out
+    assert "0/3 runs valid" in capsys.readouterr().out
+
+
+def test_slit_start_squeezes_the_neck(tmp_path):
+    """A round neck (circle of radius 0.1 at z_neck = 0.8) becomes an ellipse with semi-axes
+    0.1(1 ± ε) at the neck height; far from the neck nothing moves."""
+    from fenics_membrane.io import write_summary, write_vtu
+    from fenics_membrane.figures import load_run
+    x, c = surface.icosphere(3)
+    x = x / np.linalg.norm(x, axis=1)[:, None]
+    write_vtu(str(tmp_path / "shape.vtu"), x, c)
+    write_summary(str(tmp_path / "summary.json"),
+                  {"shape_analysis": {"axis": [0, 0, 1], "profile": {"z_neck": 0.8}}})
+    assert named_states.slit_start(str(tmp_path), str(tmp_path / "start.vtu"), eps=0.3)
+    run = load_run(str(tmp_path))
+    y = __import__("meshio").read(str(tmp_path / "start.vtu")).points
+    g = np.exp(-((x[:, 2] - 0.8) / 0.2) ** 2)
+    assert np.allclose(y[:, 0], x[:, 0] * (1 + 0.3 * g)) and np.allclose(y[:, 1], x[:, 1] * (1 - 0.3 * g))
+    assert np.allclose(y[:, 2], x[:, 2]) and np.allclose(run["x"], x)
+    assert np.abs(y - x)[x[:, 2] < -0.5].max() < 1e-3
