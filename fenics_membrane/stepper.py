@@ -164,6 +164,12 @@ class Stepper:
         scheme = self.schemes["dziuk" if self.params.scheme == "dziuk" else "bgn"]
         return scheme.stationarity(geo, F), lam
 
+    def _step_fraction(self, x, d) -> float:
+        """Largest safe fraction of the move x → x + d (1: all of it) by the penalty terms'
+        limiters (self-contact: no sheet carried through another)."""
+        return min((t.max_step_fraction(x, d, self.cells) for t in self.penalties
+                    if hasattr(t, "max_step_fraction")), default=1.0)
+
     # ------------------------------------------------------------------ one step
     def _trial(self, geo, scheme, tau, F0, A_t, V_t):
         """Solve the step for given τ; returns (x_new, lam, F_full)."""
@@ -220,8 +226,7 @@ class Stepper:
                 why = f"displacement {dmax:.2e} > {p.max_displacement} h"
             elif np.any(np.einsum("ij,ij->i", surface.face_area_vectors(xn, self.cells), n_old) <= 0):
                 why = "inverted triangle"
-            elif min((t.max_step_fraction(x, d, self.cells) for t in self.penalties
-                      if hasattr(t, "max_step_fraction")), default=1.0) < 1.0:
+            elif self._step_fraction(x, d) < 1.0:
                 why = "step would carry a sheet too close to another"
             else:
                 W1 = self.total_energy(xn)
@@ -290,6 +295,7 @@ class Stepper:
         ok = (np.all(np.isfinite(xa))
               and np.all(np.einsum("ij,ij->i", surface.face_area_vectors(xa, self.cells),
                                    surface.face_area_vectors(x_step, self.cells)) > 0)
+              and self._step_fraction(x_step, xa - x_step) >= 1.0   # the jump obeys the contact limiter too
               and self.total_energy(xa) <= state.energy + self.params.energy_slack * abs(state.energy) * 0.1)
         if not ok:
             self.mixer.reset()
