@@ -126,37 +126,32 @@ def named_rows(summaries: dict, run_dirs: dict, stage1: dict) -> list[dict]:
 
 
 def cuts_figure(run_dir: str, png: str, container_radius: float = 1.0) -> str:
-    """Vertical cuts across the slit (azimuth ``slit_azimuth``) and along it (+90°), coloured
-    by the bending energy density 2H² (the paper's Fig. 3 (c), (d))."""
-    from matplotlib.collections import LineCollection
-    from .figures import _plt, _title, load_run, slice_with_data
+    """Vertical cuts across the slit (azimuth ``slit_azimuth``) and along it (+90°), every loop
+    of each cut (the sheets of a nested invagination are separate loops): the paper's Fig. 3 (c), (d)."""
+    from .analysis import slice_frame, vertical_profile
+    from .figures import _plt, _title, load_run
     plt = _plt()
     run = load_run(run_dir)
-    az = slit_azimuth(run)
-    fig, axes = plt.subplots(1, 2, figsize=(9.6, 4.8))
-    th = np.linspace(0, 2 * np.pi, 361)
-    lc = None
-    for ax, (label, phi) in zip(axes, (("across the neck's short axis", az), ("along the slit (+90°)", az + np.pi / 2))):
-        rz, data = slice_with_data(run, names=("energy_density",), azimuth=phi)
-        seg = np.stack([rz, np.roll(rz, -1, axis=0)], axis=1)
-        ed = data.get("energy_density")
-        if ed is not None:
-            vmax = float(np.percentile(ed, 98)) or 1.0
-            lc = LineCollection(seg, array=0.5 * (ed + np.roll(ed, -1)), cmap="viridis", linewidths=2.5,
-                                clim=(0, vmax))
-        else:
-            lc = LineCollection(seg, colors="k", linewidths=2)
-        ax.add_collection(lc)
-        ax.plot(container_radius * np.cos(th), container_radius * np.sin(th), color="0.6", lw=0.8, ls="--")
-        lim = 1.15 * max(container_radius, np.abs(rz).max())
-        ax.set_xlim(-lim, lim)
-        ax.set_ylim(-lim, lim)
-        ax.set_aspect("equal")
-        ax.set_title(f"{label}: azimuth {np.degrees(phi) % 360:.0f}°", fontsize=9)
-    if lc is not None and lc.get_array() is not None:
-        fig.colorbar(lc, ax=list(axes), shrink=0.8, label="2H²")
     s = run["summary"]
+    axis = (s.get("shape_analysis") or {}).get("axis") or [0.0, 0.0, 1.0]
+    az = slit_azimuth(run)
+    fig, axes = plt.subplots(1, 2, figsize=(9.0, 4.8))
+    th = np.linspace(0, 2 * np.pi, 361)
+    for ax, (label, phi) in zip(axes, (("across the slit", az), ("along the slit", az + np.pi / 2))):
+        e, u, _ = slice_frame(axis, phi)
+        loops = vertical_profile(run["x"], run["cells"], axis, phi)
+        for lp in loops:
+            P = np.vstack([lp, lp[:1]])
+            ax.plot(P[:, 0], P[:, 1], "k-", lw=1.3)
+        ax.plot(container_radius * np.cos(th), container_radius * np.sin(th), color="0.6", lw=0.8, ls="--")
+        ax.set_xlim(-1.15 * container_radius, 1.15 * container_radius)
+        ax.set_ylim(-1.15 * container_radius, 1.15 * container_radius)
+        ax.set_aspect("equal")
+        ax.set_xlabel("r (in the cut plane)")
+        ax.set_title(f"{label}: azimuth {np.degrees(phi) % 360:.0f}°, {len(loops)} loop(s)", fontsize=9)
+    axes[0].set_ylabel("z (along the symmetry axis)")
     fig.suptitle(_title(s) + f"   class {s.get('shape_class')}", fontsize=9)
+    fig.tight_layout()
     fig.savefig(png, dpi=120)
     plt.close(fig)
     return png

@@ -16,7 +16,8 @@ steps in a row, then normal-only steps, whose residual falls geometrically (the 
 prototype found pure B1 creeps tangentially forever). BGN also hands over when it stalls: no
 0.7× drop of the residual in ``bgn_stall_steps`` post-ramp steps (at a narrow neck, level 5,
 (1.3, 0.8): τ pinned at 2.5e-3–2e-2 by energy rises, residual 5–7 for 400 steps; normal-only
-steps then converge to 1e-7 in 30 steps). Converged when the stationarity residual
+steps then converge to 1e-7 in 30 steps), or when the contact limiter rejects its trials
+``LIMITER_REJECTS_TO_NORMAL`` times in a row (sheets in near contact at (1.6, 0.9)). Converged when the stationarity residual
 (``Scheme.stationarity``) is below ``tol``. Tension σ = λ_A, pressure p = −λ_V (δE + σδA − pδV = 0).
 The stepper never writes files: writers are passed in as callbacks.
 """
@@ -38,6 +39,7 @@ from .scheme import SCHEMES, Geometry
 from .solver import LinearSolver
 
 log = logging.getLogger(__name__)
+LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN trials before normal-only steps
 
 
 @dataclass
@@ -209,7 +211,7 @@ class Stepper:
         h = float(np.mean(surface.edge_lengths(x, self.cells)))
         n_old = surface.face_area_vectors(x, self.cells)
         tau = state.tau
-        rise_prev = None
+        rise_prev, limited = None, 0
         for attempt in range(60):
             A_t, V_t = self.targets(state, state.ramp_s + ds)
             try:
@@ -246,6 +248,15 @@ class Stepper:
                 break
             state.rejected += 1
             log.debug("step %d rejected (%s), tau %.2e", state.step + 1, why, tau)
+            limited = limited + 1 if why.startswith("step would carry") else 0
+            if limited >= LIMITER_REJECTS_TO_NORMAL and phase == "bgn":
+                # BGN's τ-independent tangential correction slides vertices along a sheet in near
+                # contact, which the limiter cannot tell from approach: take normal-only steps
+                # (displacement ∝ τ) from here
+                phase, scheme = "normal", self.schemes["normal"]
+                state.phase, state.switch_min_angle = "normal", float(surface.triangle_angles_deg(x, self.cells).min())
+                log.info("step %d: BGN steps blocked by the contact limiter; switching to normal-only steps",
+                         state.step + 1)
             tau *= 0.5 if ramp else 0.25
             ds *= 0.5   # during the ramp, a smaller target increment is what helps
             if tau < 1e-14 or (ramp and ds < 1e-10):
