@@ -141,11 +141,23 @@ class StepperParams:
 
 @dataclass(frozen=True)
 class SolverParams:
-    """PETSc linear solver, options scoped by ``prefix`` (override with PETSC_OPTIONS)."""
+    """PETSc linear solver, options scoped by ``prefix`` (override with PETSC_OPTIONS).
+    ``method`` lu: ksp_type/pc_type/factor_solver below; gmres-block: GMRES preconditioned by
+    AMG (``amg``) on the scheme's block-diagonal matrix (``Scheme.preconditioner``)."""
     prefix: str = "membrane_"      # PETSc options prefix
-    ksp_type: str = "preonly"      # KSP type
-    pc_type: str = "lu"            # preconditioner (lu: direct solve)
+    method: str = "lu"             # lu (direct, MUMPS) | gmres-block (Krylov + block AMG)
+    ksp_type: str = "preonly"      # KSP type of method lu
+    pc_type: str = "lu"            # preconditioner of method lu (lu: direct solve)
     factor_solver: str = "mumps"   # LU package (mumps, superlu_dist, petsc)
+    rtol: float = 1e-10            # gmres-block: relative residual tolerance
+    max_it: int = 500              # gmres-block: iteration limit (then the step is rejected)
+    amg: str = "hypre"             # gmres-block: AMG of the diagonal blocks (hypre | gamg)
+
+    def __post_init__(self):
+        _check(self.method in ("lu", "gmres-block"), f"solver method must be lu or gmres-block, got {self.method!r}")
+        _check(isinstance(self.rtol, float) and 0 < self.rtol < 1, f"solver.rtol (relative residual) must be in (0, 1), got {self.rtol}")
+        _check(isinstance(self.max_it, int) and self.max_it >= 1, f"solver.max_it must be an integer >= 1, got {self.max_it}")
+        _check(self.amg in ("hypre", "gamg"), f"solver.amg must be hypre or gamg, got {self.amg!r}")
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,15 @@ Dziuk / Elliott–Stinner (full L² metric, vector curvature δκ⃗):
 C_k is the sum of the penalty terms' per-vertex Gauss–Newton blocks (3×3, PSD), e.g. the
 container's μ_c m_k 1_{g_k>0} x̂_k x̂_kᵀ; in the BGN rows it enters as (C_k ω_k)·δX_k, in the
 normal-only rows as ω_kᵀ C_k ω_k.
+
+Preconditioners (``preconditioner(geo, τ)``, for the Krylov option of ``solver``): with the
+row scaling √τ and δκ = w/√τ, the normal-only matrix becomes [[√τS, M],[M', −√τS]]; on a
+common eigenvector (S v = λ M v, M' = μM) its eigenvalues are ±(τλ² + μ)^½, so the SPD
+block-diagonal matrix diag(Q, Q), Q = M_g + √τ S, M_g = (M M')^½, bounds the preconditioned
+spectrum in [2^-½, 1] independently of h and τ (the Cahn–Hilliard / PRESB argument). Undoing
+the scaling: P = diag(S + M_g/√τ, √τ M_g + τ S). BGN uses the same normal blocks with
+K ⊗ I₃ + M_g ω ωᵀ/√τ for δX (tangential motion sees K alone); Dziuk K ⊗ I₃ + M/√τ ⊗ I₃.
+Each block is an SPD Laplacian-plus-mass matrix: one AMG V-cycle for the whole of P.
 """
 from __future__ import annotations
 
@@ -64,18 +73,19 @@ class Scheme:
     name = ""
 
     def __init__(self):
-        self._pattern = None
+        self._patterns = {}
 
-    def _csr(self, rows, cols, vals, n) -> sp.csr_matrix:
+    def _csr(self, rows, cols, vals, n, which="A") -> sp.csr_matrix:
         """CSR from COO triplets (duplicates summed, explicit zeros kept). The triplet layout
-        depends only on the mesh connectivity, so the sort is done once and reused."""
+        depends only on the mesh connectivity, so the sort is done once per ``which`` and reused."""
         key = (n, len(rows))
-        if self._pattern is None or self._pattern[0] != key:
+        pat = self._patterns.get(which)
+        if pat is None or pat[0] != key:
             lin = rows.astype(np.int64) * n + cols
             uniq, slot = np.unique(lin, return_inverse=True)
             indptr = np.searchsorted(uniq, np.arange(n + 1, dtype=np.int64) * n)
-            self._pattern = (key, slot, indptr, (uniq % n).astype(np.int32), len(uniq))
-        _, slot, indptr, indices, nnz = self._pattern
+            pat = self._patterns[which] = (key, slot, indptr, (uniq % n).astype(np.int32), len(uniq))
+        _, slot, indptr, indices, nnz = pat
         data = np.bincount(slot, weights=vals, minlength=nnz)
         return sp.csr_matrix((data, indices, indptr), shape=(n, n))
 
@@ -112,6 +122,28 @@ class BGNScheme(Scheme):
     def displacement(self, geo, z):
         return z[:3 * len(geo.m)].reshape(-1, 3)
 
+    def preconditioner(self, geo, tau):
+        """diag(K⊗I₃ + M_g ω ωᵀ/√τ, √τ M_g + τ S) (module docstring)."""
+        n = len(geo.m)
+        K, s = geo.normal_stiffness()
+        r1, c1, v1 = _kron3(K)
+        mg = _mass_g(geo, tau)
+        k = np.repeat(np.arange(n), 9)
+        a = np.tile(np.repeat(np.arange(3), 3), n)
+        b = np.tile(np.arange(3), 3 * n)
+        w = mg[k] * geo.omega[k, a] * geo.omega[k, b] / np.sqrt(tau)
+        d = np.arange(n)
+        rows = np.concatenate([r1, 3 * k + a, 3 * n + K.row, 3 * n + d])
+        cols = np.concatenate([c1, 3 * k + b, 3 * n + K.col, 3 * n + d])
+        vals = np.concatenate([v1, w, tau * s, np.sqrt(tau) * mg])
+        return self._csr(rows, cols, vals, 4 * n, "P")
+
+
+def _mass_g(geo, tau):
+    """M_g = (m (m + τ ωᵀCω))^½: geometric mean of the two mass-like blocks."""
+    oCo = np.einsum("ka,kab,kb->k", geo.omega, geo.C, geo.omega)
+    return np.sqrt(geo.m * (geo.m + tau * oCo))
+
 
 class NormalScheme(BGNScheme):
     """Normal-only steps δX = ψ ω: symmetric 2N system for the final convergence."""
@@ -135,6 +167,17 @@ class NormalScheme(BGNScheme):
 
     def displacement(self, geo, z):
         return z[:len(geo.m), None] * geo.omega
+
+    def preconditioner(self, geo, tau):
+        """diag(S + M_g/√τ, √τ M_g + τ S) (module docstring)."""
+        n = len(geo.m)
+        K, s = geo.normal_stiffness()
+        mg = _mass_g(geo, tau)
+        d = np.arange(n)
+        rows = np.concatenate([K.row, d, n + K.row, n + d])
+        cols = np.concatenate([K.col, d, n + K.col, n + d])
+        vals = np.concatenate([s, mg / np.sqrt(tau), tau * s, np.sqrt(tau) * mg])
+        return self._csr(rows, cols, vals, 2 * n, "P")
 
 
 class DziukScheme(Scheme):
@@ -163,6 +206,17 @@ class DziukScheme(Scheme):
 
     def displacement(self, geo, z):
         return z[:3 * len(geo.m)].reshape(-1, 3)
+
+    def preconditioner(self, geo, tau):
+        """diag((K + M/√τ) ⊗ I₃, (√τ M + τ K) ⊗ I₃) (module docstring)."""
+        n = len(geo.m)
+        r, c, v = _kron3(geo.K.tocoo())
+        d3 = np.arange(3 * n)
+        m3 = np.repeat(geo.m, 3)
+        rows = np.concatenate([r, d3, 3 * n + r, 3 * n + d3])
+        cols = np.concatenate([c, d3, 3 * n + c, 3 * n + d3])
+        vals = np.concatenate([v, m3 / np.sqrt(tau), tau * v, np.sqrt(tau) * m3])
+        return self._csr(rows, cols, vals, 6 * n, "P")
 
     def stationarity(self, geo, F):
         """RMS force density sqrt(Σ_k |F_k|²/m_k / Σ_k m_k)."""

@@ -1,12 +1,16 @@
 """PETSc linear solver for the step systems: sees matrices and options, never physics.
 
-Parallel runs are replicated-data: every rank holds the whole (small) CSR matrix and the
-right-hand sides; the matrix is handed to PETSc row-distributed over ``comm`` so that MUMPS
-factors it in parallel, and the solution is gathered back to every rank.
+Parallel runs are replicated-data: every rank of ``comm`` holds the whole (small) CSR matrix
+and the right-hand sides; the matrix is handed to PETSc row-distributed over ``comm`` so that
+MUMPS factors it in parallel, and the solution is gathered back to every rank.
 
 The matrix is handed over as scipy CSR with a pattern that is fixed for a given mesh, so the
 PETSc Mat is created once and refilled in place: MUMPS then redoes only the numeric
 factorisation. One factorisation serves several right-hand sides (the multiplier solves).
+
+``method`` (``SolverParams``): ``lu`` (default: preonly + MUMPS LU) or ``gmres-block``:
+right-preconditioned GMRES on A, preconditioned by AMG on a second matrix P handed in with
+A (the scheme's spectrally equivalent block-diagonal matrix, ``Scheme.preconditioner``).
 Options are scoped by a prefix (default ``membrane_``); ``PETSC_OPTIONS`` overrides them,
 e.g. ``PETSC_OPTIONS="-membrane_pc_factor_mat_solver_type superlu"``.
 """
@@ -21,61 +25,90 @@ from .params import SolverParams
 
 
 class LinearSolver:
-    """KSP (default: MUMPS LU) on a replicated CSR matrix with in-place refills."""
+    """KSP on a replicated CSR matrix (and optional preconditioning matrix), refilled in place."""
 
     def __init__(self, params: SolverParams, comm=PETSc.COMM_WORLD):
         self.params = params
-        self.comm = comm
-        self._mat = None
+        self.comm = comm if isinstance(comm, PETSc.Comm) else PETSc.Comm(comm)
+        self._mats = None
         self._pattern = None
-        opts = PETSc.Options()
-        defaults = {"ksp_type": params.ksp_type, "pc_type": params.pc_type,
-                    "pc_factor_mat_solver_type": params.factor_solver}
-        for key, val in defaults.items():
-            if not opts.hasName(params.prefix + key):
-                opts.setValue(params.prefix + key, val)
-        self.ksp = PETSc.KSP().create(comm)
-        self.ksp.setOptionsPrefix(params.prefix)
+        self.iterations: list[int] = []     # Krylov iterations of each rhs of the last solve
+        self.wants_preconditioner = params.method != "lu"   # set_matrix(A, P) needs P
+        self.ksp = None
+        self.pc_type = params.pc_type if params.method == "lu" else params.amg
 
-    def set_matrix(self, A: sp.csr_matrix) -> None:
-        """Load A (square CSR); the factorisation happens at the next solve."""
-        A = A.tocsr()
-        if not A.has_sorted_indices:
-            A.sort_indices()
-        pattern = (A.shape, hash(A.indptr.tobytes()), hash(A.indices.tobytes()))
+    def _make_ksp(self):
+        """A fresh KSP for a new pattern (GAMG keeps its hierarchy's sizes across a reset)."""
+        params = self.params
+        if self.ksp is not None:
+            self.ksp.destroy()
+        self.ksp = PETSc.KSP().create(self.comm)
+        self.ksp.setOptionsPrefix(params.prefix)
+        pc = self.ksp.getPC()
+        pc.setType(self.pc_type)
+        if params.method == "lu":
+            self.ksp.setType(params.ksp_type)
+            if self.pc_type in ("lu", "cholesky"):
+                pc.setFactorSolverType(params.factor_solver)
+        else:
+            self.ksp.setType("gmres")
+            self.ksp.setGMRESRestart(100)
+            self.ksp.setPCSide(PETSc.PC.Side.RIGHT)    # the true residual is what is tested
+            self.ksp.setTolerances(rtol=params.rtol, atol=1e-300, max_it=params.max_it)
+
+    def _local(self, A: sp.csr_matrix):
+        """This rank's rows of A as PETSc CSR arrays."""
         n, size, rank = A.shape[0], self.comm.getSize(), self.comm.getRank()
-        r0, r1 = n * rank // size, n * (rank + 1) // size        # this rank's rows
+        r0, r1 = n * rank // size, n * (rank + 1) // size
         indptr = (A.indptr[r0:r1 + 1] - A.indptr[r0]).astype(PETSc.IntType)
         indices = A.indices[A.indptr[r0]:A.indptr[r1]].astype(PETSc.IntType)
-        data = A.data[A.indptr[r0]:A.indptr[r1]]
-        self._rows = (r0, r1)
-        if self._mat is None or pattern != self._pattern:
-            if self._mat is not None:
-                self.ksp.reset()
-                self._mat.destroy()
-            self._mat = PETSc.Mat().createAIJ(((r1 - r0, n), (r1 - r0, n)), csr=(indptr, indices, data),
-                                              comm=self.comm)
+        return (r0, r1), (indptr, indices, A.data[A.indptr[r0]:A.indptr[r1]])
+
+    def set_matrix(self, A: sp.csr_matrix, P: sp.csr_matrix | None = None) -> None:
+        """Load A (square CSR) and, for gmres-block, the preconditioning matrix P (same
+        numbering; default A). The factorisation / AMG setup happens at the next solve."""
+        mats = [A] if self.params.method == "lu" or P is None else [A, P]
+        mats = [M.tocsr() for M in mats]
+        for M in mats:
+            if not M.has_sorted_indices:
+                M.sort_indices()
+        pattern = tuple((M.shape, hash(M.indptr.tobytes()), hash(M.indices.tobytes())) for M in mats)
+        local = [self._local(M) for M in mats]
+        self._rows = local[0][0]
+        r0, r1 = self._rows
+        n = A.shape[0]
+        if self._mats is None or pattern != self._pattern:
+            if self._mats is not None:
+                for M in self._mats:
+                    M.destroy()
+            self._mats = [PETSc.Mat().createAIJ(((r1 - r0, n), (r1 - r0, n)), csr=csr, comm=self.comm)
+                          for _, csr in local]
             self._pattern = pattern
-            self.ksp.setOperators(self._mat)
+            self._make_ksp()
+            self.ksp.setOperators(*self._mats)
             self.ksp.setFromOptions()
         else:
-            self._mat.zeroEntries()
-            self._mat.setValuesCSR(indptr, indices, data)
-            self._mat.assemble()
-            self.ksp.setOperators(self._mat)
+            for M, (_, csr) in zip(self._mats, local):
+                M.zeroEntries()
+                M.setValuesCSR(*csr)
+                M.assemble()
+            self.ksp.setOperators(*self._mats)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """Solve A z = rhs for one or several right-hand sides (columns)."""
+        """Solve A z = rhs for one or several right-hand sides (columns); a solve that does not
+        converge raises SolverError (reason, iterations, residual)."""
         rhs = np.asarray(rhs, float)
         cols = rhs.reshape(rhs.shape[0], -1)
         out = np.empty_like(cols)
-        b, z = self._mat.createVecs()
+        b, z = self._mats[0].createVecs()
         r0, r1 = self._rows
         gather, z_all = PETSc.Scatter.toAll(z)
+        self.iterations = []
         for j in range(cols.shape[1]):
             b.setArray(cols[r0:r1, j])
             self.ksp.solve(b, z)
             reason = self.ksp.getConvergedReason()
+            self.iterations.append(self.ksp.getIterationNumber())
             if reason < 0:
                 raise SolverError(f"linear solve failed: KSP reason {reason}, "
                                   f"{self.ksp.getIterationNumber()} iterations, residual {self.ksp.getResidualNorm():.3e}")

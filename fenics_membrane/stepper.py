@@ -178,7 +178,8 @@ class Stepper:
         x, cells = geo.x, self.cells
         gA = surface.area_gradient(x, cells)
         G = [gA] if V_t is None else [gA, surface.volume_gradient(x, cells)]
-        self.solver.set_matrix(scheme.matrix(geo, tau))
+        P = scheme.preconditioner(geo, tau) if self.solver.wants_preconditioner else None
+        self.solver.set_matrix(scheme.matrix(geo, tau), P)
         rhs = np.stack([scheme.rhs(geo, tau, F0, True)] + [scheme.rhs(geo, tau, g, False) for g in G], 1)
         z = self.solver.solve(rhs)
         d0 = scheme.displacement(geo, z[:, 0])
