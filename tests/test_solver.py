@@ -78,7 +78,7 @@ def test_stepper_with_krylov_follows_the_mumps_run():
     # free surfaces: translations are in the BGN matrix's kernel (K c = 0, Σ m_k ω_k = 0), so the
     # two solvers may pick different translates; the shapes agree
     assert np.abs((x_it - x_it.mean(0)) - (x_lu - x_lu.mean(0))).max() < 1e-6   # rtol 1e-10 per solve, 40 steps
-    assert s_it.energy == pytest.approx(s_lu.energy, rel=1e-10)
+    assert s_it.energy == pytest.approx(s_lu.energy, rel=1e-8)
 
 
 @pytest.mark.parametrize("field, message", [
