@@ -62,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--remesh", type=_number(float), metavar="DEG",
                    help="remesh when a triangle angle falls below DEG (0: never)")
     r.add_argument("--scheme", choices=["bgn", "dziuk"], help="time-stepping scheme")
+    r.add_argument("--solver", choices=["lu", "gmres-block"],
+                   help="linear solver: lu (MUMPS, default) or gmres-block (GMRES + block AMG)")
     r.add_argument("--max-steps", type=_number(int), help="step limit")
     r.add_argument("--tol", type=_number(float), help="stationarity tolerance")
     r.add_argument("--ramp-steps", type=_number(int), help="growth ramp length in steps")
@@ -81,6 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--level", type=_number(int), default=4, help="icosphere level (default 4)")
     t.add_argument("--stiffness", type=_number(float), help="container penalty μ_c (default: the run default)")
     t.add_argument("--workers", type=_number(int), default=1, help="parallel worker processes")
+    t.add_argument("--ranks-per-point", type=_number(int), default=1, metavar="K",
+                   help="under mpirun -n N: N/K groups of K ranks, one case per group at a time")
     t.add_argument("--max-steps", type=_number(int), help="step limit per case")
     t.add_argument("--out", default="results/table1", help="output directory")
     d = sub.add_parser("phase-diagram", help="the morphological phase diagram over an (a, v) grid")
@@ -88,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--v", default="0.5:0.9:0.1", help="v grid start:stop:step (inclusive)")
     d.add_argument("--level", type=_number(int), default=3, help="icosphere level (default 3)")
     d.add_argument("--workers", type=_number(int), default=1, help="parallel worker processes")
+    d.add_argument("--ranks-per-point", type=_number(int), default=1, metavar="K",
+                   help="under mpirun -n N: N/K groups of K ranks, one point per group at a time")
     d.add_argument("--max-steps", type=_number(int), help="step limit per point")
     d.add_argument("--stiffness", type=_number(float), help="container penalty μ_c")
     d.add_argument("--contact", help="self-contact: on, off, or a0 (points with a ≥ a0; default 1.4)")
@@ -129,6 +135,8 @@ def params_from_args(args):
                              ("ramp_steps", args.ramp_steps), ("remesh_min_angle_deg", args.remesh))
           if v is not None}
     p = p.replace("stepper", **st) if st else p
+    if args.solver:
+        p = p.replace("solver", method=args.solver)
     outd = {}
     if args.out:
         outd["out"] = args.out

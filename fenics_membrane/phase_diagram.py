@@ -12,6 +12,7 @@ import math
 import os
 import time
 
+from . import parallel
 from .errors import InputError
 from .sweep import _num, case_name, invalid_reason, run_grid, table1_params, write_csv
 
@@ -237,22 +238,26 @@ def phase_diagram_command(args) -> int:
     self-contact barrier, remeshing), write phase_diagram.csv and phase_diagram.png. Resumable:
     points that finished (or diverged) with the same parameters are not run again.
     Optional args (read with getattr): level (default 3), stiffness, max_steps, contact
-    (on/off/a₀), remesh (degrees), workers. Exit code 0 if every point is valid, else 1."""
+    (on/off/a₀), remesh (degrees), workers, ranks_per_point (MPI groups under mpirun; world
+    rank 0 writes the table and figure). Exit code 0 if every point is valid, else 1."""
     t0 = time.perf_counter()
+    root = parallel.is_world_root()
     a_vals, v_vals = parse_range(args.a), parse_range(args.v)
     points = []
     for a in a_vals:
         for v in v_vals:
             if v / a ** 1.5 > 1:
                 log.info("(a, v) = (%g, %g) skipped: reduced volume v/a^(3/2) = %.3f > 1", a, v, v / a ** 1.5)
-                print(f"note: (a, v) = ({a:g}, {v:g}) skipped, v/a^(3/2) = {v / a ** 1.5:.3f} > 1")
+                if root:
+                    print(f"note: (a, v) = ({a:g}, {v:g}) skipped, v/a^(3/2) = {v / a ** 1.5:.3f} > 1")
                 continue
             points.append((a, v))
     make = phase_params(getattr(args, "level", None) or 3, getattr(args, "stiffness", None),
                         getattr(args, "max_steps", None), _contact_option(getattr(args, "contact", None)),
                         getattr(args, "remesh", None))
     workers = getattr(args, "workers", 1) or 1
-    summaries = run_grid(points, make, args.out, workers, accept_diverged=True)
+    rpp = getattr(args, "ranks_per_point", 1) or 1
+    summaries = run_grid(points, make, args.out, workers, accept_diverged=True, ranks_per_point=rpp)
     run_dirs = {pt: os.path.join(args.out, case_name(pt)) for pt in points}
     retry = [pt for pt in points if (summaries[pt] or {}).get("self_intersections")
              and not make(pt).contact.enabled]
@@ -262,10 +267,14 @@ def phase_diagram_command(args) -> int:
         log.info("%d self-intersecting point(s) again with the contact barrier: %s", len(retry),
                  ", ".join(case_name(pt) for pt in retry))
         rdir = os.path.join(args.out, RETRY_DIR)
-        for pt, s in run_grid(retry, make_retry, rdir, workers, accept_diverged=True).items():
+        for pt, s in run_grid(retry, make_retry, rdir, workers, accept_diverged=True,
+                              ranks_per_point=rpp).items():
             summaries[pt] = dict(s or {}, retried_with_contact=True)
             run_dirs[pt] = os.path.join(rdir, case_name(pt))
     rows = phase_rows(summaries, run_dirs=run_dirs)
+    n_bad = sum(not r["valid"] for r in rows)
+    if not root:
+        return 0 if n_bad == 0 else 1
     write_phase_csv(rows, os.path.join(args.out, "phase_diagram.csv"))
     for r in rows:
         r["run_dir"] = run_dirs[(r["a"], r["v"])]
@@ -273,10 +282,10 @@ def phase_diagram_command(args) -> int:
         phase_figure(rows, os.path.join(args.out, "phase_diagram.png"))
     except Exception as e:
         log.warning("phase diagram figure not drawn: %s", e)
-    n_bad = sum(not r["valid"] for r in rows)
     wall = time.perf_counter() - t0
     with open(os.path.join(args.out, "sweep_wall.json"), "a") as f:
-        f.write(json.dumps({"points": len(rows), "wall_s": wall, "workers": getattr(args, "workers", 1)}) + "\n")
+        f.write(json.dumps({"points": len(rows), "wall_s": wall, "workers": workers,
+                            "mpi_ranks": parallel.world_size(), "ranks_per_point": rpp}) + "\n")
     print(f"phase-diagram: {len(rows) - n_bad}/{len(rows)} points valid, {wall:.0f} s; "
           f"{os.path.join(args.out, 'phase_diagram.csv')}, {os.path.join(args.out, 'phase_diagram.png')}")
     return 0 if n_bad == 0 else 1

@@ -113,15 +113,19 @@ def _progress(state, max_steps, stream=sys.stderr):
     stream.flush()
 
 
-def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict:
-    """Relax a membrane; writes into ``p.output.out`` and returns the summary dict.
+def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=None) -> dict:
+    """Relax a membrane; writes into ``p.output.out`` and returns the summary dict (on every
+    rank of ``comm``).
 
     ``restart``: a previous output directory (or checkpoint file) to continue from.
+    ``comm``: the ranks that share this run (default COMM_WORLD; a sweep passes a group's
+    sub-communicator): replicated data, MUMPS on all of them, rank 0 of ``comm`` writes.
     A final state with self-intersections is flagged ``valid: false`` (and ``converged`` says
     nothing about validity): it is never a result.
     """
     t_start = time.perf_counter()
-    root = MPI.COMM_WORLD.rank == 0   # replicated-data MPI: rank 0 writes, MUMPS runs on all
+    comm = MPI.COMM_WORLD if comm is None else comm
+    root = comm.rank == 0
     out = p.output.out
     state = None
     if restart:
@@ -139,7 +143,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
     container = Container(p.container)
     contact = SelfContact(p.contact)
     penalties = [container] + ([contact] if p.contact.enabled else [])
-    stepper = Stepper(model, penalties, p.target, p.stepper, LinearSolver(p.solver),
+    stepper = Stepper(model, penalties, p.target, p.stepper, LinearSolver(p.solver, comm),
                       model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
     if state is None:
         state = StepState(tau=p.stepper.tau0, area0=surface.surface_area(x, cells),
@@ -197,9 +201,9 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
         **{k: v for k, v in contact.report(x, cells).items()},
         "remeshes": state.remeshes,
     }
-    summary["n_ranks"] = MPI.COMM_WORLD.size
+    summary["n_ranks"] = comm.size
     if not root:  # the analysis is deterministic numpy on replicated data: done once, shared
-        return MPI.COMM_WORLD.bcast(None, root=0)
+        return comm.bcast(None, root=0)
     summary["self_intersections"] = int(count_self_intersections(x, cells))
     summary["valid"] = summary["self_intersections"] == 0 and summary["converged"]
     if summary["self_intersections"]:
@@ -224,4 +228,4 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True) -> dict
         title = f"a={summary['a']:.3f} v={summary['v']:.3f} e_b={summary['e_b']:.4f}"
         render_shape(os.path.join(out, "shape.vtu"), os.path.join(out, "shape.png"),
                      p.container.radius if p.container.enabled else None, title)
-    return MPI.COMM_WORLD.bcast(summary, root=0)
+    return comm.bcast(summary, root=0)

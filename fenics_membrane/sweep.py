@@ -8,6 +8,9 @@ command. Points run in worker processes (``concurrent.futures.ProcessPoolExecuto
 start method: each worker imports dolfinx itself, the sweep process never does), one log file
 ``run.log`` per point. After the runs the tables and figures are written from the run
 directories alone (``figures`` reads ``summary.json`` and ``shape.vtu``).
+Under ``mpirun -n N`` the points are dealt to N/K groups of K = ``ranks_per_point`` ranks
+instead (``parallel``: one sub-communicator per group, its rank 0 writes the point's files);
+world rank 0 writes the tables. Worker processes and MPI groups are not combined.
 
 Table 1 protocol (``TABLE1_PROTOCOL``): the confined growth protocol of ``simulation`` with a
 seed dimple of depth 0.2 at +z and a growth ramp of 100 steps; see docs/table1.md for how it
@@ -24,6 +27,7 @@ import multiprocessing
 import os
 import time
 
+from . import parallel
 from .analysis import MEASURES
 from .errors import InputError
 from .params import RunParams
@@ -96,24 +100,30 @@ def is_finished(case_dir: str, p: RunParams | None = None, accept_diverged: bool
     return True
 
 
-def _worker(params: dict, out: str) -> dict:
-    """One grid point, in a worker process: imports dolfinx (via simulation) here."""
-    os.makedirs(out, exist_ok=True)
+def _worker(params: dict, out: str, comm=None) -> dict:
+    """One grid point, in a worker process (imports dolfinx, via simulation, here) or, with
+    ``comm``, on that MPI group in this process (its rank 0 writes and logs to run.log)."""
+    root = comm is None or comm.rank == 0
     lg = logging.getLogger("fenics_membrane")
-    lg.setLevel(logging.INFO)
-    handler = logging.FileHandler(os.path.join(out, "run.log"))
-    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
-    lg.addHandler(handler)
+    saved = lg.level, lg.propagate
+    lg.setLevel(logging.INFO if root else logging.WARNING)
+    handler = None
+    if root:
+        os.makedirs(out, exist_ok=True)
+        handler = logging.FileHandler(os.path.join(out, "run.log"))
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+        lg.addHandler(handler)
     lg.propagate = False
     try:
         from .simulation import run
         p = RunParams.from_dict(params).replace("output", out=out)
-        with open(os.path.join(out, "sweep_params.json"), "w") as f:
-            json.dump(_params_key(p), f, indent=1)
+        if root:
+            with open(os.path.join(out, "sweep_params.json"), "w") as f:
+                json.dump(_params_key(p), f, indent=1)
         lg.info("start: a=%g v=%g level %d, μ_c %g, seed %g, ramp %d, max %d steps", p.target.a,
                 p.target.v, p.initial.level, p.container.stiffness, p.initial.seed_depth,
                 p.stepper.ramp_steps, p.stepper.max_steps)
-        s = run(p, progress=True)   # stderr is not a tty: progress (every 50 steps) goes to run.log
+        s = run(p, progress=True, comm=comm)   # stderr is not a tty: progress (every 50 steps) goes to run.log
         lg.info("end: %s after %d steps, %.0f s, converged %s, e_b %.6f, stationarity %.2e, "
                 "%d self-intersections", s["status"], s["n_steps"], s["wall_s"], s["converged"],
                 s["e_b"], s["stationarity"], s["self_intersections"])
@@ -122,8 +132,11 @@ def _worker(params: dict, out: str) -> dict:
         lg.exception("point %s failed", out)
         return {"status": f"error: {type(e).__name__}: {e}"}
     finally:
-        lg.removeHandler(handler)
-        handler.close()
+        if handler is not None:
+            lg.removeHandler(handler)
+            handler.close()
+        lg.setLevel(saved[0])
+        lg.propagate = saved[1]
 
 
 def _log_done(name, s, t0):
@@ -134,26 +147,51 @@ def _log_done(name, s, t0):
              s.get("self_intersections", "?"))
 
 
-def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: bool = False) -> dict:
+def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: bool = False,
+             ranks_per_point: int = 1) -> dict:
     """Run ``make_params(point)`` (a RunParams) for every point in ``OUT/case_name(point)``.
 
     Points already finished with the same parameters are skipped (resumable; with
-    ``accept_diverged`` also points whose run diverged). Runs go to a pool
-    of ``workers`` spawned processes. Returns {point: summary dict} in the order of ``points``
+    ``accept_diverged`` also points whose run diverged). Serially the runs go to a pool of
+    ``workers`` spawned processes; under mpirun to the MPI groups of ``ranks_per_point`` ranks
+    (``parallel``). Returns {point: summary dict} in the order of ``points``, on every rank
     (a failed point has a summary with status 'error: …').
     """
     if workers < 1:
         raise InputError(f"--workers must be >= 1, got {workers}")
-    os.makedirs(out, exist_ok=True)
+    mpi = parallel.world_size() > 1 or ranks_per_point != 1
+    if mpi and workers > 1:
+        raise InputError(f"--workers {workers} cannot be combined with MPI groups (mpirun -n "
+                         f"{parallel.world_size()}): the points are dealt to the MPI ranks; use one or the other")
+    group = parallel.split_groups(ranks_per_point) if mpi else None
     results, todo = {}, []
-    for pt in points:
-        d = os.path.join(out, case_name(pt))
-        p = make_params(pt).replace("output", out=d)
-        if is_finished(d, p, accept_diverged):
-            log.info("%s: finished earlier, skipped", case_name(pt))
-            results[pt] = read_summary(d)
-        else:
-            todo.append((pt, p, d))
+    if parallel.is_world_root():   # one rank decides what is finished, before anyone writes
+        os.makedirs(out, exist_ok=True)
+        for pt in points:
+            d = os.path.join(out, case_name(pt))
+            if is_finished(d, make_params(pt).replace("output", out=d), accept_diverged):
+                log.info("%s: finished earlier, skipped", case_name(pt))
+                results[pt] = read_summary(d)
+            else:
+                todo.append(pt)
+    if mpi:
+        results, todo = parallel.broadcast((results, todo))
+        comm, g, n_groups = group
+        mine = {}
+        if todo and parallel.is_world_root():
+            log.info("running %d point(s) on %d MPI group(s) of %d rank(s)", len(todo), n_groups, comm.size)
+        for pt in parallel.deal(todo, g, n_groups):
+            d = os.path.join(out, case_name(pt))
+            mine[pt] = _worker(make_params(pt).replace("output", out=d).to_dict(), d, comm)
+        done = parallel.gather(mine, comm)
+        comm.Free()
+        for pt in todo:
+            results[pt] = done[pt]
+            if parallel.is_world_root():
+                _log_done(case_name(pt), done[pt], time.perf_counter())
+        return {pt: results[pt] for pt in points}
+    todo = [(pt, make_params(pt).replace("output", out=os.path.join(out, case_name(pt))),
+             os.path.join(out, case_name(pt))) for pt in todo]
     if todo:
         log.info("running %d point(s) with %d worker(s)", len(todo), workers)
         ctx = multiprocessing.get_context("spawn")
@@ -337,17 +375,20 @@ def table1_command(args) -> int:
     level = getattr(args, "level", None) or 4
     out = args.out
     make = table1_params(level, getattr(args, "stiffness", None), getattr(args, "max_steps", None))
-    summaries = run_grid(TABLE1_CASES, make, out, getattr(args, "workers", 1) or 1)
+    summaries = run_grid(TABLE1_CASES, make, out, getattr(args, "workers", 1) or 1,
+                         ranks_per_point=getattr(args, "ranks_per_point", 1) or 1)
+    rows = table1_rows(summaries)
+    n_bad = sum(not r["valid"] for r in rows)
+    if not parallel.is_world_root():   # under mpirun world rank 0 writes the tables
+        return 0 if n_bad == 0 else 1
     for pt in TABLE1_CASES:
         make_case_figures(os.path.join(out, case_name(pt)), make(pt).container.radius)
-    rows = table1_rows(summaries)
     write_table1_csv(rows, os.path.join(out, "table1.csv"))
     p0 = make(TABLE1_CASES[0])
     notes = (f"Icosphere level {level} ({rows[0].get('n_vertices') or '?'} vertices), container "
              f"stiffness μ_c = {p0.container.stiffness:g}, seed depth {p0.initial.seed_depth:g}, "
              f"ramp {p0.stepper.ramp_steps} steps, max {p0.stepper.max_steps} steps, tol {p0.stepper.tol:g}.")
     write_table1_md(rows, os.path.join(out, "table1.md"), notes=notes)
-    n_bad = sum(not r["valid"] for r in rows)
     print(f"table1: {len(rows) - n_bad}/{len(rows)} cases valid; "
           f"{os.path.join(out, 'table1.csv')}, {os.path.join(out, 'table1.md')}")
     return 0 if n_bad == 0 else 1

@@ -52,6 +52,9 @@ BAD = [
      "reduced volume 1 cannot be reached by a polyhedron with 642 vertices (the icosphere of that size "
      "has 0.998522); hold the area only (omit --volume) or lower v"),
     (["run", "--restart", "/nonexistent"], "no checkpoint to restart from: /nonexistent"),
+    (["run", "--solver", "cg"], "argument --solver: invalid choice: 'cg' (choose from lu, gmres-block)"),
+    (["phase-diagram", "--a", "1.1", "--v", "0.8", "--ranks-per-point", "2"],
+     "--ranks-per-point 2 must be a positive divisor of the number of MPI ranks (1)"),
     (["frobnicate"], "argument command: invalid choice: 'frobnicate' (choose from run, config, check, table1, phase-diagram)"),
 ]
 

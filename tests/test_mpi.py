@@ -42,3 +42,72 @@ def test_two_ranks_give_the_serial_summary(case, tmp_path):
     for key in ("a", "v", "tension", "pressure", "max_radius"):
         assert parallel[key] == pytest.approx(serial[key], rel=1e-6, abs=1e-9)
     assert parallel["self_intersections"] == serial["self_intersections"] == 0
+
+
+# ---------------------------------------------------------------- sweeps over MPI groups
+
+GRID = ["phase-diagram", "--a", "1.1,1.2", "--v", "0.8", "--level", "2", "--max-steps", "12"]
+SAME_AS_SERIAL = ("e_b", "reduced_volume", "stationarity", "n_steps", "shape_class", "measured_class",
+                  "self_intersections", "converged", "sheets", "axisymmetry_deviation", "n_vertices")
+
+
+def sweep(out, ranks, *extra):
+    cmd = [sys.executable, "-m", "fenics_membrane.cli", *GRID, "--out", str(out), *extra]
+    if ranks > 1:
+        cmd = [MPIRUN, "-n", str(ranks)] + cmd
+    return subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=600)
+
+
+def table(out):
+    import csv
+    with open(out / "phase_diagram.csv") as f:
+        return {(r["a"], r["v"]): r for r in csv.DictReader(f)}
+
+
+def assert_same_rows(got, ref, rel):
+    assert sorted(got) == sorted(ref) == [("1.1", "0.8"), ("1.2", "0.8")]
+    for pt in ref:
+        for key in SAME_AS_SERIAL:
+            g, r = got[pt][key], ref[pt][key]
+            try:
+                assert float(g) == pytest.approx(float(r), rel=rel, abs=1e-12), (pt, key)
+            except ValueError:
+                assert g == r, (pt, key)
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
+def test_phase_diagram_over_mpi_groups_matches_serial_and_resumes(tmp_path):
+    serial = sweep(tmp_path / "s", 1)
+    assert serial.returncode in (0, 1), serial.stderr[-2000:]
+    ref = table(tmp_path / "s")
+    # two groups of one rank: one point each, every point's run on its own 1-rank communicator
+    par = sweep(tmp_path / "p", 2)
+    assert par.returncode == serial.returncode, par.stderr[-2000:]
+    assert par.stdout.count("phase-diagram:") == 1                      # world rank 0 reports
+    assert_same_rows(table(tmp_path / "p"), ref, rel=1e-12)
+    for case in ("a1.1_v0.8", "a1.2_v0.8"):
+        assert json.loads((tmp_path / "p" / case / "summary.json").read_text())["n_ranks"] == 1
+        assert (tmp_path / "p" / case / "run.log").stat().st_size > 0
+    # resume with one group of two ranks: only the point without a summary runs (MUMPS on 2 ranks)
+    kept = tmp_path / "p" / "a1.1_v0.8" / "summary.json"
+    t_kept = kept.stat().st_mtime_ns
+    (tmp_path / "p" / "a1.2_v0.8" / "summary.json").unlink()
+    res = sweep(tmp_path / "p", 2, "--ranks-per-point", "2")
+    assert res.returncode == serial.returncode, res.stderr[-2000:]
+    assert "a1.1_v0.8: finished earlier, skipped" in res.stderr and "a1.2_v0.8: finished earlier" not in res.stderr
+    assert kept.stat().st_mtime_ns == t_kept
+    assert json.loads((tmp_path / "p" / "a1.2_v0.8" / "summary.json").read_text())["n_ranks"] == 2
+    assert_same_rows(table(tmp_path / "p"), ref, rel=1e-6)
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
+@pytest.mark.parametrize("extra, message", [
+    (["--workers", "2"], "--workers 2 cannot be combined with MPI groups (mpirun -n 2)"),
+    (["--ranks-per-point", "3"], "--ranks-per-point 3 must be a positive divisor of the number of MPI ranks (2)"),
+])
+def test_mpi_sweep_bad_options_one_line(extra, message, tmp_path):
+    r = sweep(tmp_path, 2, *extra)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    ours = [l for l in r.stderr.splitlines() if l.startswith("fenics-membrane")]   # (mpirun adds its own note)
+    assert len(ours) == 1 and ours[0].startswith("fenics-membrane: error: ") and message in ours[0]
+    assert not (tmp_path / "a1.1_v0.8").exists()
