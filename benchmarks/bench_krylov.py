@@ -16,6 +16,8 @@ and solved for the three right-hand sides of a step (force, δA, δV) by
   (``Scheme.preconditioner``: P = diag(S + M/√τ, √τM + τS) for the normal system), time = refill
   + AMG setup + 3 solves; ``its`` = the largest of the 3 iteration counts;
 * ``ilu``: GMRES(100) + ILU(0) on A itself (the naive Krylov baseline), at most 1000 iterations.
+``--squeeze 0.95``: the same start pressed by a container (μ_c = 1e3) of radius 0.95·max|x|, so
+the wall's Gauss–Newton blocks C are active near the poles (MUMPS and hypre only).
   GAMG is run at levels ≤ 4 only (it does not converge there).
 
 ``err`` is max|z − z_lu| / max|z_lu|. Wall seconds, one process, one thread.
@@ -31,7 +33,7 @@ import time
 TAUS = (1e-3, 1e-1, 1e1, 1e3)
 
 
-def measure(level: int) -> list[dict]:
+def measure(level: int, squeeze: float | None = None) -> list[dict]:
     import numpy as np
     from fenics_membrane import surface
     from fenics_membrane.container import Container
@@ -46,6 +48,8 @@ def measure(level: int) -> list[dict]:
     p = (RunParams().replace("target", a=1.0, v=0.8).replace("initial", shape="prolate", level=level)
          .replace("container", enabled=False))
     x, cells = initial_surface(p)
+    if squeeze:     # the same start pressed by a container of radius squeeze·max|x| (μ_c = 1e3)
+        p = p.replace("container", enabled=True, radius=squeeze * float(np.linalg.norm(x, axis=1).max()))
     mesh = MembraneMesh(x, cells)
     st = Stepper(DiscreteModel(mesh), [Container(p.container)], p.target,
                  StepperParams(max_steps=3, ramp_steps=0), LinearSolver(SolverParams()))
@@ -58,8 +62,10 @@ def measure(level: int) -> list[dict]:
                "gamg": LinearSolver(SolverParams(method="gmres-block", amg="gamg")),
                "ilu": LinearSolver(SolverParams(method="gmres-block", max_it=1000))}
     solvers["ilu"].pc_type = "ilu"
-    if level > 4:       # GAMG on P does not converge at levels 3-4 (500 iterations): not run above
+    if level > 4 or squeeze:   # GAMG on P does not converge at levels 3-4 (500 iterations): not run above
         del solvers["gamg"]
+    if squeeze:
+        del solvers["ilu"]
     rows = []
     for name in ("bgn", "normal"):
         sch = st.schemes[name]
@@ -67,7 +73,8 @@ def measure(level: int) -> list[dict]:
             A = sch.matrix(geo, tau)
             P = sch.preconditioner(geo, tau)
             rhs = np.stack([sch.rhs(geo, tau, F0, True)] + [sch.rhs(geo, tau, g, False) for g in G], 1)
-            row = {"level": level, "n_vertices": len(x1), "scheme": name, "n_dofs": A.shape[0], "tau": tau}
+            row = {"level": level, "n_vertices": len(x1), "scheme": name, "n_dofs": A.shape[0], "tau": tau,
+                   "squeeze": squeeze, "active_wall_vertices": int(np.count_nonzero(np.abs(geo.C).sum((1, 2))))}
             z_lu = None
             for key, sol in solvers.items():
                 for rep in range(2):      # the second pass reuses the pattern (as in a run): time it
@@ -95,7 +102,8 @@ def report(rows):
         cell = lambda k: ("not run" if k not in r else f"{r[k]['its']} ({r[k]['t']:.3f})" if r[k]["ok"]
                           else f"fail ({r[k]['its']})")
         e = r["hypre"]["err"]
-        print(f"| {r['level']} | {r['n_vertices']} | {r['scheme']} {r['n_dofs']} | {r['tau']:g} "
+        wall = f", {r['active_wall_vertices']} at the wall" if r.get("squeeze") else ""
+        print(f"| {r['level']} | {r['n_vertices']}{wall} | {r['scheme']} {r['n_dofs']} | {r['tau']:g} "
               f"| {r['lu']['t']:.3f} | {cell('hypre')} | {cell('gamg')} | {cell('ilu')} | "
               f"{'' if e is None else f'{e:.1e}'} |")
 
@@ -104,6 +112,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--levels", type=int, nargs="+")
     ap.add_argument("--quick", action="store_true", help="levels 3-4 only")
+    ap.add_argument("--squeeze", type=float, help="press the start by a container of radius SQUEEZE·max|x|")
     ap.add_argument("--json", help="write the rows here")
     ap.add_argument("--report", metavar="JSON", help="only print the table of a saved --json file")
     a = ap.parse_args()
@@ -114,7 +123,7 @@ def main():
     load0 = os.getloadavg()
     rows = []
     for L in a.levels or ([3, 4] if a.quick else [3, 4, 5]):
-        rows += measure(L)
+        rows += measure(L, a.squeeze)
     load1 = os.getloadavg()
     print(f"load1 before/after: {load0[0]:.2f}/{load1[0]:.2f}")
     if a.json:
