@@ -29,6 +29,7 @@ import time
 
 import numpy as np
 
+from . import parallel
 from .analysis import MEASURES
 from .errors import InputError
 from .phase_diagram import phase_params, slit_azimuth
@@ -219,6 +220,8 @@ def fig3_command(args) -> int:
     level = getattr(args, "level", None) or 4
     if level < 2:
         raise InputError(f"--level must be >= 2 (stage 1 runs on level - 1), got {level}")
+    if parallel.world_size() > 1:   # its stages write start files between the grids: not dealt to MPI groups
+        raise InputError("fig3 does not run under mpirun; use --workers")
     out, workers = args.out, getattr(args, "workers", 1) or 1
     points = list(NAMED_STATES)
     stage1, summaries, run_dirs = {}, {}, {}
