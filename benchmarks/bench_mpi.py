@@ -14,7 +14,9 @@ and the final analysis excluded), split as in ``bench_free`` by timers wrapped a
 ``DiscreteModel.stiffness`` + ``bending_gradient`` (assembly), ``LinearSolver.set_matrix``
 (PETSc refill), ``KSP.setUp`` (MUMPS numeric factorisation), the rest of
 ``LinearSolver.solve`` (triangular solves + gather); numpy = the remainder. The table shows
-rank 0 (the slowest rank's loop time is in the JSON) per accepted step; speed-up = 1-rank
+rank 0 (the slowest rank's loop time is in the JSON) per accepted step, and rank 0's CPU time /
+wall time over the loop (< 1: the rank waited for a core; OpenMPI busy-polls, so waiting in
+MPI counts as CPU); speed-up = 1-rank
 per-step time / 2-rank per-step time. ``os.getloadavg()`` is recorded before and after each
 run (the machine is shared: see benchmarks/README.md).
 """
@@ -76,11 +78,12 @@ def worker(level: int, steps: int, out: str) -> dict | None:
     def srun(self, *a, **k):
         MPI.COMM_WORLD.Barrier()
         on["on"] = True
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         try:
             return orig_run(self, *a, **k)
         finally:
             R["t_loop"] = time.perf_counter() - t
+            R["cpu_loop"] = time.process_time() - c
             on["on"] = False
     stepper_mod.Stepper.run = srun
 
@@ -89,7 +92,7 @@ def worker(level: int, steps: int, out: str) -> dict | None:
          .replace("output", out=out, picture=False, trajectory_every=0, checkpoint_every=0))
     s = run(p, progress=False)
     n = max(s["n_steps"], 1)
-    mine = {"t_loop": R["t_loop"], **{k: T[k] for k in KEYS}, "trials": T["trials"]}
+    mine = {"t_loop": R["t_loop"], "cpu_loop": R["cpu_loop"], **{k: T[k] for k in KEYS}, "trials": T["trials"]}
     mine["numpy"] = R["t_loop"] - sum(T[k] for k in KEYS)
     allr = MPI.COMM_WORLD.gather(mine, root=0)
     if MPI.COMM_WORLD.rank:
@@ -127,15 +130,15 @@ def main():
                    "--out", os.path.join(tmp, f"L{L}_n{n}")]
             if n > 1:
                 cmd = [mpirun, "-n", str(n)] + cmd
-            load0 = os.getloadavg()
+            load0, up0 = os.getloadavg(), subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
             pr = subprocess.run(cmd, capture_output=True, text=True)
-            load1 = os.getloadavg()
+            load1, up1 = os.getloadavg(), subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
             line = [x for x in pr.stdout.splitlines() if x.startswith("RESULT ")]
             if pr.returncode or not line:
                 print(f"level {L}, {n} rank(s) failed (rc {pr.returncode}):\n{pr.stderr[-2000:]}", flush=True)
                 continue
             r = json.loads(line[0][7:])
-            r["load_before"], r["load_after"] = load0, load1
+            r["load_before"], r["load_after"], r["uptime"] = load0, load1, [up0, up1]
             rows.append(r)
             print(f"  level {L} ranks {n}: {r['per_step']['t_loop']:.3f} s/step, load {load0[0]:.2f}/{load1[0]:.2f}",
                   flush=True)
@@ -146,14 +149,15 @@ def main():
 
 
 def report(rows):
-    print("| level | N | ranks | steps (trials) | per step s | assembly | refill | MUMPS factor | solves | numpy "
-          "| speed-up | load1 before/after |")
-    print("|" + "---|" * 12)
+    print("| level | N | ranks | steps (trials) | per step s | CPU/wall | assembly | refill | MUMPS factor | solves "
+          "| numpy | speed-up | load1 before/after |")
+    print("|" + "---|" * 13)
     base = {r["level"]: r["per_step"]["t_loop"] for r in rows if r["ranks"] == 1}
     for r in rows:
         ps = r["per_step"]
         sp = base.get(r["level"])
-        cells = [r["level"], r["n_vertices"], r["ranks"], f"{r['n_steps']} ({r['trials']})", f"{ps['t_loop']:.3f}"]
+        cells = [r["level"], r["n_vertices"], r["ranks"], f"{r['n_steps']} ({r['trials']})", f"{ps['t_loop']:.3f}",
+                 f"{ps['cpu_loop'] / ps['t_loop']:.2f}" if "cpu_loop" in ps else "–"]
         cells += [f"{ps[k]:.3f}" for k in ("assembly", "set_matrix", "factor", "solves", "numpy")]
         cells += [f"{sp / ps['t_loop']:.2f}" if sp else "–",
                   f"{r['load_before'][0]:.2f}/{r['load_after'][0]:.2f}"]

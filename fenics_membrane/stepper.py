@@ -173,11 +173,18 @@ class Stepper:
                     if hasattr(t, "max_step_fraction")), default=1.0)
 
     # ------------------------------------------------------------------ one step
-    def _trial(self, geo, scheme, tau, F0, A_t, V_t):
-        """Solve the step for given τ; returns (x_new, lam, F_full)."""
+    def _trial(self, geo, scheme, tau, F0, A_t, V_t, lam0=None):
+        """Solve the step for given τ; returns (x_new, lam, F_full).
+
+        The force solve uses F0 + Σ lam0_j G_j (the last step's multipliers) and the Newton
+        finds the change Δλ: the same affine family δX(λ), but near stationarity δX0 no longer
+        cancels large multiples of the δA, δV solutions, whose solver error (a Krylov
+        tolerance) would otherwise set a floor on the stationarity residual."""
         x, cells = geo.x, self.cells
         gA = surface.area_gradient(x, cells)
         G = [gA] if V_t is None else [gA, surface.volume_gradient(x, cells)]
+        lam0 = np.zeros(len(G)) if lam0 is None else np.asarray(lam0, float)[:len(G)]
+        F0 = F0 + sum(l * g for l, g in zip(lam0, G))
         P = scheme.preconditioner(geo, tau) if self.solver.wants_preconditioner else None
         self.solver.set_matrix(scheme.matrix(geo, tau), P)
         rhs = np.stack([scheme.rhs(geo, tau, F0, True)] + [scheme.rhs(geo, tau, g, False) for g in G], 1)
@@ -196,7 +203,7 @@ class Stepper:
             J = np.array([[np.sum(g(xn, cells) * d) for d in dG] for _, g in funcs])
             lam = lam - np.linalg.solve(J, res)
         xn = x + d0 + sum(l * d for l, d in zip(lam, dG))
-        return xn, lam, F0 + sum(l * g for l, g in zip(lam, G))
+        return xn, lam0 + lam, F0 + sum(l * g for l, g in zip(lam, G))
 
     def step(self, x, state: StepState) -> np.ndarray:
         """One accepted step (retrying with smaller τ); updates ``state`` in place."""
@@ -216,7 +223,7 @@ class Stepper:
         for attempt in range(60):
             A_t, V_t = self.targets(state, state.ramp_s + ds)
             try:
-                xn, lam, F = self._trial(geo, scheme, tau, F0, A_t, V_t)
+                xn, lam, F = self._trial(geo, scheme, tau, F0, A_t, V_t, [state.tension, -state.pressure])
             except (SolverError, np.linalg.LinAlgError) as e:   # e.g. MUMPS on a singular step
                 xn, lam, F = np.full_like(x, np.nan), np.zeros(2), F0
                 log.debug("step %d: %s", state.step + 1, e)

@@ -71,13 +71,15 @@ def test_stepper_with_krylov_follows_the_mumps_run():
     for sp in (SolverParams(), KRYLOV):
         mesh = MembraneMesh(x, c)
         st = Stepper(DiscreteModel(mesh), [Container(ContainerParams(enabled=False))], TargetParams(1.0, 0.95),
-                     StepperParams(max_steps=40, ramp_steps=0), LinearSolver(sp))
+                     StepperParams(max_steps=300, ramp_steps=0), LinearSolver(sp))
         runs.append(st.run(mesh.x0))
     (x_lu, s_lu), (x_it, s_it) = runs
+    # to stationarity 1e-6 (the multiplier solves' Krylov error must not leave a residual floor)
+    assert s_lu.converged and s_it.converged and s_it.stationarity < 1e-6
     assert s_it.step == s_lu.step and s_it.phase == s_lu.phase == "normal"   # both phases ran
     # free surfaces: translations are in the BGN matrix's kernel (K c = 0, Σ m_k ω_k = 0), so the
     # two solvers may pick different translates; the shapes agree
-    assert np.abs((x_it - x_it.mean(0)) - (x_lu - x_lu.mean(0))).max() < 1e-6   # rtol 1e-10 per solve, 40 steps
+    assert np.abs((x_it - x_it.mean(0)) - (x_lu - x_lu.mean(0))).max() < 1e-6   # rtol 1e-10 per solve
     assert s_it.energy == pytest.approx(s_lu.energy, rel=1e-8)
 
 
