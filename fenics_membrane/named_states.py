@@ -7,7 +7,7 @@ the symmetry-broken branch). Two stages per run (``stage_params``):
 
 1. growth on icosphere level L − 1: the phase-diagram protocol at high growth (seed depth 0.2,
    ramp 100 steps, self-contact barrier, remeshing below 12°), in DIR/<seed>_L<L-1>/a…_v…;
-2. its final shape subdivided once at curved edge midpoints (``remesh.refine_uniform``, 4× the
+2. its final shape subdivided once at flat edge midpoints (``remesh.refine_uniform``, 4× the
    triangles: the vertex count of level L) and relaxed at fixed targets with the same barrier
    and remeshing, in DIR/<seed>_L<L>/a…_v… . Stage 2 runs only from a stage-1 shape free of
    self-intersections; its result counts only if it is valid (converged, 0 intersections).

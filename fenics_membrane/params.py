@@ -60,7 +60,7 @@ class InitialParams:
     mesh: str | None = None        # mesh file (any format meshio or gmsh reads)
     seed_depth: float = 0.2        # inward dimple at +z (growth seed; confined sphere starts only)
     seed_aspect: float = 1.0       # dimple length/width; > 1: a trough along x (seeds the symmetry-broken branch)
-    refine: int = 0                # 1-to-4 subdivisions of the initial mesh (curved midpoints), e.g. of a grown shape
+    refine: int = 0                # 1-to-4 subdivisions of the initial mesh (curved midpoints; flat with contact on)
 
     def __post_init__(self):
         _check(self.shape in ("sphere", "prolate", "oblate"),

@@ -283,14 +283,17 @@ def smooth_tangential(x, cells, lam: float = 0.5, max_normal_turn_deg: float = 3
 
 # ---------------------------------------------------------------- driver
 
-def refine_uniform(x, cells, times: int = 1):
-    """``times`` 1-to-4 subdivisions at the curved edge midpoints: (x, cells) with 4^times the triangles."""
+def refine_uniform(x, cells, times: int = 1, curved: bool = True):
+    """``times`` 1-to-4 subdivisions at the curved (or, ``curved=False``, flat) edge midpoints:
+    (x, cells) with 4^times the triangles. Flat midpoints keep the surface itself, hence every
+    gap between sheets; curved ones move it by O(h²) and may close a gap narrower than that."""
     for _ in range(times):
         om = surface.vertex_normals(x, cells)
         e = surface.unique_edges(cells)
         n = len(x)
         x, cells = surface.refine_midpoint(x, cells)
-        x[n:] = _curved_midpoint(x, om, e[:, 0], e[:, 1])
+        if curved:
+            x[n:] = _curved_midpoint(x, om, e[:, 0], e[:, 1])
     return x, cells
 
 

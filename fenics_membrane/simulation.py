@@ -68,8 +68,8 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
             else:
                 aspect = guess
         x = stretch(aspect)
-    if ini.refine:
-        x, cells = refine_uniform(x, cells, ini.refine)
+    if ini.refine:   # with self-contact on, flat midpoints: a gap between sheets must not close
+        x, cells = refine_uniform(x, cells, ini.refine, curved=not p.contact.enabled)
     if ini.seed_depth > 0 and p.container.enabled and ini.shape == "sphere":
         c = x - x.mean(0)
         r = np.linalg.norm(c, axis=1)
