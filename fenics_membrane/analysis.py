@@ -12,7 +12,9 @@ Symmetry axis (``symmetry_axis``)
     vertex density varies (with uniform vertices it is ≈ 0; with vertices concentrated in the
     invagination it points towards the mouth, because ∫_invagination ν dA = +π r_mouth² ê).
     We therefore use the area-weighted mean normal of the part *in contact with the container*
-    (triangles whose three vertices have |x − c| ≥ R − contact_tol): the unit sphere minus the
+    (triangles whose three vertices have |x − c| ≥ R − contact_tol and whose outward normal
+    points away from c, ν_T·x̂ > ½ — an inner sheet pressed against the outer one lies at the
+    wall too but faces inwards, and would tilt ê): the unit sphere minus the
     mouth, whose vector area is −π r_mouth² ê, i.e. ê = −Σ_contact |T|ν_T / |…|. This is
     mesh-independent and depends only on the rim of the contact region. If the contact part has
     no net vector area (no contact, or a closed contact surface), the fallback is the principal
@@ -111,7 +113,9 @@ def symmetry_axis(x, cells, center=(0.0, 0.0, 0.0), container_radius: float = 1.
     c0 = np.asarray(center, float)
     fa = face_area_vectors(x, cells)
     rad = np.linalg.norm(x - c0, axis=1)
-    contact = np.all(rad[cells] >= container_radius - contact_tol, axis=1)
+    centroid = x[cells].mean(axis=1) - c0
+    facing_out = np.einsum("ij,ij->i", fa, centroid) > 0.5 * np.linalg.norm(fa, axis=1) * np.linalg.norm(centroid, axis=1)
+    contact = np.all(rad[cells] >= container_radius - contact_tol, axis=1) & facing_out
     area_c = float(np.linalg.norm(fa[contact], axis=1).sum())
     vec = -fa[contact].sum(axis=0)
     if area_c > 0 and np.linalg.norm(vec) > 1e-3 * area_c:

@@ -3,6 +3,7 @@
   fenics-membrane run [options]      relax one membrane (summary.json, shape.vtu, shape.png, ...)
   fenics-membrane config             print the commented default configuration (TOML)
   fenics-membrane check MESH         count self-intersections of any triangle mesh
+  fenics-membrane analyse DIR...     recompute shape measures/class of finished runs
   fenics-membrane table1             the paper's Table 1 (six confined cases)
   fenics-membrane phase-diagram      the morphological phase diagram over an (a, v) grid
   fenics-membrane fig3               the symmetry-broken states of Fig. 3, both branches
@@ -79,6 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("config", help="print the commented default configuration")
     c = sub.add_parser("check", help="count self-intersecting triangle pairs of a mesh")
     c.add_argument("mesh")
+    an = sub.add_parser("analyse", help="recompute the shape measures and class of finished runs")
+    an.add_argument("run_dirs", nargs="+", metavar="DIR")
     t = sub.add_parser("table1", help="the paper's Table 1: six confined cases beside the paper's values")
     t.add_argument("--level", type=_number(int), default=4, help="icosphere level (default 4)")
     t.add_argument("--stiffness", type=_number(float), help="container penalty μ_c (default: the run default)")
@@ -192,6 +195,12 @@ def main(argv=None) -> int:
             return 0
         if args.command == "check":
             return _cmd_check(args)
+        if args.command == "analyse":
+            from .simulation import reanalyse
+            for d in args.run_dirs:
+                s = reanalyse(d)
+                print(f"{d}: {s.get('shape_class')} (axisymmetry deviation {s.get('axisymmetry_deviation')})")
+            return 0
         if args.command == "table1":
             from .sweep import table1_command
             return table1_command(args)

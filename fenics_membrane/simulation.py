@@ -86,6 +86,31 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
     return x, cells
 
 
+def shape_report(x, cells, container_radius: float = 1.0) -> dict:
+    """The summary's shape fields: ``measurements`` (L1…h3), ``axisymmetry_deviation``,
+    ``invagination``, ``shape_analysis`` (axis, profile, classification details), ``shape_class``."""
+    shape = measure_shape(x, cells, container_radius=container_radius)
+    rep = {"measurements": shape["measurements"], "axisymmetry_deviation": shape["axisymmetry_deviation"],
+           "invagination": shape["invagination"],
+           "shape_analysis": {k: shape[k] for k in ("reason", "axis", "measurements_spread", "profile")}}
+    cls = classify_shape(x, cells, shape, container_radius=container_radius)
+    rep["shape_class"] = cls.pop("shape_class")
+    rep["shape_analysis"]["classification"] = cls
+    return rep
+
+
+def reanalyse(run_dir: str, container_radius: float = 1.0) -> dict:
+    """Recompute the shape fields of a finished run from its shape.vtu (e.g. after the analysis
+    changed) and rewrite its summary.json; returns the new summary."""
+    from .figures import load_run
+    run = load_run(run_dir)
+    if not run["summary"]:
+        raise InputError(f"no summary.json in {run_dir}")
+    summary = dict(run["summary"], **shape_report(run["x"], run["cells"], container_radius))
+    write_summary(os.path.join(run_dir, "summary.json"), summary)
+    return summary
+
+
 def check_feasible(p: RunParams, x, cells) -> None:
     """Reject targets no polyhedron with this many vertices can reach."""
     nu = p.target.reduced_volume
@@ -210,14 +235,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         log.warning("final shape has %d intersecting triangle pairs: not a valid result",
                     summary["self_intersections"])
     if p.container.enabled:
-        shape = measure_shape(x, cells, container_radius=p.container.radius)
-        summary["measurements"] = shape["measurements"]
-        summary["axisymmetry_deviation"] = shape["axisymmetry_deviation"]
-        summary["invagination"] = shape["invagination"]
-        summary["shape_analysis"] = {k: shape[k] for k in ("reason", "axis", "measurements_spread", "profile")}
-        cls = classify_shape(x, cells, shape, container_radius=p.container.radius)
-        summary["shape_class"] = cls.pop("shape_class")
-        summary["shape_analysis"]["classification"] = cls
+        summary.update(shape_report(x, cells, p.container.radius))
     normals = surface.vertex_normals(x, cells)
     write_vtu(os.path.join(out, "shape.vtu"), x, cells,
               {"energy_density": energy_density, "normal": normals,

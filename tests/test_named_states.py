@@ -88,3 +88,21 @@ def test_slit_start_squeezes_the_neck(tmp_path):
     assert np.allclose(y[:, 0], x[:, 0] * (1 + 0.3 * g)) and np.allclose(y[:, 1], x[:, 1] * (1 - 0.3 * g))
     assert np.allclose(y[:, 2], x[:, 2]) and np.allclose(run["x"], x)
     assert np.abs(y - x)[x[:, 2] < -0.5].max() < 1e-3
+
+
+def test_axis_ignores_inner_sheets_pressed_to_the_wall():
+    """A unit sphere with a mouth at +z (cap θ < 0.3 removed from the 'contact' part by pulling
+    it inwards) plus an inner sheet pressed against the wall at −x (normals facing inwards):
+    the axis is +z; counting the inward-facing sheet as contact would tilt it towards −x."""
+    from fenics_membrane.analysis import symmetry_axis
+    x, c = surface.icosphere(4)
+    x = x / np.linalg.norm(x, axis=1)[:, None]
+    theta = np.arccos(np.clip(x[:, 2], -1, 1))
+    y = x * np.where(theta < 0.3, 0.7, 1.0)[:, None]           # the mouth: off the wall
+    # an inward-facing copy of the −x cap (reversed orientation) just inside the wall
+    cap = np.all(x[c][:, :, 0] < -0.8, axis=1)
+    cells2 = c[cap][:, ::-1] + len(y)
+    X = np.vstack([y, y * 0.999])
+    C = np.vstack([c, cells2])
+    axis, info = symmetry_axis(X, C, contact_tol=0.02)
+    assert axis @ np.array([0, 0, 1.0]) > 0.999, axis
