@@ -95,8 +95,13 @@ def is_finished(case_dir: str, p: RunParams | None = None, accept_diverged: bool
         path = os.path.join(case_dir, "sweep_params.json")
         if os.path.exists(path):
             with open(path) as f:
-                if json.load(f) != json.loads(json.dumps(_params_key(p))):
-                    return False
+                saved = json.load(f)
+            try:   # options added since the run was made take their defaults on both sides
+                saved = _params_key(RunParams.from_dict(saved))
+            except InputError:
+                return False
+            if json.loads(json.dumps(saved)) != json.loads(json.dumps(_params_key(p))):
+                return False
     return True
 
 

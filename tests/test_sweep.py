@@ -229,3 +229,16 @@ def test_phase_diagram_command_tiny(tmp_path, capsys):
     finally:
         mp.undo()
     assert "0/2 points valid" in capsys.readouterr().out
+
+
+def test_finished_run_recorded_before_a_new_option_is_still_finished(tmp_path):
+    """A sweep_params.json written before an option existed (the option missing) matches the
+    same parameters now (the new option at its default); a changed value does not."""
+    from fenics_membrane.params import RunParams
+    p = RunParams().replace("target", a=1.2, v=0.8)
+    old = sweep._params_key(p)
+    del old["solver"]["method"], old["stepper"]["bgn_stall_steps"]   # both added later
+    (tmp_path / "sweep_params.json").write_text(json.dumps(old))
+    (tmp_path / "summary.json").write_text(json.dumps({"status": "finished"}))
+    assert sweep.is_finished(str(tmp_path), p)
+    assert not sweep.is_finished(str(tmp_path), p.replace("target", a=1.3))
