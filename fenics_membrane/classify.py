@@ -5,7 +5,10 @@ a round neck), ``ellipsoid-like`` (symmetry broken: an elongated invagination an
 neck), ``stomatocyte-like`` (a second invagination bulging into the first).
 
 Criteria, in this order:
-1. no invagination found by ``analysis.measure_shape`` (inner-arc depth < 0.05) → no-invagination;
+1. no invagination found by ``analysis.measure_shape`` (inner-arc depth < 0.05 on the slice
+   through the axis) → no-invagination, unless lines parallel to the axis still cross ≥ 4
+   sheets (criterion 2): then an invagination exists whose mouth is off the axis — not
+   axisymmetric, so ellipsoid-like (stomatocyte-like with ≥ 6 sheets);
 2. ``sheets``: the largest number of times every line parallel to the symmetry axis within a
    band 0.1 R wide crosses the vertical slices (two perpendicular planes through the axis;
    lines at offsets |r| < 0.95 R; the band keeps one line grazing a wavy wall from counting).
@@ -75,9 +78,14 @@ def classify_shape(x, cells, shape: dict | None = None, container_radius: float 
     shape = measure_shape(x, cells, container_radius=container_radius) if shape is None else shape
     out = {"sheets": None, "axisymmetry_deviation": shape.get("axisymmetry_deviation"),
            "neck_aspect": None}
-    if not shape["invagination"]:
-        return {**out, "shape_class": "no-invagination", "reason": shape.get("reason")}
     axis = np.asarray(shape["axis"], float)
+    if not shape["invagination"]:
+        out["sheets"] = count_sheets(x, cells, axis, container_radius)
+        if out["sheets"] < 4:
+            return {**out, "shape_class": "no-invagination", "reason": shape.get("reason")}
+        cls = "stomatocyte-like" if out["sheets"] >= 6 else "ellipsoid-like"
+        return {**out, "shape_class": cls, "reason": f"{out['sheets']} sheets along the axis but no invagination "
+                f"on the slice through it (its mouth is off the axis): not axisymmetric"}
     out["sheets"] = count_sheets(x, cells, axis, container_radius)
     out["neck_aspect"] = neck_aspect(x, cells, axis, (shape.get("profile") or {}).get("z_neck"))
     if out["sheets"] >= 6:

@@ -66,3 +66,14 @@ def test_nested_invagination_is_stomatocyte_like():
     res = classify_shape(x, c)
     assert res["sheets"] == 6, res
     assert res["shape_class"] == "stomatocyte-like"
+
+
+def test_invagination_missed_by_the_axis_slice_is_not_axisymmetric():
+    """If the slice through the axis shows no invagination but lines along the axis cross four
+    sheets, the mouth is off the axis: ellipsoid-like, never no-invagination."""
+    from fenics_membrane.analysis import measure_shape
+    P, _, _ = bulb_profile((0.4, 0.6), 0.0, h=0.015)
+    x, c = revolve_profile(P[:, 0], P[:, 1], 128)
+    shape = dict(measure_shape(x, c), invagination=False, reason="(slice missed the mouth)")
+    res = classify_shape(x, c, shape)
+    assert res["shape_class"] == "ellipsoid-like" and res["sheets"] == 4, res
