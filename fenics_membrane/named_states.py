@@ -184,20 +184,22 @@ def write_named_md(rows: list[dict], path: str, level: int, wall: float) -> None
          "| sheets | contact area | min gap | L1 | L2 | L3 | h1 | h2 | h3 | paper |",
          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        L.append(f"| ({r['a']:g}, {r['v']:g}) | {r['seed']} | {r['shape_class']} | {_fmt(r['e_b'])} | "
+        L.append(f"| ({r['a']:g}, {r['v']:g}) | {r['seed']} | {r['shape_class']} | {_fmt(r['e_b'] if r['valid'] else None)} | "
                  f"{'yes' if r['valid'] else 'no: ' + str(r['reason'])} | {r['n_vertices'] or '—'} | "
                  f"{r['n_steps'] or '—'} | {_fmt(r['stationarity'], '.1e')} | "
                  f"{_fmt(r['axisymmetry_deviation'], '.3f')} | {_fmt(r['neck_aspect'], '.2f')} | "
                  f"{r['sheets'] if r['sheets'] is not None else '—'} | {_fmt(r['contact_area'], '.3f')} | "
                  f"{_fmt(r['min_gap'], '.3f')} | " + " | ".join(_fmt(r[m], '.3f') for m in MEASURES)
                  + f" | {r['paper_state']} |")
-    L += ["", "## Branches", "", "| (a, v) | paper | branch (seed → class) | e_b | lower |", "|---|---|---|---|---|"]
+    L += ["", "Invalid runs (not converged, or intersecting) have no e_b here: they are not results.",
+          "", "## Branches", "", "| (a, v) | paper | branch (seed → class) | e_b | lower |", "|---|---|---|---|---|"]
     for pt, label in NAMED_STATES.items():
         pr = [r for r in rows if (r["a"], r["v"]) == pt]
         ok = [r for r in pr if r["valid"]]
         low = min(ok, key=lambda r: r["e_b"]) if ok else None
         for r in pr:
-            L.append(f"| ({pt[0]:g}, {pt[1]:g}) | {label} | {r['seed']} → {r['shape_class']} | {_fmt(r['e_b'])} | "
+            L.append(f"| ({pt[0]:g}, {pt[1]:g}) | {label} | {r['seed']} → {r['shape_class']} | "
+                     f"{_fmt(r['e_b'] if r['valid'] else None)} | "
                      f"{'◀' if r is low else ''} |")
     L += [""]
     for r in rows:
