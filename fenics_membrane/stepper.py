@@ -17,8 +17,8 @@ prototype found pure B1 creeps tangentially forever). BGN also hands over when i
 0.7× drop of the residual in ``bgn_stall_steps`` post-ramp steps (at a narrow neck, level 5,
 (1.3, 0.8): τ pinned at 2.5e-3–2e-2 by energy rises, residual 5–7 for 400 steps; normal-only
 steps then converge to 1e-7 in 30 steps), or when the contact limiter rejects its trials
-``LIMITER_REJECTS_TO_NORMAL`` times in a row (sheets in near contact at (1.6, 0.9)). Converged when the stationarity residual
-(``Scheme.stationarity``) is below ``tol``. Tension σ = λ_A, pressure p = −λ_V (δE + σδA − pδV = 0).
+``LIMITER_REJECTS_TO_NORMAL`` times in a row (sheets in near contact at (1.6, 0.9)).
+Converged when the stationarity residual (``Scheme.stationarity``) is below ``tol``. Tension σ = λ_A, pressure p = −λ_V (δE + σδA − pδV = 0).
 The stepper never writes files: writers are passed in as callbacks.
 """
 from __future__ import annotations
