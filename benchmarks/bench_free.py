@@ -15,7 +15,7 @@ stationarity tol 1e-6). Reported per level:
   writing. None of these is in ``t_conv``, the wall time of ``Stepper.run`` (time to
   convergence). ``cpu`` is the process CPU time over the same interval (≈ wall when the machine
   is not oversubscribed: compare with the load average printed alongside).
-* per-step cost = t_conv / accepted steps, split by timers wrapped (monkeypatched from this
+* per-step cost = t_conv / accepted steps, split by timers (benchmarks/step_timers.py) wrapped (monkeypatched from this
   script; the package is not edited) around ``DiscreteModel.stiffness`` + ``bending_gradient``
   (dolfinx assembly), ``LinearSolver.set_matrix`` (PETSc refill), ``KSP.setUp`` inside
   ``LinearSolver.solve`` (MUMPS numeric factorisation), the rest of ``LinearSolver.solve``
@@ -37,6 +37,8 @@ import sys
 import tempfile
 import time
 
+from step_timers import install_step_timers
+
 TARGETS = ("targets (issue 2): t_conv < 2 s at level 4, < 10 s at level 5; "
            "per-step cost ~N^1.2 or better; peak memory < 2 GB at level 6")
 
@@ -47,47 +49,12 @@ EB_TOL = 1e-8
 def worker(level: int, out: str, max_steps: int) -> dict:
     t0 = time.perf_counter()
     c0 = time.process_time()
-    import numpy as np
-    from fenics_membrane import model as model_mod, solver as solver_mod, stepper as stepper_mod
+    from fenics_membrane import stepper as stepper_mod
     from fenics_membrane.params import RunParams
     from fenics_membrane.simulation import run
     t_import = time.perf_counter() - t0
 
-    T = {"assembly": 0.0, "set_matrix": 0.0, "factor": 0.0, "solves": 0.0,
-         "trials": 0, "rhs": 0}
-    active = {"on": False}
-
-    def timed(cls, name, key):
-        orig = getattr(cls, name)
-
-        def wrapper(self, *a, **k):
-            t = time.perf_counter()
-            try:
-                return orig(self, *a, **k)
-            finally:
-                if active["on"]:
-                    T[key] += time.perf_counter() - t
-        setattr(cls, name, wrapper)
-
-    timed(model_mod.DiscreteModel, "stiffness", "assembly")
-    timed(model_mod.DiscreteModel, "bending_gradient", "assembly")
-    timed(solver_mod.LinearSolver, "set_matrix", "set_matrix")
-
-    orig_solve = solver_mod.LinearSolver.solve
-
-    def solve(self, rhs):
-        t = time.perf_counter()
-        self.ksp.setUp()          # numeric factorisation (no-op when already factored)
-        t1 = time.perf_counter()
-        z = orig_solve(self, rhs)
-        t2 = time.perf_counter()
-        if active["on"]:
-            T["factor"] += t1 - t
-            T["solves"] += t2 - t1
-            T["trials"] += 1
-            T["rhs"] += int(np.asarray(rhs).reshape(len(rhs), -1).shape[1])
-        return z
-    solver_mod.LinearSolver.solve = solve
+    T, active = install_step_timers()
 
     orig_run = stepper_mod.Stepper.run
     orig_step = stepper_mod.Stepper.step

@@ -31,47 +31,16 @@ import sys
 import tempfile
 import time
 
-KEYS = ("assembly", "set_matrix", "factor", "solves")
+from step_timers import KEYS, install_step_timers
 
 
 def worker(level: int, steps: int, out: str) -> dict | None:
     from mpi4py import MPI
-    from fenics_membrane import model as model_mod, solver as solver_mod, stepper as stepper_mod
+    from fenics_membrane import stepper as stepper_mod
     from fenics_membrane.params import RunParams
     from fenics_membrane.simulation import run
 
-    T = dict.fromkeys(KEYS, 0.0)
-    T["trials"] = 0
-    on = {"on": False}
-
-    def timed(cls, name, key):
-        orig = getattr(cls, name)
-
-        def wrapper(self, *a, **k):
-            t = time.perf_counter()
-            try:
-                return orig(self, *a, **k)
-            finally:
-                if on["on"]:
-                    T[key] += time.perf_counter() - t
-        setattr(cls, name, wrapper)
-
-    timed(model_mod.DiscreteModel, "stiffness", "assembly")
-    timed(model_mod.DiscreteModel, "bending_gradient", "assembly")
-    timed(solver_mod.LinearSolver, "set_matrix", "set_matrix")
-    orig_solve = solver_mod.LinearSolver.solve
-
-    def solve(self, rhs):
-        t = time.perf_counter()
-        self.ksp.setUp()
-        t1 = time.perf_counter()
-        z = orig_solve(self, rhs)
-        if on["on"]:
-            T["factor"] += t1 - t
-            T["solves"] += time.perf_counter() - t1
-            T["trials"] += 1
-        return z
-    solver_mod.LinearSolver.solve = solve
+    T, on = install_step_timers()
     orig_run = stepper_mod.Stepper.run
     R = {}
 
