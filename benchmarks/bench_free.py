@@ -15,8 +15,8 @@ stationarity tol 1e-6). Reported per level:
   writing. None of these is in ``t_conv``, the wall time of ``Stepper.run`` (time to
   convergence). ``cpu`` is the process CPU time over the same interval (≈ wall when the machine
   is not oversubscribed: compare with the load average printed alongside).
-* per-step cost = t_conv / accepted steps, split by timers (benchmarks/step_timers.py) wrapped (monkeypatched from this
-  script; the package is not edited) around ``DiscreteModel.stiffness`` + ``bending_gradient``
+* per-step cost = t_conv / accepted steps, split by timers wrapped (``step_timers.py``,
+  monkeypatched; the package is not edited) around ``DiscreteModel.stiffness`` + ``bending_gradient``
   (dolfinx assembly), ``LinearSolver.set_matrix`` (PETSc refill), ``KSP.setUp`` inside
   ``LinearSolver.solve`` (MUMPS numeric factorisation), the rest of ``LinearSolver.solve``
   (triangular solves); ``numpy`` is the remainder (matrix building, normals, masses, multiplier
