@@ -33,7 +33,7 @@ from . import parallel
 from .analysis import MEASURES
 from .errors import InputError
 from .phase_diagram import phase_params, slit_azimuth
-from .sweep import _num, case_name, invalid_reason, run_grid, write_csv
+from .sweep import _num, case_name, invalid_reason, is_finished, run_grid, write_csv
 
 log = logging.getLogger(__name__)
 
@@ -246,7 +246,9 @@ def fig3_command(args) -> int:
                 d = os.path.join(stage_dir(out, seed, level), case_name(pt))
                 if usable(summaries.get(pt + ("dimple",))):
                     os.makedirs(d, exist_ok=True)
-                    if slit_start(run_dirs[pt + ("dimple",)], os.path.join(d, "start.vtu")):
+                    # a finished slit run keeps the start it was made from
+                    if is_finished(d, accept_diverged=True) or slit_start(run_dirs[pt + ("dimple",)],
+                                                                          os.path.join(d, "start.vtu")):
                         ready.append(pt)
             before = {pt: summaries.get(pt + ("dimple",)) for pt in points}
         else:
