@@ -11,19 +11,25 @@ Potential (a lumped single surface integral of the IPC barrier of the gap to the
   * d̂ = ``ContactParams.distance`` · h, h the mean edge length (passed in, or fixed from the
     first mesh seen). β is the IPC barrier b(d) = −(d − d̂)² ln(d/d̂) (Li et al. 2020) scaled,
     b(d) = d̂² β(d/d̂): C² at d̂, +∞ as d → 0.
-  * m_i lumped mass, d_i = min_{T ∈ C(i)} dist(x_i, T), the distance from vertex i to the
-    closest point of a *candidate* triangle (facet level, closest point on the triangle).
+  * m_i lumped mass, d_i = −ε ln Σ_{T ∈ C(i)} exp(−d_iT/ε), a soft minimum of the distances
+    d_iT = dist(x_i, T) from vertex i to the closest points of its *candidate* triangles (facet
+    level), ε = ``ContactParams.smoothing`` · d̂. The plain minimum is only Lipschitz where two
+    triangles tie (across an edge or at a vertex of the other sheet): β(min d) is a max of
+    smooth functions, and minimisers settle on its kinks, where the normal force cannot vanish
+    (the stall of the a ≤ 1.3, v ≤ 0.7 runs). The soft minimum is C¹ (the d_iT are), lies
+    within ε ln k below the minimum for a k-fold tie, and its weights w_T = exp(−d_iT/ε)/Σ
+    enter the gradient and the Gauss–Newton matrix (``hessian``).
   * C(i): triangles with no vertex in the k-ring of i (k = ``exclusion_rings``), whose normal
     faces the vertex normal (ω_i · ν_T < 0), with i off the sheet along the normals,
     (r·ν_T)(r·ω_i) < 0 for r = x_i − p_T (this admits both the gap outside the membrane, e.g. a
     neck slit, and inside it, e.g. two flattened sheets), and dist < d̂.
 
-Exact gradient (Danskin: the closest point p = Σ λ_j y_j of T = (y_0, y_1, y_2) is optimal):
-  ∂P_s/∂x_i  += (μ/2) m_i β'(s_i) n_i,   ∂P_s/∂y_j −= (μ/2) m_i β'(s_i) λ_j n_i,   n_i = (x_i − p)/d_i
+Exact gradient (Danskin: the closest point p = Σ λ_j y_j of T = (y_0, y_1, y_2) is optimal),
+per candidate pair (i, T) with n = (x_i − p)/d_iT:
+  ∂P_s/∂x_i  += (μ/2) m_i β'(s_i) w_T n,   ∂P_s/∂y_j −= (μ/2) m_i β'(s_i) w_T λ_j n,
   plus the mass variation (μ d̂/2) Σ_T (⅓ Σ_{j∈T} β_j) ∂|T|/∂x.
-P_s is piecewise smooth: C(i) is piecewise constant in x (the facing filter switching on
-inside d̂ is a jump), and d_i = min_T is only Lipschitz where two triangles tie for the closest
-point across a concave edge (e.g. exactly mirror-symmetric sheets). Both sets have measure zero.
+C(i) is piecewise constant in x: the facing filter switching on inside d̂ is a jump of P_s (a
+set of measure zero); a triangle entering at d̂ changes d_i by at most ε e^{−(d̂ − min d)/ε}.
 
 Step limiting (``max_step_fraction``): a conservative continuous collision check, the one that
 guarantees no step carries one sheet through another.
@@ -48,11 +54,13 @@ __all__ = ["SelfContact", "barrier", "barrier_derivative", "barrier_second_deriv
 # ---------------------------------------------------------------- barrier β(s), s = d/d̂
 
 def barrier(s):
-    """β(s) = −(s−1)² ln s for 0 < s < 1, 0 for s ≥ 1."""
+    """β(s) = −(s−1)² ln s for 0 < s < 1, 0 for s ≥ 1, +∞ for s ≤ 0 (a soft distance that
+    a trial step has pushed through zero: the stepper rejects the step)."""
     s = np.asarray(s, float)
     out = np.zeros_like(s)
-    a = s < 1
+    a = (s < 1) & (s > 0)
     out[a] = -(s[a] - 1) ** 2 * np.log(s[a])
+    out[s <= 0] = np.inf
     return out
 
 
@@ -201,10 +209,12 @@ class SelfContact:
         return out
 
     def pairs(self, x, cells) -> dict:
-        """Active vertex–triangle pairs, one per vertex: the closest candidate triangle.
+        """Active vertex–triangle pairs (every candidate triangle within d̂) and the soft distances.
 
-        Returns dict with i (P,) vertices, t (P,) triangles, d (P,) distances, lam (P,3)
-        barycentric coordinates of the closest point, n (P,3) unit vectors (x_i − p)/d_i.
+        Returns dict with, per pair: i (P,) vertices, t (P,) triangles, d (P,) distances,
+        lam (P,3) barycentric coordinates of the closest point, n (P,3) unit vectors
+        (x_i − p)/d, w (P,) soft-minimum weights, grp (P,) index of the pair's vertex in vi;
+        per active vertex: vi (V,) vertex ids, ds (V,) soft distances d_i.
         """
         x = np.asarray(x, float)
         cells = np.asarray(cells, np.int64)
@@ -229,10 +239,16 @@ class SelfContact:
         d = np.linalg.norm(r, axis=1)
         keep = (d < dhat) & (d > 0) & (_dot(r, nu[t]) * _dot(r, om[i]) < 0)
         i, t, d, lam, r = i[keep], t[keep], d[keep], lam[keep], r[keep]
-        order = np.lexsort((d, i))                                      # closest triangle per vertex
-        first = order[np.r_[True, i[order][1:] != i[order][:-1]]] if len(order) else order
-        out = {"i": i[first], "t": t[first], "d": d[first], "lam": lam[first],
-               "n": r[first] / d[first][:, None]}
+        r = r / d[:, None]
+        # soft minimum over each vertex's candidate triangles (module docstring)
+        vi, grp = np.unique(i, return_inverse=True)
+        dmin = np.full(len(vi), np.inf)
+        np.minimum.at(dmin, grp, d)
+        eps = self.params.smoothing * dhat
+        e = np.exp(-(d - dmin[grp]) / eps)
+        z = np.bincount(grp, e, minlength=len(vi))
+        out = {"i": i, "t": t, "d": d, "lam": lam, "n": r, "w": e / z[grp], "grp": grp,
+               "vi": vi, "ds": dmin - eps * np.log(z)}
         self._last = (x.copy(), sig, out)
         return out
 
@@ -243,7 +259,7 @@ class SelfContact:
             return 0.0
         pr = self.pairs(x, cells)
         m = surface.lumped_masses(x, cells)
-        return 0.5 * self.params.stiffness * self.dhat * float(np.sum(m[pr["i"]] * barrier(pr["d"] / self.dhat)))
+        return 0.5 * self.params.stiffness * self.dhat * float(np.sum(m[pr["vi"]] * barrier(pr["ds"] / self.dhat)))
 
     def gradient(self, x, cells) -> np.ndarray:
         """(N,3) exact gradient of P_s (for the current candidate set)."""
@@ -253,67 +269,88 @@ class SelfContact:
         cells = np.asarray(cells)
         N, mu, dhat = len(x), self.params.stiffness, self.dhat
         m = surface.lumped_masses(x, cells)
-        s = pr["d"] / dhat
-        g = (0.5 * mu * m[pr["i"]] * barrier_derivative(s))[:, None] * pr["n"]   # (P,3) on x_i
+        s = pr["ds"] / dhat
+        coef = 0.5 * mu * m[pr["vi"]] * barrier_derivative(s)                   # ∂P/∂d_i per vertex
+        g = (coef[pr["grp"]] * pr["w"])[:, None] * pr["n"]                       # (P,3) on x_i
         idx = np.concatenate([pr["i"], cells[pr["t"]].T.ravel()])
         val = np.concatenate([g] + [-pr["lam"][:, j:j + 1] * g for j in range(3)])
         grad = np.stack([np.bincount(idx, val[:, a], minlength=N) for a in range(3)], 1)
         beta = np.zeros(N)
-        beta[pr["i"]] = barrier(s)
+        beta[pr["vi"]] = barrier(s)
         w = beta[cells].sum(1) / 3.0
         return grad + 0.5 * mu * dhat * surface.area_gradient(x, cells, w)
 
     def normal_stiffness(self, x, cells) -> tuple[np.ndarray, np.ndarray]:
-        """(N,) coefficients c_k and (N,3) directions ω_k of the normal Gauss–Newton block c_k ω_kω_kᵀ.
-
-        With γ_i = (μ/(2d̂)) m_i β''(s_i) ≥ 0 (the second derivative of pair i's term along n_i),
-          c_k = Σ_{pairs i} γ_i (n_i·ω_k)² [δ_ik + Σ_j λ_j² δ_{T_i(j),k}],
-        the diagonal of JᵀγJ for normal motion δx_k = ψ_k ω_k (J: the pair distance Jacobian;
-        couplings between the vertex and its triangle's vertices are dropped, i.e. explicit).
-        Use it like Container.normal_stiffness: add c_k ψ_k on the left of the normal step.
-        """
+        """(N,) coefficients c_k = ω_kᵀ H_kk ω_k and (N,3) directions ω_k: the diagonal of the
+        Gauss–Newton matrix (``hessian_blocks``) for normal motion δx_k = ψ_k ω_k."""
         om = surface.vertex_normals(x, cells)
+        return np.einsum("ka,kab,kb->k", om, self.hessian_blocks(x, cells), om), om
+
+    def hessian(self, x, cells) -> sparse.csr_matrix:
+        """(3N,3N) Gauss–Newton matrix of P_s in interleaved (3k+α) numbering (PSD):
+
+          H = Σ_i [γ_i J_iᵀJ_i + (ζ_i/ε) Σ_T w_T (J_T − J_i)ᵀ(J_T − J_i)],
+          γ_i = (μ/(2d̂)) m_i β''(s_i),  ζ_i = (μ/2) m_i |β'(s_i)|,
+
+        J_T the Jacobian of the vertex–triangle distance, δd_T = n_T·(δx_i − Σ_j λ_j δy_j), and
+        J_i = Σ_T w_T J_T that of the soft distance; the second term is the curvature of the soft
+        minimum (what smooths the kink where two triangles tie). Only the distances' own
+        curvature is dropped. Assembled as Gᵀ diag(Γ) G with rows J_i (weight γ_i − ζ_i/ε) and
+        J_T (weight ζ_i w_T/ε): Σ_T w_T J_TᵀJ_T − J_iᵀJ_i is the weighted variance form above."""
         N = len(x)
         if not self.params.enabled:
-            return np.zeros(N), om
+            return sparse.csr_matrix((3 * N, 3 * N))
         pr = self.pairs(x, cells)
+        P = len(pr["i"])
+        if P == 0:
+            return sparse.csr_matrix((3 * N, 3 * N))
         cells = np.asarray(cells)
-        m = surface.lumped_masses(x, cells)
-        gam = 0.5 * self.params.stiffness / self.dhat * m[pr["i"]] * barrier_second_derivative(pr["d"] / self.dhat)
-        c = np.bincount(pr["i"], gam * _dot(pr["n"], om[pr["i"]]) ** 2, minlength=N)
-        for j in range(3):
-            v = cells[pr["t"], j]
-            c += np.bincount(v, gam * pr["lam"][:, j] ** 2 * _dot(pr["n"], om[v]) ** 2, minlength=N)
-        return c, om
+        mu, dhat, eps = self.params.stiffness, self.dhat, self.params.smoothing * self.dhat
+        m = surface.lumped_masses(x, cells)[pr["vi"]]
+        s = pr["ds"] / dhat
+        gam = 0.5 * mu / dhat * m * barrier_second_derivative(s)
+        zeta = 0.5 * mu * m * np.abs(barrier_derivative(s))
+        nodes = np.column_stack([pr["i"], cells[pr["t"]]])                       # (P,4)
+        coef = np.column_stack([np.ones(P), -pr["lam"]])                         # (P,4)
+        vec = coef[:, :, None] * pr["n"][:, None, :]                             # (P,4,3): J_T
+        cols = (3 * nodes[:, :, None] + np.arange(3)).ravel()
+        # rows 0..V-1: J_i = Σ_T w_T J_T; rows V..V+P-1: J_T
+        V = len(pr["vi"])
+        rows = np.concatenate([np.repeat(pr["grp"], 12), V + np.repeat(np.arange(P), 12)])
+        vals = np.concatenate([(pr["w"][:, None, None] * vec).ravel(), vec.ravel()])
+        G = sparse.csr_matrix((vals, (rows, np.r_[cols, cols])), shape=(V + P, 3 * N))
+        Gam = np.r_[gam - zeta / eps, zeta[pr["grp"]] * pr["w"] / eps]
+        return (G.T @ sparse.diags(Gam) @ G).tocsr()
 
     def hessian_blocks(self, x, cells) -> np.ndarray:
-        """(N,3,3) Gauss–Newton diagonal blocks H_k = Σ_{pairs i} γ_i n_in_iᵀ [δ_ik + Σ_j λ_j² δ_{T_i(j),k}]
-        (γ_i as in ``normal_stiffness``; ω_kᵀ H_k ω_k = c_k), the interface of Stepper penalties."""
+        """(N,3,3) diagonal blocks H_kk of ``hessian`` (the interface of Stepper penalties)."""
         N = len(x)
-        if not self.params.enabled:
-            return np.zeros((N, 3, 3))
-        pr = self.pairs(x, cells)
-        cells = np.asarray(cells)
-        m = surface.lumped_masses(x, cells)
-        gam = 0.5 * self.params.stiffness / self.dhat * m[pr["i"]] * barrier_second_derivative(pr["d"] / self.dhat)
-        nn = (gam[:, None, None] * pr["n"][:, :, None] * pr["n"][:, None, :]).reshape(-1, 9)
-        idx = np.concatenate([pr["i"], cells[pr["t"]].T.ravel()])
-        val = np.concatenate([nn] + [pr["lam"][:, j:j + 1] ** 2 * nn for j in range(3)])
-        H = np.stack([np.bincount(idx, val[:, a], minlength=N) for a in range(9)], 1)
-        return H.reshape(N, 3, 3)
+        H = self.hessian(x, cells).tocoo()
+        on = H.row // 3 == H.col // 3
+        out = np.zeros((N, 3, 3))
+        np.add.at(out, (H.row[on] // 3, H.row[on] % 3, H.col[on] % 3), H.data[on])
+        return out
+
+    def hessian_coupling(self, x, cells) -> sparse.csr_matrix:
+        """(3N,3N) off-diagonal blocks H_kl (k ≠ l) of ``hessian``. Without them a vertex pressed
+        on a vertex of the other sheet sees half the stiffness of their relative motion, and the
+        implicit step overshoots to its mirror image (a period-2 stall)."""
+        H = self.hessian(x, cells).tocoo()
+        off = H.row // 3 != H.col // 3
+        return sparse.csr_matrix((H.data[off], (H.row[off], H.col[off])), shape=H.shape)
 
     def report(self, x, cells) -> dict:
         """contact_area Σ m_i over vertices within d̂ of the other sheet, contact_force
-        Σ_i (μ/2) m_i |β'(s_i)| (the total normal force the sheets exchange), min_gap
-        (inf if none within d̂), n_pairs (active vertices)."""
+        Σ_i (μ/2) m_i |β'(s_i)| (the total normal force the sheets exchange), min_gap (the
+        smallest vertex–triangle distance, inf if none within d̂), n_pairs (active vertices)."""
         if not self.params.enabled:
             return {"contact_area": 0.0, "contact_force": 0.0, "min_gap": float("inf"), "n_pairs": 0}
         pr = self.pairs(x, cells)
-        m = surface.lumped_masses(x, cells)[pr["i"]]
-        f = 0.5 * self.params.stiffness * m * np.abs(barrier_derivative(pr["d"] / self.dhat))
+        m = surface.lumped_masses(x, cells)[pr["vi"]]
+        f = 0.5 * self.params.stiffness * m * np.abs(barrier_derivative(pr["ds"] / self.dhat))
         return {"contact_area": float(m.sum()), "contact_force": float(f.sum()),
                 "min_gap": float(pr["d"].min()) if len(pr["d"]) else float("inf"),
-                "n_pairs": int(len(pr["i"]))}
+                "n_pairs": int(len(pr["vi"]))}
 
     # ------------------------------------------------------------ step limiting
     def max_step_fraction(self, x, dx, cells, eta: float = 0.5, reach: float | None = None) -> float:

@@ -98,10 +98,12 @@ class ContactParams:
     stiffness: float = 1.0         # strength of the barrier
     distance: float = 1.0          # barrier range d̂ in mean edge lengths h
     exclusion_rings: int = 2       # surface neighbours within this many rings never interact
+    smoothing: float = 0.02        # soft-minimum width ε of the distance to the other sheet, in d̂
 
     def __post_init__(self):
         _positive("contact.stiffness", self.stiffness, "self-contact penalty strength")
         _positive("contact.distance", self.distance, "self-contact range in mean edge lengths")
+        _positive("contact.smoothing", self.smoothing, "soft-minimum width of the contact distance in d̂")
         _check(isinstance(self.exclusion_rings, int) and self.exclusion_rings >= 1,
                f"contact.exclusion_rings must be an integer >= 1, got {self.exclusion_rings}")
 

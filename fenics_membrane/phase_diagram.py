@@ -37,11 +37,11 @@ PHASE_PROTOCOL = {"initial": {"seed_depth": 0.2},
                   "high_growth": {"contact": {"enabled": True}, "stepper": {"remesh_min_angle_deg": 12.0}}}
 HIGH_GROWTH_FROM = 1.4
 # Second pass: a point below HIGH_GROWTH_FROM whose final state intersects itself (the neck
-# sheets cross at small v) is run again from scratch with the barrier on, in OUT/RETRY_DIR/.
-# With the barrier the stationarity residual levels off near 1e-4 while the energy is constant
-# to 8 digits (the barrier's active set switches), so that pass stops at RETRY_TOL.
+# sheets cross at small v) is run again from scratch with the 'high_growth' settings (barrier
+# and remeshing: at (1.3, 0.5) the barrier alone ends on a collapsing triangle), in
+# OUT/RETRY_DIR/, to the same tolerance (since the soft-minimum contact distance the barrier
+# runs converge to 1e-6 like the others; before, they stalled near 1e-4).
 RETRY_DIR = "contact_retry"
-RETRY_TOL = 1e-4
 # points where the paper observed a metastable symmetry-broken (ellipsoid-like) state above an
 # axisymmetric global minimum (paper.tex, "High surface growth and symmetry breaking")
 PAPER_METASTABLE = {(1.5, 0.7), (1.6, 0.6)}
@@ -263,7 +263,12 @@ def phase_diagram_command(args) -> int:
              and not make(pt).contact.enabled]
     if retry:
         def make_retry(pt):
-            return make(pt).replace("contact", enabled=True).replace("stepper", tol=RETRY_TOL)
+            p = make(pt)
+            for sec, ch in PHASE_PROTOCOL["high_growth"].items():
+                p = p.replace(sec, **ch)
+            if getattr(args, "remesh", None) is not None:     # an explicit --remesh still rules
+                p = p.replace("stepper", remesh_min_angle_deg=float(args.remesh))
+            return p
         log.info("%d self-intersecting point(s) again with the contact barrier: %s", len(retry),
                  ", ".join(case_name(pt) for pt in retry))
         rdir = os.path.join(args.out, RETRY_DIR)

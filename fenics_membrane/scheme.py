@@ -14,7 +14,9 @@ Dziuk / Elliott–Stinner (full L² metric, vector curvature δκ⃗):
   K δX + M δκ⃗ = 0,   (M + τ C) δX − τ K δκ⃗ = −τ F
 C_k is the sum of the penalty terms' per-vertex Gauss–Newton blocks (3×3, PSD), e.g. the
 container's μ_c m_k 1_{g_k>0} x̂_k x̂_kᵀ; in the BGN rows it enters as (C_k ω_k)·δX_k, in the
-normal-only rows as ω_kᵀ C_k ω_k.
+normal-only rows as ω_kᵀ C_k ω_k. Penalties that couple vertices (self-contact: a vertex and
+the triangle it presses on) add off-diagonal blocks C_kl the same way: ω_kᵀ Σ_l C_kl δX_l (BGN),
+ω_kᵀ C_kl ω_l ψ_l (normal-only), Σ_l C_kl δX_l (Dziuk) — ``_with_coupling``.
 
 Preconditioners (``preconditioner(geo, τ)``, for the Krylov option of ``solver``): with the
 row scaling √τ and δκ = w/√τ, the normal-only matrix becomes [[√τS, M],[M', −√τS]]; on a
@@ -42,6 +44,7 @@ class Geometry:
     omega: np.ndarray      # (N,3) BGN vertex normals
     kappa: np.ndarray      # (N,3) curvature vector κ⃗ of (1.1)
     C: np.ndarray          # (N,3,3) penalty Gauss–Newton blocks (container, contact)
+    C_coupling: sp.csr_matrix | None = None   # (3N,3N) their off-diagonal blocks (contact pairs)
 
     @property
     def kappa_n(self) -> np.ndarray:
@@ -109,7 +112,7 @@ class BGNScheme(Scheme):
         rows = np.concatenate([r1, c2, r3, 3 * n + K.row])
         cols = np.concatenate([c1, 3 * n + r2, c3, 3 * n + K.col])
         vals = np.concatenate([v1, v2, v3, -tau * s])
-        return self._csr(rows, cols, vals, 4 * n)
+        return _with_coupling(self._csr(rows, cols, vals, 4 * n), geo, tau, 3 * n, "bgn")
 
     def rhs(self, geo, tau, F, geometric):
         n = len(geo.m)
@@ -139,6 +142,23 @@ class BGNScheme(Scheme):
         return self._csr(rows, cols, vals, 4 * n, "P")
 
 
+def _with_coupling(A: sp.csr_matrix, geo: Geometry, tau: float, row0: int, kind: str) -> sp.csr_matrix:
+    """A plus τ times the penalties' off-diagonal Gauss–Newton blocks in the velocity rows
+    (from ``row0``): Ωᵀ C_c (BGN, columns δX), Ωᵀ C_c Ω (normal-only, columns ψ), C_c (Dziuk),
+    Ω the (3N, N) block column of the normals ω_k. Unchanged when nothing couples."""
+    Cc = geo.C_coupling
+    if Cc is None or Cc.nnz == 0:
+        return A
+    n = len(geo.m)
+    if kind == "dziuk":
+        W = Cc
+    else:
+        Om = sp.csr_matrix((geo.omega.ravel(), (np.arange(3 * n), np.repeat(np.arange(n), 3))), shape=(3 * n, n))
+        W = Om.T @ Cc if kind == "bgn" else Om.T @ Cc @ Om
+    W = W.tocoo()
+    return (A + sp.csr_matrix((tau * W.data, (row0 + W.row, W.col)), shape=A.shape)).tocsr()
+
+
 def _mass_g(geo, tau):
     """M_g = (m (m + τ ωᵀCω))^½: geometric mean of the two mass-like blocks."""
     oCo = np.einsum("ka,kab,kb->k", geo.omega, geo.C, geo.omega)
@@ -157,7 +177,7 @@ class NormalScheme(BGNScheme):
         rows = np.concatenate([K.row, d, n + d, n + K.row])
         cols = np.concatenate([K.col, n + d, d, n + K.col])
         vals = np.concatenate([s, geo.m, geo.m + tau * oCo, -tau * s])
-        return self._csr(rows, cols, vals, 2 * n)
+        return _with_coupling(self._csr(rows, cols, vals, 2 * n), geo, tau, n, "normal")
 
     def rhs(self, geo, tau, F, geometric):
         n = len(geo.m)
@@ -196,7 +216,7 @@ class DziukScheme(Scheme):
         rows = np.concatenate([r, d3, 3 * n + 3 * k + a, 3 * n + r])
         cols = np.concatenate([c, 3 * n + d3, 3 * k + b, 3 * n + c])
         vals = np.concatenate([v, np.repeat(geo.m, 3), C, -tau * v])
-        return self._csr(rows, cols, vals, 6 * n)
+        return _with_coupling(self._csr(rows, cols, vals, 6 * n), geo, tau, 3 * n, "dziuk")
 
     def rhs(self, geo, tau, F, geometric):
         n = len(geo.m)

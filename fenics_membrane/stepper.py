@@ -78,7 +78,8 @@ class Stepper:
     def __init__(self, model: DiscreteModel, penalties: list, target: TargetParams,
                  params: StepperParams, solver: LinearSolver, model_factory=None):
         """``penalties``: terms with energy, gradient and hessian_blocks(x, cells) (container,
-        self-contact); a term with ``max_step_fraction(x, dx, cells)`` also limits the steps.
+        self-contact); a term with ``hessian_coupling(x, cells)`` adds the off-diagonal blocks
+        of its Gauss–Newton matrix, one with ``max_step_fraction(x, dx, cells)`` limits the steps.
         ``model_factory(x, cells) → DiscreteModel`` rebuilds the model after remeshing."""
         self.penalties, self.target = list(penalties), target
         self.params, self.solver = params, solver
@@ -124,9 +125,11 @@ class Stepper:
     def geometry(self, x) -> Geometry:
         K = self.model.stiffness(x)
         m = surface.lumped_masses(x, self.cells)
+        coupling = [t.hessian_coupling(x, self.cells) for t in self.penalties if hasattr(t, "hessian_coupling")]
         return Geometry(x=x, K=K, m=m, omega=surface.vertex_normals(x, self.cells),
                         kappa=-(K @ x) / m[:, None],
-                        C=sum(t.hessian_blocks(x, self.cells) for t in self.penalties))
+                        C=sum(t.hessian_blocks(x, self.cells) for t in self.penalties),
+                        C_coupling=sum(coupling[1:], coupling[0]) if coupling else None)
 
     def total_energy(self, x, geo=None) -> float:
         """E_h + P_c: the merit function of the flow (the constraints hold exactly)."""
@@ -241,7 +244,9 @@ class Stepper:
             else:
                 W1 = self.total_energy(xn)
                 rise = W1 - W0
-                if not ramp and rise > p.energy_slack * abs(W0):
+                if not math.isfinite(W1):
+                    why = "energy not finite (a barrier crossed)"
+                elif not ramp and rise > p.energy_slack * abs(W0):
                     # a rise that does not shrink with τ is BGN's tangential snap (the curvature
                     # identity re-projecting the mesh), not a too-large step: accept it
                     if rise_prev is not None and rise > 0.5 * rise_prev:

@@ -73,9 +73,18 @@ def _curved_sheets():
     return np.vstack([lo, hi]), np.vstack([c1, c2[:, ::-1] + len(lo)]), 0.1
 
 
-@pytest.mark.parametrize("make", [_sheets_perturbed, _curved_sheets], ids=["facing-sheets", "curved-sheets"])
+def _sheets_aligned():
+    """Every vertex on a 6-fold tie (facing a vertex of the other sheet): a kink of the plain
+    minimum distance in every lateral direction, smooth for the soft minimum."""
+    x, c, _ = two_sheets(8, 0.1, 0.06)
+    return x, c, 0.1
+
+
+@pytest.mark.parametrize("make", [_sheets_perturbed, _curved_sheets, _sheets_aligned],
+                         ids=["facing-sheets", "curved-sheets", "aligned-ties"])
 def test_energy_gradient_taylor(make):
-    """|P(x+εv) − P(x) − ε ∇P·v| falls like ε² (exact gradient incl. the mass variation)."""
+    """|P(x+εv) − P(x) − ε ∇P·v| falls like ε² (exact gradient incl. the mass variation, and
+    no kink where triangles tie for the closest point)."""
     x, c, h = make()
     sc = SelfContact(ON, h=h)
     E, g = sc.energy(x, c), sc.gradient(x, c)
@@ -117,24 +126,48 @@ def test_disabled_term_is_zero():
     assert not np.any(sc.normal_stiffness(x, c)[0])
 
 
-def test_normal_stiffness_is_the_gauss_newton_curvature_of_a_rigid_approach():
-    """Aligned sheets, lower sheet translated by δ towards the upper one: P(δ) involves only the
-    pair distances (masses fixed), so d²P/dδ² = Σ_{k in the sheet} c_k exactly, and each
-    interior c_k = (μ/d̂) m_k β''(gap/d̂)."""
+def test_soft_distance_of_a_vertex_facing_a_vertex():
+    """Aligned sheets: each interior vertex faces a valence-6 vertex of the other sheet, where
+    its 6 triangles tie for the closest point; the soft minimum is then gap − ε ln 6 exactly
+    (the other triangles are ≥ 30 ε farther)."""
+    x, c, n = two_sheets(6, 0.1, 0.05)
+    sc = SelfContact(ON, h=0.1)
+    pr = sc.pairs(x, c)
+    k = 3 * 7 + 3                                 # an interior vertex of the lower sheet
+    ds = pr["ds"][np.searchsorted(pr["vi"], k)]
+    assert ds == pytest.approx(0.05 - ON.smoothing * sc.dhat * np.log(6), rel=1e-9)
+    assert sc.report(x, c)["min_gap"] == pytest.approx(0.05, rel=1e-12)
+
+
+def test_gauss_newton_matrix_is_the_curvature_of_rigid_approaches():
+    """Aligned sheets (every pair's normal along z, masses fixed under translation): P(δ)
+    depends only on the soft distances, so d²P/dδ² = vᵀHv exactly for (i) the lower sheet
+    translated towards the upper one and (ii) both sheets approaching each other. In (ii) the
+    couplings between a vertex and the triangle it presses on (``hessian_coupling``) carry half
+    of the curvature: the diagonal blocks alone would let the implicit step overshoot 2×."""
     x, c, n = two_sheets(6, 0.1, 0.05)
     sc = SelfContact(ON, h=0.1)
     cgn, om = sc.normal_stiffness(x, c)
     assert np.allclose(om[:n], [0, 0, 1])
-    k = 3 * 7 + 3                                 # an interior vertex of the lower sheet
+    k = 3 * 7 + 3
     m = surface.lumped_masses(x, c)
-    assert cgn[k] == pytest.approx(m[k] / sc.dhat * barrier_second_derivative(np.array([0.5]))[0], rel=1e-12)
-    H = sc.hessian_blocks(x, c)                    # the 3×3 form the Stepper takes
-    assert np.allclose(np.einsum("ki,kij,kj->k", om, H, om), cgn)
-    assert np.all(np.linalg.eigvalsh(H) > -1e-12)
+    s = sc.pairs(x, c)["ds"][np.searchsorted(sc.pairs(x, c)["vi"], k)] / sc.dhat
+    assert cgn[k] == pytest.approx(m[k] / sc.dhat * barrier_second_derivative(np.array([s]))[0], rel=1e-6)
+    blocks, Hc = sc.hessian_blocks(x, c), sc.hessian_coupling(x, c)
+    assert np.allclose(np.einsum("ki,kij,kj->k", om, blocks, om), cgn)
+    H = sc.hessian(x, c)
+    assert abs(H - H.T).max() < 1e-12 * abs(H).max()
+    assert np.linalg.eigvalsh(H.toarray()).min() > -1e-9 * abs(H).max()
     e = 1e-4
-    P = lambda dz: sc.energy(x + np.r_[np.ones(n), np.zeros(n)][:, None] * np.array([0, 0, dz]), c)
-    fd = (P(e) - 2 * P(0) + P(-e)) / e**2
-    assert cgn[:n].sum() == pytest.approx(fd, rel=1e-5)
+    for sign in (0.0, -1.0):                      # (i) lower sheet only, (ii) both towards each other
+        v = np.zeros_like(x)
+        v[:n, 2], v[n:, 2] = 1.0, sign
+        P = lambda t: sc.energy(x + t * v, c)
+        fd = (P(e) - 2 * P(0) + P(-e)) / e**2
+        full = v.ravel() @ (H @ v.ravel())
+        diag = np.einsum("ka,kab,kb->", v, blocks, v)
+        assert full == pytest.approx(fd, rel=1e-5)
+        assert diag == pytest.approx(fd if sign == 0 else 0.5 * fd, rel=1e-5)
 
 
 def test_step_limiter_is_a_conservative_ccd():
@@ -202,8 +235,14 @@ def test_pressed_aligned_sheets_never_cross_and_rest_at_the_barrier_balance():
     x, cut = _press(x, c, sc, F, np.arange(2 * n))
     assert cut > 0
     gap = x[n:, 2].mean() - x[:n, 2].mean()
-    assert gap / sc.dhat == pytest.approx(_balance(P_APPLIED, mu), rel=0.01)
-    assert np.ptp(x[:n, 2]) < 0.01 * gap
+    # interior vertices (each facing a vertex: 6 tied triangles) rest where their soft
+    # distance, gap − ε ln 6, is the balance distance
+    pr = sc.pairs(x, c)
+    inner = np.flatnonzero(np.all((x[:n, :2] > 1.5 * h) & (x[:n, :2] < 4.5 * h), axis=1))
+    ds = pr["ds"][np.searchsorted(pr["vi"], inner)]
+    assert ds / sc.dhat == pytest.approx(_balance(P_APPLIED, mu), rel=0.01)
+    assert gap / sc.dhat == pytest.approx(_balance(P_APPLIED, mu) + ON.smoothing * np.log(6), rel=0.02)
+    assert np.ptp(x[inner, 2]) < 0.01 * gap       # (the rim faces fewer tied triangles: ≤ ε ln 6 wider)
     assert sc.report(x, c)["contact_force"] == pytest.approx(P_APPLIED * m[:n].sum(), rel=0.01)
 
 
