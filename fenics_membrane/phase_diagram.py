@@ -36,12 +36,20 @@ PHASE_PROTOCOL = {"initial": {"seed_depth": 0.2},
                   "stepper": {"ramp_steps": 100, "max_steps": 400},
                   "high_growth": {"contact": {"enabled": True}, "stepper": {"remesh_min_angle_deg": 12.0}}}
 HIGH_GROWTH_FROM = 1.4
-# Second pass: a point below HIGH_GROWTH_FROM whose final state intersects itself (the neck
-# sheets cross at small v) is run again from scratch with the 'high_growth' settings (barrier
-# and remeshing: at (1.3, 0.5) the barrier alone ends on a collapsing triangle), in
-# OUT/RETRY_DIR/, to the same tolerance (since the soft-minimum contact distance the barrier
-# runs converge to 1e-6 like the others; before, they stalled near 1e-4).
+# Retries, in order (stage directory, which points, what changes): a point below
+# HIGH_GROWTH_FROM whose final state intersects itself (the neck sheets cross at small v) is run
+# again from scratch with the barrier on, in OUT/contact_retry/; one whose barrier run then
+# ends on a collapsing triangle (e.g. (1.3, 0.5)) once more with remeshing as well, in
+# OUT/remesh_retry/. Remeshing is not the first resort: at a ≤ 1.2 it keeps the BGN phase from
+# converging (docs/phase_diagram.md). Every pass runs to the same tolerance (with the
+# soft-minimum contact distance barrier runs converge to 1e-6; before, they stalled near 1e-4).
 RETRY_DIR = "contact_retry"
+RETRIES = [
+    (RETRY_DIR, lambda s, p: bool(s.get("self_intersections")) and not p.contact.enabled,
+     {"contact": {"enabled": True}}),
+    ("remesh_retry", lambda s, p: str(s.get("status", "")).startswith("diverged") and s.get("retry_stage") == RETRY_DIR,
+     PHASE_PROTOCOL["high_growth"]),
+]
 # points where the paper observed a metastable symmetry-broken (ellipsoid-like) state above an
 # axisymmetric global minimum (paper.tex, "High surface growth and symmetry breaking")
 PAPER_METASTABLE = {(1.5, 0.7), (1.6, 0.6)}
@@ -259,22 +267,23 @@ def phase_diagram_command(args) -> int:
     rpp = getattr(args, "ranks_per_point", 1) or 1
     summaries = run_grid(points, make, args.out, workers, accept_diverged=True, ranks_per_point=rpp)
     run_dirs = {pt: os.path.join(args.out, case_name(pt)) for pt in points}
-    retry = [pt for pt in points if (summaries[pt] or {}).get("self_intersections")
-             and not make(pt).contact.enabled]
-    if retry:
-        def make_retry(pt):
+    for stage, needs_retry, changes in RETRIES:
+        retry = [pt for pt in points if needs_retry(summaries[pt] or {}, make(pt))]
+        if not retry:
+            continue
+
+        def make_retry(pt, changes=changes):
             p = make(pt)
-            for sec, ch in PHASE_PROTOCOL["high_growth"].items():
+            for sec, ch in changes.items():
                 p = p.replace(sec, **ch)
             if getattr(args, "remesh", None) is not None:     # an explicit --remesh still rules
                 p = p.replace("stepper", remesh_min_angle_deg=float(args.remesh))
             return p
-        log.info("%d self-intersecting point(s) again with the contact barrier: %s", len(retry),
-                 ", ".join(case_name(pt) for pt in retry))
-        rdir = os.path.join(args.out, RETRY_DIR)
+        log.info("%s: %d point(s) again from scratch: %s", stage, len(retry), ", ".join(case_name(pt) for pt in retry))
+        rdir = os.path.join(args.out, stage)
         for pt, s in run_grid(retry, make_retry, rdir, workers, accept_diverged=True,
                               ranks_per_point=rpp).items():
-            summaries[pt] = dict(s or {}, retried_with_contact=True)
+            summaries[pt] = dict(s or {}, retried_with_contact=True, retry_stage=stage)
             run_dirs[pt] = os.path.join(rdir, case_name(pt))
     rows = phase_rows(summaries, run_dirs=run_dirs)
     n_bad = sum(not r["valid"] for r in rows)

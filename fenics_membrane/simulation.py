@@ -166,13 +166,18 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
     x, cells = mesh.x0, mesh.cells
     model = DiscreteModel(mesh)
     container = Container(p.container)
-    contact = SelfContact(p.contact)
-    penalties = [container] + ([contact] if p.contact.enabled else [])
-    stepper = Stepper(model, penalties, p.target, p.stepper, LinearSolver(p.solver, comm),
-                      model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
     if state is None:
         state = StepState(tau=p.stepper.tau0, area0=surface.surface_area(x, cells),
                           volume0=surface.enclosed_volume(x, cells))
+    if not state.contact_h:   # the barrier range is fixed by the starting mesh, also on restart
+        state.contact_h = float(surface.edge_lengths(x, cells).mean())
+    contact = SelfContact(p.contact, h=state.contact_h)
+    if p.contact.enabled and not math.isfinite(contact.energy(x, cells)):
+        raise InputError("the starting shape has sheets closer than the self-contact barrier allows "
+                         f"(a soft gap <= 0 at d̂ = {contact.dhat:.3g}); start from a shape with open gaps")
+    penalties = [container] + ([contact] if p.contact.enabled else [])
+    stepper = Stepper(model, penalties, p.target, p.stepper, LinearSolver(p.solver, comm),
+                      model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
     t_setup = time.perf_counter() - t_start
     traj = TrajectoryWriter(out, restart=bool(restart)) if (p.output.trajectory_every and root) else None
     ckpt = os.path.join(out, "checkpoint.npz")

@@ -62,6 +62,7 @@ class StepState:
     remeshes: int = 0
     remeshes_after_ramp: int = 0
     target_edge: float = 0.0    # remeshing target edge length (0: the mean edge at the first remesh)
+    contact_h: float = 0.0      # self-contact length scale h (d̂ = distance·h), kept across restarts
     snaps: int = 0              # accepted τ-independent energy rises (BGN tangential snaps)
     bgn_best: float = math.inf  # lowest residual of the current post-ramp BGN phase ...
     bgn_best_step: int = 0      # ... and the step that reached it (stall detection)

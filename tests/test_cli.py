@@ -36,6 +36,8 @@ def bad_meshes(tmp_path_factory):
     xt, ct = _torus()
     meshio.write_points_cells(str(d / "torus.obj"), xt, [("triangle", ct)])
     (d / "garbage.stl").write_text("garbage\n")
+    xf, cf = surface.ellipsoid(3, (1.0, 1.0, 0.001))          # faces 0.002 apart: inside the barrier
+    meshio.write_points_cells(str(d / "flat.obj"), xf, [("triangle", cf)])
     return d
 
 
@@ -70,9 +72,16 @@ def test_bad_input_gives_one_line_and_status_2(args, message, tmp_path):
     ("open.obj", "is not closed (4 boundary edges)"),
     ("torus.obj", "has the wrong topology (Euler characteristic 0, a sphere has 2)"),
     ("garbage.stl", None),
+    ("flat.obj", None),
 ])
 def test_bad_mesh_files(bad_meshes, name, message, tmp_path):
     path = str(bad_meshes / name)
+    if name == "flat.obj":      # a valid mesh, but not a valid start for a contact run
+        code, out, err = cli("run", "--mesh", path, "--contact", "--area", "1", "--volume", "0.01", "--out", str(tmp_path))
+        assert code == 2
+        assert error_line(err).startswith("fenics-membrane: error: the starting shape has sheets closer "
+                                          "than the self-contact barrier allows")
+        return
     code, out, err = cli("run", "--mesh", path, "--out", str(tmp_path))
     assert code == 2
     line = error_line(err)
@@ -129,3 +138,21 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path):
     a = json.loads((ref / "summary.json").read_text())
     b = json.loads((part / "summary.json").read_text())
     assert b["converged"] and abs(a["e_b"] - b["e_b"]) < 1e-7
+
+
+def test_restarted_contact_run_keeps_its_barrier_range(tmp_path):
+    """d̂ = distance·h with h the mean edge of the *starting* mesh, saved in the checkpoint: a
+    restart (whose mesh has grown) must not re-derive it from the restart mesh."""
+    from fenics_membrane import simulation
+    from fenics_membrane.io import read_checkpoint
+    p = RunParams.from_dict({"target": {"a": 1.2, "v": 0.8}, "initial": {"level": 2, "seed_depth": 0.2},
+                             "contact": {"enabled": True}, "stepper": {"max_steps": 30, "ramp_steps": 20},
+                             "output": {"out": str(tmp_path), "picture": False}})
+    simulation.run(p, progress=False)
+    h0 = surface.edge_lengths(*simulation.initial_surface(p)).mean()
+    x, c, st, _ = read_checkpoint(str(tmp_path))
+    assert st["contact_h"] == pytest.approx(h0, rel=1e-12)
+    assert surface.edge_lengths(x, c).mean() > 1.05 * h0          # the restart mesh has grown
+    s = simulation.run(p.replace("stepper", max_steps=35), restart=str(tmp_path), progress=False)
+    assert read_checkpoint(str(tmp_path))[2]["contact_h"] == pytest.approx(h0, rel=1e-12)
+    assert s["n_steps"] > 30                                     # it went on from step 30

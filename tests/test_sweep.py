@@ -242,3 +242,19 @@ def test_finished_run_recorded_before_a_new_option_is_still_finished(tmp_path):
     (tmp_path / "summary.json").write_text(json.dumps({"status": "finished"}))
     assert sweep.is_finished(str(tmp_path), p)
     assert not sweep.is_finished(str(tmp_path), p.replace("target", a=1.3))
+
+
+def test_phase_diagram_retries_escalate_barrier_then_remeshing():
+    """Which points each retry pass takes and what it changes: a self-intersecting run without
+    the barrier → barrier; a barrier retry that diverged (collapsing triangle) → barrier and
+    remeshing; a converged or not-converged-but-finished run is never retried."""
+    (name1, needs1, ch1), (name2, needs2, ch2) = phase_diagram.RETRIES
+    make = phase_diagram.phase_params()
+    low, high = make((1.2, 0.6)), make((1.5, 0.7))
+    assert needs1({"self_intersections": 14}, low) and not needs1({"self_intersections": 0}, low)
+    assert not needs1({"self_intersections": 3}, high)          # the barrier was on already
+    assert ch1 == {"contact": {"enabled": True}}
+    diverged = {"status": "diverged: step size collapsed at step 141", "retry_stage": name1}
+    assert needs2(diverged, low) and not needs2(dict(diverged, status="finished"), low)
+    assert not needs2(dict(diverged, retry_stage=None), low)    # a first-pass divergence stays
+    assert ch2["contact"]["enabled"] and ch2["stepper"]["remesh_min_angle_deg"] > 0
