@@ -11,9 +11,10 @@ the symmetry-broken branch). Two stages per run (``stage_params``):
    triangles: the vertex count of level L) and relaxed at fixed targets with the same barrier
    and remeshing, in DIR/<seed>_L<L>/a…_v… . Stage 2 runs only from a stage-1 shape free of
    self-intersections; its result counts only if it is valid (converged, 0 intersections).
-3. a third start, 'slit', tests whether a slit-like neck is a local minimum: the final level-L
-   dimple shape with its neck squeezed by a mode-2 deformation (``slit_start``), relaxed the
-   same way, in DIR/slit_L<L>/a…_v… .
+3. two more starts test whether a slit-like neck is a local minimum: the final level-L dimple
+   shape with its neck squeezed by a mode-2 deformation (``slit_start``), 'slit' (section
+   aspect ≈ 2) and 'slit_closed' (the neck's middle pressed to ≈ 0.2 d̂, inside the barrier),
+   relaxed the same way, in DIR/slit_L<L>/a…_v… and DIR/slit_closed_L<L>/a…_v… .
 
 Writes DIR/named_states.csv (``NAMED_COLUMNS``, one row per (a, v, seed) at level L),
 DIR/named_states.md (the table, the two branches' energies per point, the pictures) and per run
@@ -49,7 +50,10 @@ NAMED_STATES = {
 }
 SEEDS = {"dimple": 1.0, "trough": 3.0}     # seed name → initial.seed_aspect
 SLIT_SQUEEZE = 0.35                        # ε of the neck squeeze of the 'slit' start
-BRANCHES = tuple(SEEDS) + ("slit",)
+# squeezed starts → ε: 'slit' (neck section aspect ≈ 2) and 'slit_closed', whose neck middle is
+# pressed shut to ≈ 0.2 d̂ (the paper's slit whose middle touches: "two holes")
+SLIT_STARTS = {"slit": SLIT_SQUEEZE, "slit_closed": 0.8}
+BRANCHES = tuple(SEEDS) + tuple(SLIT_STARTS)
 STAGE_MAX_STEPS = 1500
 GROWTH_RAMP_STEPS = 100                    # stage 1 ramp (the phase-diagram protocol's)
 NAMED_COLUMNS = (["a", "v", "seed", "shape_class", "e_b", "converged", "self_intersections", "valid",
@@ -75,7 +79,7 @@ def stage_params(seed: str, level: int, out: str, max_steps: int | None = None):
         return (grow(pt).replace("initial", mesh=start, refine=refine, seed_depth=0.0, level=level)
                 .replace("stepper", ramp_steps=0))
 
-    if seed == "slit":
+    if seed in SLIT_STARTS:
         return None, lambda pt: relax(pt, os.path.join(stage_dir(out, seed, level), case_name(pt), "start.vtu"), 0)
     return stage1, lambda pt: relax(pt, os.path.join(stage_dir(out, seed, level - 1), case_name(pt), "shape.vtu"), 1)
 
@@ -240,7 +244,7 @@ def fig3_command(args) -> int:
                               accept_diverged=True).items():
             stage1[pt + (seed,)] = s
     for seed in BRANCHES:
-        if seed == "slit":
+        if seed in SLIT_STARTS:
             ready = []
             for pt in points:
                 d = os.path.join(stage_dir(out, seed, level), case_name(pt))
@@ -248,7 +252,8 @@ def fig3_command(args) -> int:
                     os.makedirs(d, exist_ok=True)
                     # a finished slit run keeps the start it was made from
                     if is_finished(d, accept_diverged=True) or slit_start(run_dirs[pt + ("dimple",)],
-                                                                          os.path.join(d, "start.vtu")):
+                                                                          os.path.join(d, "start.vtu"),
+                                                                          SLIT_STARTS[seed]):
                         ready.append(pt)
             before = {pt: summaries.get(pt + ("dimple",)) for pt in points}
         else:

@@ -50,15 +50,16 @@ def test_fig3_two_stages_tiny(tmp_path, monkeypatch, capsys):
     # 6 steps grow no neck to squeeze: the slit start is the dimple's shape itself here
     # (slit_start has its own test below)
     monkeypatch.setattr(named_states, "slit_start",
-                        lambda run_dir, vtu: shutil.copy(os.path.join(run_dir, "shape.vtu"), vtu) and True)
+                        lambda run_dir, vtu, eps: shutil.copy(os.path.join(run_dir, "shape.vtu"), vtu) and True)
     args = types.SimpleNamespace(level=3, workers=2, max_steps=6, out=str(tmp_path))
     rc = named_states.fig3_command(args)
     assert rc == 1                                       # 6 steps: not converged → not valid
     with open(tmp_path / "named_states.csv") as f:
         table = list(csv.DictReader(f))
     assert [(r["seed"], r["shape_class"]) for r in table] == [(b, "invalid") for b in named_states.BRANCHES]
-    slit = json.loads((tmp_path / "slit_L3" / "a1.02_v0.98" / "summary.json").read_text())
-    assert slit["n_steps"] == 6 and slit["a"] == pytest.approx(1.02, rel=1e-9)
+    for start in named_states.SLIT_STARTS:
+        slit = json.loads((tmp_path / f"{start}_L3" / "a1.02_v0.98" / "summary.json").read_text())
+        assert slit["n_steps"] == 6 and slit["a"] == pytest.approx(1.02, rel=1e-9)
     for seed in named_states.SEEDS:
         s1 = tmp_path / f"{seed}_L2" / "a1.02_v0.98"
         s2 = tmp_path / f"{seed}_L3" / "a1.02_v0.98"
@@ -68,7 +69,7 @@ def test_fig3_two_stages_tiny(tmp_path, monkeypatch, capsys):
         assert os.path.getsize(s2 / "cuts.png") > 2000 and os.path.getsize(s2 / "shape.png") > 2000
     md = (tmp_path / "named_states.md").read_text()
     assert "## Branches" in md and "trough" in md
-    assert "0/3 runs valid" in capsys.readouterr().out
+    assert f"0/{len(named_states.BRANCHES)} runs valid" in capsys.readouterr().out
 
 
 def test_slit_start_squeezes_the_neck(tmp_path):
