@@ -15,8 +15,13 @@ Criteria, in this order:
    A closed surface without invagination gives 2, one invagination 4, an invagination with a
    second one bulging into it (with an overhang) 6 → ≥ 6: stomatocyte-like;
 3. ``axisymmetry_deviation`` (std/mean of the curvature of the horizontal slice through the
-   invagination's broadest point) < ``max_deviation`` and ``neck_aspect`` (ratio of the
-   principal axes of the horizontal section at the neck) < ``max_neck_aspect`` → axisymmetric;
+   invagination's broadest point) < ``max_deviation``, ``neck_aspect`` (ratio of the
+   principal axes of the horizontal section at the neck) < ``max_neck_aspect`` and
+   ``slice_spread`` (the largest range of L1…h3 over the vertical slices at different azimuths,
+   ``analysis.measure_shape``'s measurements_spread) < ``max_spread``·R → axisymmetric. The
+   third test catches a round invagination that hangs off the axis or a flat one spread
+   across the container (the horizontal section can be round there): at level 3 the round
+   states of the phase diagram have spreads ≤ 0.10 R, such states 0.16–1.2 R;
 4. otherwise → ellipsoid-like.
 """
 from __future__ import annotations
@@ -28,6 +33,7 @@ from .slice import slice_plane
 
 MAX_DEVIATION = 0.1
 MAX_NECK_ASPECT = 1.3
+MAX_SPREAD = 0.15
 
 
 def _vertical_line_crossings(rz: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -73,11 +79,13 @@ def neck_aspect(x, cells, axis, z_neck: float | None) -> float | None:
 
 
 def classify_shape(x, cells, shape: dict | None = None, container_radius: float = 1.0,
-                   max_deviation: float = MAX_DEVIATION, max_neck_aspect: float = MAX_NECK_ASPECT) -> dict:
-    """{"shape_class": str, "sheets": int, "axisymmetry_deviation", "neck_aspect", "reason"}."""
+                   max_deviation: float = MAX_DEVIATION, max_neck_aspect: float = MAX_NECK_ASPECT,
+                   max_spread: float = MAX_SPREAD) -> dict:
+    """{"shape_class": str, "sheets": int, "axisymmetry_deviation", "neck_aspect", "slice_spread", "reason"}."""
     shape = measure_shape(x, cells, container_radius=container_radius) if shape is None else shape
+    spreads = [v for v in (shape.get("measurements_spread") or {}).values() if v is not None]
     out = {"sheets": None, "axisymmetry_deviation": shape.get("axisymmetry_deviation"),
-           "neck_aspect": None}
+           "neck_aspect": None, "slice_spread": max(spreads) if spreads else None}
     axis = np.asarray(shape["axis"], float)
     if not shape["invagination"]:
         out["sheets"] = count_sheets(x, cells, axis, container_radius)
@@ -93,11 +101,15 @@ def classify_shape(x, cells, shape: dict | None = None, container_radius: float 
     dev, asp = out["axisymmetry_deviation"], out["neck_aspect"]
     round_body = dev is not None and dev < max_deviation
     round_neck = asp is None or asp < max_neck_aspect
-    if round_body and round_neck:
+    spread = out["slice_spread"]
+    same_slices = spread is None or spread < max_spread * container_radius
+    if round_body and round_neck and same_slices:
         return {**out, "shape_class": "axisymmetric", "reason": None}
     why = []
     if not round_body:
         why.append(f"axisymmetry deviation {dev} ≥ {max_deviation}" if dev is not None else "no horizontal slice")
     if not round_neck:
         why.append(f"slit-like neck (aspect {asp:.2f} ≥ {max_neck_aspect})")
+    if not same_slices:
+        why.append(f"vertical slices differ by {spread:.2f} R ≥ {max_spread} R (off the axis or not round)")
     return {**out, "shape_class": "ellipsoid-like", "reason": "; ".join(why)}

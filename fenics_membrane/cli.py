@@ -215,6 +215,12 @@ def main(argv=None) -> int:
         if _is_root():
             print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:   # outside a run's stepping loop (set-up, final output, sweeps)
+        if _is_root():
+            out = getattr(args, "out", None) if "args" in locals() else None
+            ckpt = out and os.path.exists(os.path.join(out, "checkpoint.npz")) and args.command == "run"
+            print(f"interrupted; resume with: {PROG} run --restart {out}" if ckpt else f"{PROG}: interrupted")
+        return 130
 
 
 if __name__ == "__main__":

@@ -187,6 +187,7 @@ class SelfContact:
         self.h = h
         self._rings = None        # (cells signature, keys)
         self._last = None         # (x copy, cells signature, evaluation)
+        self._hess = None         # (the pairs() result it was built from, Gauss–Newton matrix)
 
     @property
     def dhat(self) -> float:
@@ -301,6 +302,8 @@ class SelfContact:
         if not self.params.enabled:
             return sparse.csr_matrix((3 * N, 3 * N))
         pr = self.pairs(x, cells)
+        if self._hess is not None and self._hess[0] is pr:     # blocks and coupling of one state
+            return self._hess[1]
         P = len(pr["i"])
         if P == 0:
             return sparse.csr_matrix((3 * N, 3 * N))
@@ -320,7 +323,9 @@ class SelfContact:
         vals = np.concatenate([(pr["w"][:, None, None] * vec).ravel(), vec.ravel()])
         G = sparse.csr_matrix((vals, (rows, np.r_[cols, cols])), shape=(V + P, 3 * N))
         Gam = np.r_[gam - zeta / eps, zeta[pr["grp"]] * pr["w"] / eps]
-        return (G.T @ sparse.diags(Gam) @ G).tocsr()
+        H = (G.T @ sparse.diags(Gam) @ G).tocsr()
+        self._hess = (pr, H)
+        return H
 
     def hessian_blocks(self, x, cells) -> np.ndarray:
         """(N,3,3) diagonal blocks H_kk of ``hessian`` (the interface of Stepper penalties)."""

@@ -26,14 +26,15 @@ PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "converged", "self_intersection
                  "valid", "measured_class", "nu_two_sphere", "reduced_volume", "n_steps",
                  "n_vertices", "stationarity", "sheets", "axisymmetry_deviation", "neck_aspect",
                  "contact_area", "min_gap", "remeshes", "metastable_paper", "status", "reason",
-                 "classify_note", "contact_enabled", "tol", "run_dir"]
+                 "classify_note", "contact_enabled", "tol", "run_dir", "slice_spread"]
 # Phase-diagram protocol: the Table 1 growth protocol (seed 0.2, ramp 100) plus, for a ≥ 1.4
 # only (``HIGH_GROWTH_FROM``), the self-contact barrier and remeshing below 12°: at a = 1.6 the
-# ramp stalls on collapsing triangles without remeshing, while at a = 1.1 the barrier (neck
-# sheets within d̂) and remeshing stop the relaxation from converging (docs/phase_diagram.md).
-# max_steps: the sweep's cap per point.
+# ramp stalls on collapsing triangles without remeshing, while at a ≤ 1.2 remeshing keeps the
+# relaxation from converging, and the barrier is only needed where the neck sheets would cross
+# (docs/phase_diagram.md).
+# max_steps: the sweep's cap per point (1000: at a ≥ 1.4 points converge in 300–900 steps).
 PHASE_PROTOCOL = {"initial": {"seed_depth": 0.2},
-                  "stepper": {"ramp_steps": 100, "max_steps": 400},
+                  "stepper": {"ramp_steps": 100, "max_steps": 1000},
                   "high_growth": {"contact": {"enabled": True}, "stepper": {"remesh_min_angle_deg": 12.0}}}
 HIGH_GROWTH_FROM = 1.4
 # Retries, in order (stage directory, which points, what changes): a point below
@@ -136,7 +137,7 @@ def phase_rows(summaries: dict, metastable=PAPER_METASTABLE, run_dirs: dict | No
                      "n_steps": s.get("n_steps"), "n_vertices": s.get("n_vertices"),
                      "stationarity": _num(s.get("stationarity")), "sheets": cl.get("sheets"),
                      "axisymmetry_deviation": _num(cl.get("axisymmetry_deviation")),
-                     "neck_aspect": _num(cl.get("neck_aspect")),
+                     "neck_aspect": _num(cl.get("neck_aspect")), "slice_spread": _num(cl.get("slice_spread")),
                      "contact_area": _num(s.get("contact_area")), "min_gap": _num(s.get("min_gap")),
                      "remeshes": s.get("remeshes"), "classify_note": note,
                      "contact_enabled": s.get("contact_enabled"), "tol": _num(s.get("tol")),

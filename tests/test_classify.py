@@ -3,6 +3,7 @@ import numpy as np
 
 from fenics_membrane import surface
 from fenics_membrane.classify import classify_shape
+from fenics_membrane.intersection import count_self_intersections
 from fenics_membrane.slice import revolve_profile
 from tests.test_analysis import bulb_profile
 
@@ -77,3 +78,18 @@ def test_invagination_missed_by_the_axis_slice_is_not_axisymmetric():
     shape = dict(measure_shape(x, c), invagination=False, reason="(slice missed the mouth)")
     res = classify_shape(x, c, shape)
     assert res["shape_class"] == "ellipsoid-like" and res["sheets"] == 4, res
+
+
+def test_bud_hanging_off_the_axis_is_not_axisymmetric():
+    """A round bud (round horizontal sections, round neck) whose body is pushed 0.25 R off the
+    axis: only the vertical slices at different azimuths tell (their L/h differ by > 0.15 R)."""
+    P, _, _ = bulb_profile((0.4, 0.6), 0.0, h=0.015)
+    x, c = revolve_profile(P[:, 0], P[:, 1], 128)
+    res0 = classify_shape(x, c)
+    assert res0["slice_spread"] < 0.05
+    body = (np.linalg.norm(x, axis=1) < 0.97) & (x[:, 2] < 0.55)
+    x[:, 0] += 0.25 * body * np.clip((0.55 - x[:, 2]) / 0.25, 0, 1)
+    assert count_self_intersections(x, c) == 0
+    res = classify_shape(x, c)
+    assert res["shape_class"] == "ellipsoid-like", res
+    assert res["slice_spread"] > 0.15 and "vertical slices differ" in res["reason"]

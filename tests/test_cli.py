@@ -132,7 +132,7 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path):
     out, err = p.communicate(timeout=60)
     if p.returncode == 0:
         pytest.skip("the run finished before the interrupt arrived")
-    assert p.returncode == 130 and "resume with" in out
+    assert p.returncode == 130 and "resume with" in out, (p.returncode, out, err[-3000:])
     code, out, err = cli("run", "--restart", str(part), "--quiet", "--no-picture")
     assert code == 0, err
     a = json.loads((ref / "summary.json").read_text())
