@@ -78,3 +78,29 @@ def test_bgn_stall_hands_over_to_normal_steps(stall_steps, phase):
     st, _, _, state = relax(x, c, TargetParams(1.0), max_steps=2, normal_switch_steps=10**6,
                             bgn_stall_steps=stall_steps)
     assert state.phase == phase
+
+
+def test_anderson_point_must_keep_the_angle_floor():
+    """The Anderson-mixed point replaces a step only if it passes the step's own checks: one
+    that squashes a triangle below min_angle_deg (even with a lower energy) is refused —
+    otherwise every later trial, however small, fails the angle test (a stalled run)."""
+    mesh = MembraneMesh(*surface.icosphere(2))
+    st = Stepper(DiscreteModel(mesh), [FREE], TargetParams(a=1.0, v=None), StepperParams(ramp_steps=0),
+                 LinearSolver(SolverParams()))
+    x = mesh.x0
+    state = _state_at(st, x)
+    k = st.cells[0]
+    squashed = x.copy()
+    squashed[k[0]] = 0.98 * x[k[1]] + 0.02 * x[k[0]]           # corner k0 onto the edge's end: a sliver
+    assert surface.triangle_angles_deg(squashed, st.cells).min() < st.params.min_angle_deg
+    st.mixer.mix = lambda x_prev, x_step: squashed
+    st.total_energy = lambda y, geo=None: 0.0                   # the energy test alone would accept it
+    assert st._accelerate(x, x, state) is x
+    st.mixer.mix = lambda x_prev, x_step: x * 1.0               # a regular point is taken
+    assert st._accelerate(x, x, state) is not x
+
+
+def _state_at(st, x):
+    from fenics_membrane.stepper import StepState
+    return StepState(area0=surface.surface_area(x, st.cells), volume0=surface.enclosed_volume(x, st.cells),
+                     energy=1.0, ramp_s=1.0)
