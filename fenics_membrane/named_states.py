@@ -50,9 +50,10 @@ NAMED_STATES = {
 }
 SEEDS = {"dimple": 1.0, "trough": 3.0}     # seed name → initial.seed_aspect
 SLIT_SQUEEZE = 0.35                        # ε of the neck squeeze of the 'slit' start
-# squeezed starts → ε: 'slit' (neck section aspect ≈ 2) and 'slit_closed', whose neck middle is
-# pressed shut to ≈ 0.2 d̂ (the paper's slit whose middle touches: "two holes")
-SLIT_STARTS = {"slit": SLIT_SQUEEZE, "slit_closed": 0.8}
+# squeezed starts → (ε, radial window): 'slit' (neck section aspect ≈ 2; the outer sheet at the
+# neck's height is squeezed too) and 'slit_closed': only the neck tube (window 0.12 R), its
+# middle pressed shut to within the barrier range (the paper's slit whose middle touches: "two holes")
+SLIT_STARTS = {"slit": (SLIT_SQUEEZE, None), "slit_closed": (0.9, 0.12)}
 BRANCHES = tuple(SEEDS) + tuple(SLIT_STARTS)
 STAGE_MAX_STEPS = 1500
 GROWTH_RAMP_STEPS = 100                    # stage 1 ramp (the phase-diagram protocol's)
@@ -84,10 +85,12 @@ def stage_params(seed: str, level: int, out: str, max_steps: int | None = None):
     return stage1, lambda pt: relax(pt, os.path.join(stage_dir(out, seed, level - 1), case_name(pt), "shape.vtu"), 1)
 
 
-def slit_start(run_dir: str, vtu: str, eps: float = SLIT_SQUEEZE) -> bool:
+def slit_start(run_dir: str, vtu: str, eps: float = SLIT_SQUEEZE, radius: float | None = None) -> bool:
     """Write the final shape of ``run_dir`` with its neck squeezed towards a slit: in the frame
     (ê, u, w) of its symmetry axis, x += ε g ((x·u) u − (x·w) w), g = exp(−((x·ê − z_neck)/0.2)²)
-    (a cos 2φ deformation centred on the neck). False if the run has no measured neck."""
+    (a cos 2φ deformation centred on the neck), times exp(−(ρ/radius)²) (ρ the distance from the
+    axis) when ``radius`` is given: then only the neck tube is squeezed, not the outer sheet at
+    the neck's height. False if the run has no measured neck."""
     from .analysis import slice_frame
     from .figures import load_run
     from .io import write_vtu
@@ -99,6 +102,8 @@ def slit_start(run_dir: str, vtu: str, eps: float = SLIT_SQUEEZE) -> bool:
     e, u, w = slice_frame(axis)
     x = run["x"]
     g = np.exp(-((x @ e - z) / 0.2) ** 2)
+    if radius is not None:
+        g = g * np.exp(-(np.linalg.norm(x - np.outer(x @ e, e), axis=1) / radius) ** 2)
     write_vtu(vtu, x + eps * g[:, None] * (np.outer(x @ u, u) - np.outer(x @ w, w)), run["cells"])
     return True
 
@@ -253,7 +258,7 @@ def fig3_command(args) -> int:
                     # a finished slit run keeps the start it was made from
                     if is_finished(d, accept_diverged=True) or slit_start(run_dirs[pt + ("dimple",)],
                                                                           os.path.join(d, "start.vtu"),
-                                                                          SLIT_STARTS[seed]):
+                                                                          *SLIT_STARTS[seed]):
                         ready.append(pt)
             before = {pt: summaries.get(pt + ("dimple",)) for pt in points}
         else:

@@ -50,7 +50,7 @@ def test_fig3_two_stages_tiny(tmp_path, monkeypatch, capsys):
     # 6 steps grow no neck to squeeze: the slit start is the dimple's shape itself here
     # (slit_start has its own test below)
     monkeypatch.setattr(named_states, "slit_start",
-                        lambda run_dir, vtu, eps: shutil.copy(os.path.join(run_dir, "shape.vtu"), vtu) and True)
+                        lambda run_dir, vtu, eps, radius: shutil.copy(os.path.join(run_dir, "shape.vtu"), vtu) and True)
     args = types.SimpleNamespace(level=3, workers=2, max_steps=6, out=str(tmp_path))
     rc = named_states.fig3_command(args)
     assert rc == 1                                       # 6 steps: not converged → not valid
@@ -89,6 +89,12 @@ def test_slit_start_squeezes_the_neck(tmp_path):
     assert np.allclose(y[:, 0], x[:, 0] * (1 + 0.3 * g)) and np.allclose(y[:, 1], x[:, 1] * (1 - 0.3 * g))
     assert np.allclose(y[:, 2], x[:, 2]) and np.allclose(run["x"], x)
     assert np.abs(y - x)[x[:, 2] < -0.5].max() < 1e-3
+    # with a radial window only the part near the axis moves (the 'slit_closed' start)
+    assert named_states.slit_start(str(tmp_path), str(tmp_path / "closed.vtu"), eps=0.9, radius=0.12)
+    z = __import__("meshio").read(str(tmp_path / "closed.vtu")).points
+    w = g * np.exp(-(np.hypot(x[:, 0], x[:, 1]) / 0.12) ** 2)
+    assert np.allclose(z[:, 0], x[:, 0] * (1 + 0.9 * w)) and np.allclose(z[:, 1], x[:, 1] * (1 - 0.9 * w))
+    assert np.abs(z - x)[np.hypot(x[:, 0], x[:, 1]) > 0.5].max() < 1e-6
 
 
 def test_axis_ignores_inner_sheets_pressed_to_the_wall():
