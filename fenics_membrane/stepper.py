@@ -17,9 +17,7 @@ prototype found pure B1 creeps tangentially forever). BGN also hands over when i
 0.7× drop of the residual in ``bgn_stall_steps`` post-ramp steps (at a narrow neck, level 5,
 (1.3, 0.8): τ pinned at 2.5e-3–2e-2 by energy rises, residual 5–7 for 400 steps; normal-only
 steps then converge to 1e-7 in 30 steps), or when the contact limiter rejects its trials
-``LIMITER_REJECTS_TO_NORMAL`` times in a row (sheets in near contact at (1.6, 0.9)). Normal-only
-steps hand back to BGN when the mesh quality falls, or when the angle floor rejects their trials
-``ANGLE_REJECTS_TO_BGN`` times in a row (a squashed triangle they cannot open).
+``LIMITER_REJECTS_TO_NORMAL`` times in a row (sheets in near contact at (1.6, 0.9)).
 Converged when the stationarity residual (``Scheme.stationarity``) is below ``tol``. Tension σ = λ_A, pressure p = −λ_V (δE + σδA − pδV = 0).
 The stepper never writes files: writers are passed in as callbacks.
 """
@@ -42,7 +40,6 @@ from .solver import LinearSolver
 
 log = logging.getLogger(__name__)
 LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN trials before normal-only steps
-ANGLE_REJECTS_TO_BGN = 3        # consecutive angle-floor rejections of normal-only trials before BGN steps
 
 
 @dataclass
@@ -226,7 +223,7 @@ class Stepper:
         h = float(np.mean(surface.edge_lengths(x, self.cells)))
         n_old = surface.face_area_vectors(x, self.cells)
         tau = state.tau
-        rise_prev, limited, squashed = None, 0, 0
+        rise_prev, limited = None, 0
         for attempt in range(60):
             A_t, V_t = self.targets(state, state.ramp_s + ds)
             try:
@@ -274,16 +271,6 @@ class Stepper:
                 state.phase, state.switch_min_angle = "normal", float(surface.triangle_angles_deg(x, self.cells).min())
                 log.info("step %d: BGN steps blocked by the contact limiter; switching to normal-only steps",
                          state.step + 1)
-            squashed = squashed + 1 if why.startswith("triangle angle") else 0
-            if squashed >= ANGLE_REJECTS_TO_BGN and phase == "normal":
-                # normal-only steps cannot move vertices along the surface: a triangle they have
-                # squashed to the angle floor stays there for every τ; BGN's tangential
-                # redistribution (and remeshing, which runs in the BGN phase) can open it
-                phase, scheme = "bgn", self.schemes["bgn"]
-                state.phase, state.tangential_streak = "bgn", 0
-                state.bgn_best, state.bgn_best_step = math.inf, state.step
-                squashed = 0
-                log.info("step %d: normal steps blocked by the angle floor; back to BGN steps", state.step + 1)
             tau *= 0.5 if ramp else 0.25
             ds *= 0.5   # during the ramp, a smaller target increment is what helps
             if tau < 1e-14 or (ramp and ds < 1e-10):
