@@ -284,7 +284,7 @@ def phase_diagram_command(args) -> int:
         rdir = os.path.join(args.out, stage)
         for pt, s in run_grid(retry, make_retry, rdir, workers, accept_diverged=True,
                               ranks_per_point=rpp).items():
-            summaries[pt] = dict(s or {}, retried_with_contact=True, retry_stage=stage)
+            summaries[pt] = dict(s or {}, retry_stage=stage)
             run_dirs[pt] = os.path.join(rdir, case_name(pt))
     rows = phase_rows(summaries, run_dirs=run_dirs)
     n_bad = sum(not r["valid"] for r in rows)

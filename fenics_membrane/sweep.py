@@ -182,7 +182,7 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
     if mpi:
         results, todo = parallel.broadcast((results, todo))
         comm, g, n_groups = group
-        mine = {}
+        mine, t_start = {}, time.perf_counter()
         if todo and parallel.is_world_root():
             log.info("running %d point(s) on %d MPI group(s) of %d rank(s)", len(todo), n_groups, comm.size)
         for pt in parallel.deal(todo, g, n_groups):
@@ -193,7 +193,7 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
         for pt in todo:
             results[pt] = done[pt]
             if parallel.is_world_root():
-                _log_done(case_name(pt), done[pt], time.perf_counter())
+                _log_done(case_name(pt), done[pt], t_start)
         return {pt: results[pt] for pt in points}
     todo = [(pt, make_params(pt).replace("output", out=os.path.join(out, case_name(pt))),
              os.path.join(out, case_name(pt))) for pt in todo]
