@@ -151,6 +151,7 @@ class SolverParams:
     ksp_type: str = "preonly"      # KSP type of method lu
     pc_type: str = "lu"            # preconditioner of method lu (lu: direct solve)
     factor_solver: str = "mumps"   # LU package (mumps, superlu_dist, petsc)
+    symmetric: bool = True         # lu: factor symmetric step matrices by LDLᵀ (pc cholesky; MUMPS only)
     rtol: float = 1e-10            # gmres-block: relative residual tolerance
     max_it: int = 500              # gmres-block: iteration limit (then the step is rejected)
     amg: str = "hypre"             # gmres-block: AMG of the diagonal blocks (hypre | gamg)
@@ -160,6 +161,7 @@ class SolverParams:
         _check(isinstance(self.rtol, float) and 0 < self.rtol < 1, f"solver.rtol (relative residual) must be in (0, 1), got {self.rtol}")
         _check(isinstance(self.max_it, int) and self.max_it >= 1, f"solver.max_it must be an integer >= 1, got {self.max_it}")
         _check(self.amg in ("hypre", "gamg"), f"solver.amg must be hypre or gamg, got {self.amg!r}")
+        _check(isinstance(self.symmetric, bool), f"solver.symmetric must be true or false, got {self.symmetric!r}")
 
 
 @dataclass(frozen=True)

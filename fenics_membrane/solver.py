@@ -7,6 +7,10 @@ MUMPS factors it in parallel, and the solution is gathered back to every rank.
 The matrix is handed over as scipy CSR with a pattern that is fixed for a given mesh, so the
 PETSc Mat is created once and refilled in place: MUMPS then redoes only the numeric
 factorisation. One factorisation serves several right-hand sides (the multiplier solves).
+A symmetric matrix (A = Aᵀ to rounding: the BGN and normal-only systems wherever no penalty
+block C acts on a vertex) is factored as LDLᵀ (``pc cholesky``, MUMPS sym = 2, indefinite
+with 2×2 pivots): half the factor's size and ~1.4× less factorisation time than LU
+(``SolverParams.symmetric``; benchmarks/README.md).
 
 ``method`` (``SolverParams``): ``lu`` (default: preonly + MUMPS LU) or ``gmres-block``:
 right-preconditioned GMRES on A, preconditioned by AMG on a second matrix P handed in with
@@ -36,6 +40,15 @@ class LinearSolver:
         self.wants_preconditioner = params.method != "lu"   # set_matrix(A, P) needs P
         self.ksp = None
         self.pc_type = params.pc_type if params.method == "lu" else params.amg
+        self.factor = None                  # "lu" or "cholesky": the factorisation in use
+
+    def _wants_ldlt(self, A: sp.csr_matrix) -> bool:
+        """LDLᵀ for a symmetric A, if the direct method with LU and MUMPS is asked for."""
+        p = self.params
+        if not (p.symmetric and p.method == "lu" and p.pc_type == "lu" and p.factor_solver == "mumps"):
+            return False
+        D = A - A.T
+        return D.nnz == 0 or abs(D).max() <= 1e-13 * abs(A).max()
 
     def _make_ksp(self):
         """A fresh KSP for a new pattern (GAMG keeps its hierarchy's sizes across a reset)."""
@@ -45,10 +58,10 @@ class LinearSolver:
         self.ksp = PETSc.KSP().create(self.comm)
         self.ksp.setOptionsPrefix(params.prefix)
         pc = self.ksp.getPC()
-        pc.setType(self.pc_type)
+        pc.setType(self.factor or self.pc_type)
         if params.method == "lu":
             self.ksp.setType(params.ksp_type)
-            if self.pc_type in ("lu", "cholesky"):
+            if pc.getType() in ("lu", "cholesky"):
                 pc.setFactorSolverType(params.factor_solver)
         else:
             self.ksp.setType("gmres")
@@ -72,7 +85,8 @@ class LinearSolver:
         for M in mats:
             if not M.has_sorted_indices:
                 M.sort_indices()
-        pattern = tuple((M.shape, hash(M.indptr.tobytes()), hash(M.indices.tobytes())) for M in mats)
+        factor = "cholesky" if self._wants_ldlt(mats[0]) else self.pc_type
+        pattern = (factor,) + tuple((M.shape, hash(M.indptr.tobytes()), hash(M.indices.tobytes())) for M in mats)
         local = [self._local(M) for M in mats]
         self._rows = local[0][0]
         r0, r1 = self._rows
@@ -84,6 +98,7 @@ class LinearSolver:
             self._mats = [PETSc.Mat().createAIJ(((r1 - r0, n), (r1 - r0, n)), csr=csr, comm=self.comm)
                           for _, csr in local]
             self._pattern = pattern
+            self.factor = factor
             self._make_ksp()
             self.ksp.setOperators(*self._mats)
             self.ksp.setFromOptions()

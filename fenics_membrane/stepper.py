@@ -129,7 +129,8 @@ class Stepper:
         coupling = [t.hessian_coupling(x, self.cells) for t in self.penalties if hasattr(t, "hessian_coupling")]
         return Geometry(x=x, K=K, m=m, omega=surface.vertex_normals(x, self.cells),
                         kappa=-(K @ x) / m[:, None],
-                        C=sum(t.hessian_blocks(x, self.cells) for t in self.penalties),
+                        C=sum((t.hessian_blocks(x, self.cells) for t in self.penalties),
+                              np.zeros((len(x), 3, 3))),
                         C_coupling=sum(coupling[1:], coupling[0]) if coupling else None)
 
     def total_energy(self, x, geo=None) -> float:

@@ -183,8 +183,10 @@ def edge_lengths(x, cells) -> np.ndarray:
 
 def unique_edges(cells) -> np.ndarray:
     """(E,2) sorted unique edges."""
-    e = np.sort(np.concatenate([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]]), axis=1)
-    return np.unique(e, axis=0)
+    e = np.sort(np.concatenate([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]]), axis=1).astype(np.int64)
+    n = int(e.max()) + 1 if len(e) else 1
+    key = np.unique(e[:, 0] * n + e[:, 1])      # 1D keys: ~30× faster than unique(axis=0), same order
+    return np.stack([key // n, key % n], 1).astype(cells.dtype, copy=False)
 
 
 # ---------------------------------------------------------------- checks

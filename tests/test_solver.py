@@ -56,6 +56,34 @@ def test_krylov_solves_step_system_like_mumps(free, scheme, tau, radius):
     assert 1 < max(it.iterations) < 60
 
 
+@pytest.mark.parametrize("scheme", ["bgn", "normal"])
+def test_symmetric_step_matrix_is_factored_ldlt_like_lu(free, scheme):
+    """Free surface: A = Aᵀ (C = 0), so the default solver factors LDLᵀ; its solution must solve
+    A z = b as well as LU's (exact arithmetic: identical; the free BGN matrix has the translations
+    in its kernel, so the residual is compared there). With the container pressing (C ≠ 0 in the
+    velocity rows, A ≠ Aᵀ) the same solver object falls back to LU."""
+    st, geo = free
+    sch = st.schemes[scheme]
+    A = sch.matrix(geo, 0.1)
+    b = sch.rhs(geo, 0.1, st.base_force(geo), True)
+    assert abs(A - A.T).max() == 0
+    ldlt, lu = LinearSolver(SolverParams()), LinearSolver(SolverParams(symmetric=False))
+    ldlt.set_matrix(A)
+    lu.set_matrix(A)
+    z, z_lu = ldlt.solve(b), lu.solve(b)
+    assert (ldlt.factor, lu.factor) == ("cholesky", "lu")
+    assert np.linalg.norm(A @ z - b) <= 1e-10 * np.linalg.norm(b)
+    if scheme == "normal":
+        assert np.abs(z - z_lu).max() <= 1e-8 * np.abs(z_lu).max()
+    st_c, geo_c = surface_state(1.05)
+    A_c = st_c.schemes[scheme].matrix(geo_c, 0.1)
+    assert abs(A_c - A_c.T).max() > 0
+    ldlt.set_matrix(A_c)
+    b_c = st_c.schemes[scheme].rhs(geo_c, 0.1, st_c.base_force(geo_c), True)
+    z_c = ldlt.solve(b_c)
+    assert ldlt.factor == "lu" and np.linalg.norm(A_c @ z_c - b_c) <= 1e-10 * np.linalg.norm(b_c)
+
+
 def test_krylov_failure_is_a_solver_error(free):
     st, geo = free
     sch = st.schemes["bgn"]

@@ -15,10 +15,10 @@ from fenics_membrane.stepper import Stepper
 FREE = Container(ContainerParams(enabled=False))
 
 
-def relax(x, cells, target, **stepper):
+def relax(x, cells, target, penalties=(FREE,), **stepper):
     mesh = MembraneMesh(x, cells)
     stepper.setdefault("ramp_steps", 0)  # targets enforced from the first step
-    st = Stepper(DiscreteModel(mesh), [FREE], target, StepperParams(**stepper), LinearSolver(SolverParams()))
+    st = Stepper(DiscreteModel(mesh), list(penalties), target, StepperParams(**stepper), LinearSolver(SolverParams()))
     x1, state = st.run(mesh.x0)
     return st, mesh.x0, x1, state
 
@@ -50,6 +50,15 @@ def test_ellipsoid_relaxes_to_sphere_with_area_held():
     e = energies(state)
     assert e[-1] < 1.0 and e[-1] > 0.99                 # icosphere L3 value 0.99556 (method note §3.1)
     assert np.all(np.diff(e) <= 1e-5 * e[:-1])          # monotone up to the accepted BGN slack
+
+
+def test_no_penalty_terms_is_a_disabled_container():
+    """A stepper given no penalty terms at all (the Python API's free membrane) takes the same
+    steps as one with a disabled container (it used to fail building the empty C blocks)."""
+    x, c = surface.ellipsoid(2, (1.0, 0.9, 1.25), area=4 * math.pi)
+    runs = [relax(x, c, TargetParams(1.0, 0.95), penalties=p, max_steps=40) for p in ((), (FREE,))]
+    (_, _, x_none, s_none), (_, _, x_free, s_free) = runs
+    assert s_none.step == s_free.step and np.array_equal(x_none, x_free)
 
 
 @pytest.mark.parametrize("scheme", ["bgn", "dziuk"])

@@ -91,3 +91,11 @@ def test_mesh_checks_name_the_problem():
     x2, c2 = surface.icosphere(1)
     with pytest.raises(InputError, match="more than one connected component"):
         surface.check_closed_sphere(np.vstack([x, x2 + 5]), np.vstack([c, c2 + len(x)]))
+
+
+def test_unique_edges_match_a_set_of_the_triangle_sides():
+    x, c = surface.icosphere(2)
+    sides = {tuple(sorted((int(t[i]), int(t[(i + 1) % 3])))) for t in c for i in range(3)}
+    e = surface.unique_edges(c)
+    assert [tuple(r) for r in e.tolist()] == sorted(sides)     # sorted, each side once
+    assert len(e) == len(x) + len(c) - 2                        # Euler: E = V + F − 2
