@@ -59,6 +59,9 @@ axisym_curve + axisym_solve, generating-curve minimiser, converged to 1e-12 in t
 modes), and with Richardson extrapolations e* ≈ (4 e(N) − e(N/4))/3 of both codes (both are O(h²), h ~ N^-1/2).
 "Same accuracy" compares each Evolver result with the cheapest fenics_membrane level whose
 |e_b − e*| is at most 10 % larger (levels are a factor 4 apart in N, i.e. in error).
+"Both extrapolated" compares Evolver's Richardson value from its two targets with the cheapest
+pair of successive fenics_membrane levels whose Richardson value is as accurate, each
+extrapolation costing both of its runs (whole-process times).
 """
 from __future__ import annotations
 
@@ -291,6 +294,21 @@ def main():
                   f"relaxation CPU (Evolver clock / fenics to e_b±1e-8) {r['clock'] / g.get('cpu_eb', g['cpu_conv']):.2f}")
         else:
             print(f"  same accuracy: no fenics level run reaches Evolver's {abs(r['e_b'] - e_ref):.1e} at N={r['n_vertices']}")
+    if re_ is not None:
+        # each extrapolation costs both of its runs (same rule for both codes); fenics: the cheapest
+        # pair of successive levels whose extrapolated error is at most ACC_SLACK x Evolver's
+        ev_wall, ev_cpu = sum(r["wall"] for r in evo[-2:]), sum(r["cpu"] for r in evo[-2:])
+        pairs = [(c, f, (4 * f["e_b"] - c["e_b"]) / 3) for c, f in zip(fen, fen[1:]) if c["n_vertices"] >= 2000]
+        good = [p for p in pairs if abs(p[2] - e_ref) <= ACC_SLACK * abs(re_ - e_ref)]
+        if good:
+            c, f, e = good[0]
+            wall, cpu = c["wall_total"] + f["wall_total"], c["cpu_total"] + f["cpu_total"]
+            print(f"  both extrapolated (Richardson, each costing both its runs): Evolver ({evo[-2]['n_vertices']},"
+                  f"{evo[-1]['n_vertices']}) err {abs(re_ - e_ref):.1e} in {ev_wall:.1f} s wall / {ev_cpu:.1f} s CPU; "
+                  f"fenics L{c['level']}+L{f['level']} err {abs(e - e_ref):.1e} in {wall:.1f} / {cpu:.1f} s: "
+                  f"wall {ev_wall / wall:.2f}, CPU {ev_cpu / cpu:.2f}")
+        else:
+            print(f"  both extrapolated: no fenics level pair reaches Evolver's extrapolated {abs(re_ - e_ref):.1e}")
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"e_ref": e_ref, "evolver": evo, "fenics": fen, "richardson_fenics": rf,
