@@ -108,8 +108,9 @@ def test_axis_ignores_inner_sheets_pressed_to_the_wall():
     y = x * np.where(theta < 0.3, 0.7, 1.0)[:, None]           # the mouth: off the wall
     # an inward-facing copy of the −x cap (reversed orientation) just inside the wall
     cap = np.all(x[c][:, :, 0] < -0.8, axis=1)
-    cells2 = c[cap][:, ::-1] + len(y)
-    X = np.vstack([y, y * 0.999])
+    used = np.unique(c[cap])                                     # only the cap's vertices
+    cells2 = np.searchsorted(used, c[cap][:, ::-1]) + len(y)
+    X = np.vstack([y, y[used] * 0.999])
     C = np.vstack([c, cells2])
     axis, info = symmetry_axis(X, C, contact_tol=0.02)
     assert axis @ np.array([0, 0, 1.0]) > 0.999, axis
