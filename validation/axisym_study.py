@@ -13,9 +13,13 @@ What is computed (all with ``validation.axisym``; e_b = E/8π of the bending ene
    N = 32, 48, 64, 96, 128, 160 (M = 4N quadrature nodes), which gives the error bars.
 
 Output: a JSON list of result records (``--out``) and a markdown summary on stdout.
-``--quick`` runs a short version (coarse ladder, two Table cases) in well under a minute.
+``--quick`` runs a short version (coarse ladder, two Table cases) in well under a minute;
+``--cases``/``--mu``/``--ladder`` choose other points, e.g. the axisymmetric branch of the
+paper's metastable points (docs/symmetry_breaking.md, ≈ 3 min):
 
     .venv/bin/python -m validation.axisym_study --out validation/axisym_results.json
+    .venv/bin/python -m validation.axisym_study --no-free --cases 1.5,0.7 1.6,0.7 1.6,0.6 \
+        --mu 1e3 --ladder 32 64 96 128 160 192 256
 """
 from __future__ import annotations
 
@@ -104,6 +108,9 @@ def main(argv=None):
     p.add_argument("--out", default=None, help="JSON file for the result records")
     p.add_argument("--no-free", action="store_true")
     p.add_argument("--no-confined", action="store_true")
+    p.add_argument("--cases", nargs="+", metavar="A,V", help="confined points (default: the Table 1 cases)")
+    p.add_argument("--mu", nargs="+", type=float, help="container stiffnesses μ_c (default 1e3 1e4)")
+    p.add_argument("--ladder", nargs="+", type=int, help="resolutions N (default 32 48 64 96 128 160)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     t0 = time.perf_counter()
@@ -113,6 +120,13 @@ def main(argv=None):
     else:
         nus = np.round(np.arange(0.99, 0.5999, -0.01), 2)
         cases, mus, ladder, nm = list(PAPER), (1e3, 1e4), (32, 48, 64, 96, 128, 160), 48
+    try:
+        cases = [tuple(float(t) for t in c.split(",")) for c in args.cases] if args.cases else cases
+    except ValueError:
+        p.error(f"--cases takes points a,v (e.g. 1.6,0.7), got {' '.join(args.cases)}")
+    if any(len(c) != 2 for c in cases):
+        p.error(f"--cases takes points a,v (e.g. 1.6,0.7), got {' '.join(args.cases)}")
+    mus, ladder = tuple(args.mu or mus), tuple(args.ladder or ladder)
     free, nu_x = ({}, np.nan) if args.no_free else run_free(nus, nm)
     confined = {} if args.no_confined else run_confined(cases, mus, ladder)
     text = summary(free, nu_x, confined)
