@@ -185,3 +185,14 @@ def test_confined_converges_in_resolution():
     diffs = np.abs(np.diff([r["e_b"] for r in recs]))
     assert np.all(diffs[1:] < diffs[:-1]), diffs
     assert diffs[-1] < 1e-6
+
+
+def test_study_cases_option(capsys):
+    """``axisym_study --cases`` runs the points asked for (here one coarse confined point and
+    no free branches) and refuses a malformed point with a usage error, not a traceback."""
+    from validation import axisym_study
+    free, _, confined = axisym_study.main(["--no-free", "--cases", "1.1,0.9", "--mu", "1e3", "--ladder", "32"])
+    assert list(confined) == [(1.1, 0.9, 1e3)] and confined[(1.1, 0.9, 1e3)][-1]["converged"]
+    with pytest.raises(SystemExit) as e:
+        axisym_study.main(["--no-free", "--cases", "1.6"])
+    assert e.value.code == 2 and "--cases takes points a,v" in capsys.readouterr().err
