@@ -15,6 +15,10 @@ with 2×2 pivots): half the factor's size and ~1.4× less factorisation time tha
 ``method`` (``SolverParams``): ``lu`` (default: preonly + MUMPS LU) or ``gmres-block``:
 right-preconditioned GMRES on A, preconditioned by AMG on a second matrix P handed in with
 A (the scheme's spectrally equivalent block-diagonal matrix, ``Scheme.preconditioner``).
+MUMPS sizes its workspace from the analysis plus ICNTL(14) per cent; indefinite step matrices
+at small τ can need more (delayed pivots: INFOG(1) = −9 at τ ≈ 1e-8 on a squeezed neck), so a
+factorisation that fails for workspace is redone with ICNTL(14) ×4 (at most 3 times; the
+raised value is kept for later factorisations).
 Options are scoped by a prefix (default ``membrane_``); ``PETSC_OPTIONS`` overrides them,
 e.g. ``PETSC_OPTIONS="-membrane_pc_factor_mat_solver_type superlu"``.
 """
@@ -26,6 +30,10 @@ from petsc4py import PETSc
 
 from .errors import SolverError
 from .params import SolverParams
+
+# MUMPS INFOG(1) values that mean "an estimated workspace was too small" (MUMPS 5 user guide §8)
+MUMPS_WORKSPACE_ERRORS = (-8, -9, -11, -14, -15, -17, -20)
+MUMPS_WORKSPACE_RETRIES = 3
 
 
 class LinearSolver:
@@ -41,6 +49,7 @@ class LinearSolver:
         self.ksp = None
         self.pc_type = params.pc_type if params.method == "lu" else params.amg
         self.factor = None                  # "lu" or "cholesky": the factorisation in use
+        self.mumps_workspace = None         # ICNTL(14) once raised after a workspace failure
 
     def _wants_ldlt(self, A: sp.csr_matrix) -> bool:
         """LDLᵀ for a symmetric A, if the direct method with LU and MUMPS is asked for."""
@@ -99,15 +108,38 @@ class LinearSolver:
                           for _, csr in local]
             self._pattern = pattern
             self.factor = factor
-            self._make_ksp()
-            self.ksp.setOperators(*self._mats)
-            self.ksp.setFromOptions()
+            self._new_ksp()
         else:
             for M, (_, csr) in zip(self._mats, local):
                 M.zeroEntries()
                 M.setValuesCSR(*csr)
                 M.assemble()
             self.ksp.setOperators(*self._mats)
+
+    def _new_ksp(self):
+        self._make_ksp()
+        self.ksp.setOperators(*self._mats)
+        self.ksp.setFromOptions()
+        if self.mumps_workspace is not None:
+            pc = self.ksp.getPC()
+            pc.setFactorSetUpSolverType()
+            pc.getFactorMatrix().setMumpsIcntl(14, self.mumps_workspace)
+
+    def _mumps_workspace_failed(self) -> bool:
+        """True (and ICNTL(14) raised ×4, KSP rebuilt) if the last factorisation failed for
+        MUMPS workspace and retries are left."""
+        pc = self.ksp.getPC()
+        if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
+            return False
+        F = pc.getFactorMatrix()
+        if F.getMumpsInfog(1) not in MUMPS_WORKSPACE_ERRORS:
+            return False
+        current = F.getMumpsIcntl(14)
+        if current >= 20 * 4 ** MUMPS_WORKSPACE_RETRIES:
+            return False
+        self.mumps_workspace = 4 * max(current, 20)
+        self._new_ksp()
+        return True
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """Solve A z = rhs for one or several right-hand sides (columns); a solve that does not
@@ -119,16 +151,20 @@ class LinearSolver:
         r0, r1 = self._rows
         gather, z_all = PETSc.Scatter.toAll(z)
         self.iterations = []
-        for j in range(cols.shape[1]):
+        j = 0
+        while j < cols.shape[1]:
             b.setArray(cols[r0:r1, j])
             self.ksp.solve(b, z)
             reason = self.ksp.getConvergedReason()
+            if reason == PETSc.KSP.ConvergedReason.DIVERGED_PCSETUP_FAILED and self._mumps_workspace_failed():
+                continue                           # refactor with more workspace, same column
             self.iterations.append(self.ksp.getIterationNumber())
             if reason < 0:
                 raise SolverError(f"linear solve failed: KSP reason {reason}, "
                                   f"{self.ksp.getIterationNumber()} iterations, residual {self.ksp.getResidualNorm():.3e}")
             gather.scatter(z, z_all, addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
             out[:, j] = z_all.getArray()
+            j += 1
         if not np.all(np.isfinite(out)):
             raise SolverError("linear solve returned NaN (singular step matrix?)")
         return out.reshape(rhs.shape)

@@ -84,6 +84,23 @@ def test_symmetric_step_matrix_is_factored_ldlt_like_lu(free, scheme):
     assert ldlt.factor == "lu" and np.linalg.norm(A_c @ z_c - b_c) <= 1e-10 * np.linalg.norm(b_c)
 
 
+def test_mumps_workspace_failure_is_retried_with_more_workspace(free):
+    """At tiny τ the normal-only matrix [[S, M], [M, −τS]] needs off-diagonal pivots, so MUMPS
+    overruns its analysis-based workspace (INFOG(1) = −9, met on a squeezed neck at τ ≈ 1e-8 with
+    the default 20 %). Started here with 1 % extra workspace the first factorisation fails; the
+    solver must refactor with ICNTL(14) = 80 and solve."""
+    st, geo = free
+    sch = st.schemes["normal"]
+    A = sch.matrix(geo, 1e-12)
+    b = sch.rhs(geo, 1e-12, st.base_force(geo), True)
+    solver = LinearSolver(SolverParams())
+    solver.mumps_workspace = 1
+    solver.set_matrix(A)
+    z = solver.solve(b)
+    assert solver.mumps_workspace == 80
+    assert np.linalg.norm(A @ z - b) <= 1e-10 * np.linalg.norm(b)
+
+
 def test_krylov_failure_is_a_solver_error(free):
     st, geo = free
     sch = st.schemes["bgn"]
