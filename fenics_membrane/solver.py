@@ -117,6 +117,7 @@ class LinearSolver:
             self.ksp.setOperators(*self._mats)
 
     def _new_ksp(self):
+        """A fresh KSP on the current matrices, with the raised MUMPS workspace if any."""
         self._make_ksp()
         self.ksp.setOperators(*self._mats)
         self.ksp.setFromOptions()
