@@ -40,6 +40,7 @@ from .solver import LinearSolver
 
 log = logging.getLogger(__name__)
 LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN trials before normal-only steps
+FLOOR_BAND_DEG = 1.0            # normal-only steps remesh when a triangle angle is this close to min_angle_deg
 
 
 @dataclass
@@ -97,11 +98,17 @@ class Stepper:
         """Flips/splits/collapses/smoothing (``remesh.improve_mesh``, target edge: the starting
         mesh's mean edge) when a triangle angle falls below ``remesh_min_angle_deg`` or an edge
         grows beyond 1.6 target edges (the growing invagination). Only during the ramp and, at
-        most twice, in the BGN phase after it (each remesh restarts the tangential relaxation;
-        normal-only steps keep the mesh). κ⃗ is recomputed from (1.1) at the next step.
+        most twice, after it (each remesh restarts the tangential relaxation); normal-only steps
+        keep the mesh unless a triangle is within ``FLOOR_BAND_DEG`` of the angle floor
+        ``min_angle_deg``, where every trial that moves it is rejected (a run stuck at τ ~ 1e-14).
+        Also called before the first step, so a start mesh below the threshold is remeshed.
+        κ⃗ is recomputed from (1.1) at the next step.
         Returns the positions in the new model's dof order (0: never remesh)."""
         p = self.params
-        if p.remesh_min_angle_deg <= 0 or self.model_factory is None or state.phase == "normal":
+        if p.remesh_min_angle_deg <= 0 or self.model_factory is None:
+            return x
+        if state.phase == "normal" and (surface.triangle_angles_deg(x, self.cells).min()
+                                        >= p.min_angle_deg + FLOOR_BAND_DEG):
             return x
         if not self.ramping(state) and state.remeshes_after_ramp >= 2:
             return x
@@ -337,6 +344,10 @@ class Stepper:
         if state is None:
             state = StepState(tau=p.tau0, area0=surface.surface_area(x, self.cells),
                               volume0=surface.enclosed_volume(x, self.cells))
+        if state.step == 0:        # a start mesh below the remesh threshold is remeshed first
+            x_start, x = x, self.maybe_remesh(x, state)
+            if x is not x_start and on_step is not None:
+                on_step(x, self.cells, state)      # the caller's copy must follow the new cells
         while state.step < p.max_steps:
             ramp_done = not self.ramping(state)
             if ramp_done and state.stationarity < p.tol:

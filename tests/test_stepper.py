@@ -113,3 +113,58 @@ def _state_at(st, x):
     from fenics_membrane.stepper import StepState
     return StepState(area0=surface.surface_area(x, st.cells), volume0=surface.enclosed_volume(x, st.cells),
                      energy=1.0, ramp_s=1.0)
+
+
+def _sliver_sphere(min_angle):
+    """Level-2 icosphere with one vertex slid along an edge until the smallest triangle angle is
+    ≈ min_angle (degrees)."""
+    x, c = surface.icosphere(2)
+    k0, k1 = c[0][0], c[0][1]
+    fracs = np.linspace(0.0, 0.99, 400)
+    angles = []
+    for f in fracs:
+        y = x.copy()
+        y[k0] = (1 - f) * x[k0] + f * x[k1]
+        angles.append(surface.triangle_angles_deg(y, c).min())
+    f = fracs[np.argmin(np.abs(np.array(angles) - min_angle))]
+    y = x.copy()
+    y[k0] = (1 - f) * x[k0] + f * x[k1]
+    return y, c
+
+
+def _remeshing_stepper(x, c, **params):
+    return Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], TargetParams(a=surface.surface_area(x, c) / (4 * math.pi)),
+                   StepperParams(ramp_steps=0, remesh_min_angle_deg=12.0, **params), LinearSolver(SolverParams()),
+                   model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+
+
+def test_normal_steps_remesh_only_at_the_angle_floor():
+    """Normal-only steps keep the mesh (a remesh restarts the tangential relaxation) — unless a
+    triangle is within FLOOR_BAND_DEG of min_angle_deg (5°), where every trial moving it is
+    rejected and the run sat at τ ~ 1e-14 until it collapsed ((1.6, 0.9) level 4)."""
+    from fenics_membrane.stepper import FLOOR_BAND_DEG
+    for angle, remeshed in ((9.0, False), (5.0 + 0.5 * FLOOR_BAND_DEG, True)):
+        x, c = _sliver_sphere(angle)
+        st = _remeshing_stepper(x, c)
+        state = _state_at(st, st.model.mesh.x0)
+        state.phase = "normal"
+        x0 = st.model.mesh.x0
+        before = surface.triangle_angles_deg(x0, st.cells).min()
+        assert abs(before - angle) < 0.3
+        y = st.maybe_remesh(x0, state)
+        assert (y is not x0) == remeshed and state.remeshes == int(remeshed)
+        if remeshed:
+            assert surface.triangle_angles_deg(y, st.cells).min() > before + 5
+
+
+def test_start_mesh_below_the_remesh_threshold_is_remeshed_first():
+    """A start mesh with a 9° triangle (threshold 12°) is remeshed before the first step, and the
+    caller's on_step sees the new cells (a step that switches to normal-only steps at once would
+    otherwise keep the sliver for the whole run)."""
+    x, c = _sliver_sphere(9.0)
+    st = _remeshing_stepper(x, c, max_steps=1)
+    seen = []
+    x1, state = st.run(st.model.mesh.x0, on_step=lambda xs, cs, s: seen.append((len(xs), len(cs), s.step)))
+    assert state.remeshes >= 1 and seen[0][2] == 0
+    assert seen[-1][:2] == (len(x1), len(st.cells))
+    assert surface.triangle_angles_deg(x1, st.cells).min() > 12
