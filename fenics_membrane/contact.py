@@ -230,8 +230,10 @@ class SelfContact:
         om = surface.vertex_normals(x, cells)
         keep = _dot(om[i], nu[t]) < 0                                   # sheets face each other
         i, t = i[keep], t[keep]
-        sig_plane = _dot(x[i] - P[t, 0], nu[t])                         # = r·ν_T for any foot point
-        keep = (np.abs(sig_plane) < dhat) & (sig_plane * _dot(x[i] - P[t, 0], om[i]) < 0)
+        # plane distance r·ν_T (the same for any foot point); the side test (r·ν_T)(r·ω_i) < 0
+        # needs the closest point itself (below): with a corner as foot point, r·ω_i picks up the
+        # in-plane offset times the tilt of ω_i and drops true pairs of a vertex near T's plane
+        keep = np.abs(_dot(x[i] - P[t, 0], nu[t])) < dhat
         i, t = i[keep], t[keep]
         keep = ~self.excluded(i, cells[t], n, keys)                     # not a k-ring neighbour
         i, t = i[keep], t[keep]

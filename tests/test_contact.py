@@ -265,3 +265,33 @@ def test_pressed_sheet_on_a_non_matching_wall():
     gap = x[inner, 2].mean()
     assert gap / sc.dhat == pytest.approx(_balance(P_APPLIED, mu), rel=0.03)
     assert np.ptp(x[inner, 2]) < 0.05 * gap
+
+
+def test_vertex_near_the_other_sheet_with_a_tilted_normal_is_seen():
+    """A vertex 0.002 above a flat sheet, its normal tilted ~35° (the tip of a tilted cone, as a
+    sheet pressed on the outer one at (1.6, 0.9)): every triangle within d̂ counts, so its soft
+    distance is the soft minimum over all of them that pass the side test at their closest point. (The side prefilter once used a triangle
+    corner as foot point, whose in-plane offset times the tilt flipped the sign and dropped
+    the pair: the vertex then walked onto the sheet unseen by the barrier.)"""
+    xl, cl = grid(8, 0.1)
+    g, h, n0 = 0.002, 0.1, len(xl)
+    tip = np.array([0.43, 0.41, g])
+    th = np.linspace(0, 2 * np.pi, 7)[:-1]
+    ring = tip + h * np.c_[np.cos(th), np.sin(th), 0.75 * np.cos(th) + 0.8]
+    fan = np.array([[0, 1 + (k + 1) % 6, 1 + k] for k in range(6)]) + n0
+    x, c = np.vstack([xl, tip, ring]), np.vstack([cl, fan])
+    om = surface.vertex_normals(x, c)[n0]
+    assert om[2] < 0 and 20 < np.degrees(np.arccos(-om[2])) < 50     # faces the sheet, tilted
+    sc = SelfContact(ON, h=0.1)
+    pr = sc.pairs(x, c)
+    P = x[cl]
+    q, _ = closest_point_triangle(np.repeat(x[[n0]], len(cl), 0), P[:, 0], P[:, 1], P[:, 2])
+    r = x[n0] - q
+    d = np.linalg.norm(r, axis=1)
+    d = d[(d < sc.dhat) & (r[:, 2] * (r @ om) < 0)]               # the side test at the closest point
+    eps = ON.smoothing * sc.dhat
+    want = d.min() - eps * np.log(np.sum(np.exp(-(d - d.min()) / eps)))
+    k = np.searchsorted(pr["vi"], n0)
+    assert pr["vi"][k] == n0 and np.sum(pr["i"] == n0) == len(d)
+    assert pr["ds"][k] == pytest.approx(want, rel=1e-12)
+    assert sc.report(x, c)["min_gap"] == pytest.approx(g, rel=1e-9)
