@@ -119,6 +119,7 @@ class StepperParams:
     tau_growth: float = 2.0
     max_displacement: float = 0.5  # largest vertex move per step, in units of the mean edge
     energy_slack: float = 1e-5     # accepted relative energy increase per step (BGN snaps)
+    energy_slack_normal: float = 1e-8  # the same for normal-only steps (no snaps: displacement ∝ τ)
     ramp_steps: int = 100          # steps over which A, V go linearly from start to targets
     ramp_tau_max: float = 1.0e-2   # largest step size while the targets are still moving
     normal_switch_steps: int = 3   # steps of tangential-dominated motion before normal-only
@@ -137,6 +138,7 @@ class StepperParams:
         _check(self.tau_growth >= 1, f"tau_growth must be >= 1, got {self.tau_growth}")
         _positive("max_displacement", self.max_displacement, "step limit in edge lengths")
         _check(self.energy_slack >= 0, f"energy_slack must be >= 0, got {self.energy_slack}")
+        _check(self.energy_slack_normal >= 0, f"energy_slack_normal must be >= 0, got {self.energy_slack_normal}")
         _check(isinstance(self.ramp_steps, int) and self.ramp_steps >= 0,
                f"ramp_steps must be a non-negative integer, got {self.ramp_steps}")
 
