@@ -44,6 +44,7 @@ from .solver import LinearSolver
 log = logging.getLogger(__name__)
 LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN trials before normal-only steps
 FLOOR_BAND_DEG = 1.0            # normal-only steps remesh when a triangle angle is this close to min_angle_deg
+FLOOR_REMESHES_MAX = 10         # ... at most this many times per run
 
 
 @dataclass
@@ -65,6 +66,7 @@ class StepState:
     rejected: int = 0
     remeshes: int = 0
     remeshes_after_ramp: int = 0
+    floor_remeshes: int = 0         # remeshes of a triangle at the angle floor (own budget)
     target_edge: float = 0.0    # remeshing target edge length (0: the mean edge at the first remesh)
     contact_h: float = 0.0      # self-contact length scale h (d̂ = distance·h), kept across restarts
     snaps: int = 0              # accepted τ-independent energy rises (BGN tangential snaps)
@@ -103,17 +105,22 @@ class Stepper:
         grows beyond 1.6 target edges (the growing invagination). Only during the ramp and, at
         most twice, after it (each remesh restarts the tangential relaxation); normal-only steps
         keep the mesh unless a triangle is within ``FLOOR_BAND_DEG`` of the angle floor
-        ``min_angle_deg``, where every trial that moves it is rejected (a run stuck at τ ~ 1e-14).
-        Also called before the first step, so a start mesh below the threshold is remeshed.
+        ``min_angle_deg``, where every trial that moves it is rejected (a run stuck at τ ~ 1e-14);
+        such floor remeshes, in either phase, have their own budget (``FLOOR_REMESHES_MAX``).
+        Also called before the first step (not counted), so a start mesh below the threshold is
+        remeshed.
         κ⃗ is recomputed from (1.1) at the next step.
         Returns the positions in the new model's dof order (0: never remesh)."""
         p = self.params
         if p.remesh_min_angle_deg <= 0 or self.model_factory is None:
             return x
-        if state.phase == "normal" and (surface.triangle_angles_deg(x, self.cells).min()
-                                        >= p.min_angle_deg + FLOOR_BAND_DEG):
+        at_floor = surface.triangle_angles_deg(x, self.cells).min() < p.min_angle_deg + FLOOR_BAND_DEG
+        if state.phase == "normal" and not at_floor:
             return x
-        if not self.ramping(state) and state.remeshes_after_ramp >= 2:
+        counted = state.step > 0 and not self.ramping(state) and not at_floor   # the budget of 2
+        if counted and state.remeshes_after_ramp >= 2:
+            return x
+        if at_floor and state.floor_remeshes >= FLOOR_REMESHES_MAX:
             return x
         if state.target_edge <= 0:
             state.target_edge = float(np.mean(surface.edge_lengths(x, self.cells)))
@@ -125,7 +132,8 @@ class Stepper:
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
             return x
         state.remeshes += 1
-        state.remeshes_after_ramp += 0 if self.ramping(state) else 1
+        state.remeshes_after_ramp += int(counted)
+        state.floor_remeshes += int(at_floor)
         log.info("step %d: remeshed (%d splits, %d collapses, %d flips; min angle %.1f° → %.1f°; %d → %d vertices)",
                  state.step, rep["splits"], rep["collapses"], rep["flips"], rep["min_angle_before"],
                  rep["min_angle_after"], rep["n_vertices_before"], rep["n_vertices_after"])

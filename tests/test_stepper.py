@@ -141,18 +141,19 @@ def _remeshing_stepper(x, c, **params):
 def test_normal_steps_remesh_only_at_the_angle_floor():
     """Normal-only steps keep the mesh (a remesh restarts the tangential relaxation) — unless a
     triangle is within FLOOR_BAND_DEG of min_angle_deg (5°), where every trial moving it is
-    rejected and the run sat at τ ~ 1e-14 until it collapsed ((1.6, 0.9) level 4)."""
+    rejected and the run sat at τ ~ 1e-14 until it collapsed ((1.6, 0.9) level 4). Such floor
+    remeshes have their own budget: they happen after the two post-ramp remeshes are spent."""
     from fenics_membrane.stepper import FLOOR_BAND_DEG
     for angle, remeshed in ((9.0, False), (5.0 + 0.5 * FLOOR_BAND_DEG, True)):
         x, c = _sliver_sphere(angle)
         st = _remeshing_stepper(x, c)
         state = _state_at(st, st.model.mesh.x0)
-        state.phase = "normal"
+        state.phase, state.step, state.remeshes_after_ramp = "normal", 100, 2   # post-ramp budget spent
         x0 = st.model.mesh.x0
         before = surface.triangle_angles_deg(x0, st.cells).min()
         assert abs(before - angle) < 0.3
         y = st.maybe_remesh(x0, state)
-        assert (y is not x0) == remeshed and state.remeshes == int(remeshed)
+        assert (y is not x0) == remeshed and state.remeshes == state.floor_remeshes == int(remeshed)
         if remeshed:
             assert surface.triangle_angles_deg(y, st.cells).min() > before + 5
 
@@ -166,5 +167,6 @@ def test_start_mesh_below_the_remesh_threshold_is_remeshed_first():
     seen = []
     x1, state = st.run(st.model.mesh.x0, on_step=lambda xs, cs, s: seen.append((len(xs), len(cs), s.step)))
     assert state.remeshes >= 1 and seen[0][2] == 0
+    assert state.remeshes_after_ramp == 0          # the start's remesh does not use up the budget
     assert seen[-1][:2] == (len(x1), len(st.cells))
     assert surface.triangle_angles_deg(x1, st.cells).min() > 12
