@@ -119,7 +119,7 @@ class StepperParams:
     tau_growth: float = 2.0
     max_displacement: float = 0.5  # largest vertex move per step, in units of the mean edge
     energy_slack: float = 1e-5     # accepted relative energy increase per step (BGN snaps)
-    energy_slack_normal: float = 1e-8  # the same for normal-only steps (no snaps: displacement ∝ τ)
+    energy_slack_normal: float = 1e-5  # the same for normal-only steps (never a snap: displacement ∝ τ)
     ramp_steps: int = 100          # steps over which A, V go linearly from start to targets
     ramp_tau_max: float = 1.0e-2   # largest step size while the targets are still moving
     normal_switch_steps: int = 3   # steps of tangential-dominated motion before normal-only

@@ -7,10 +7,10 @@ One step on the frozen surface Γ^m:
  3. δX(λ) = δX₀ + λ_A δX_A + λ_V δX_V is affine in the multipliers: Newton on
     (A(X+δX(λ)) − A*, V(X+δX(λ)) − V*) = 0 holds the constraints to round-off;
  4. accept or reject (finite, no inverted triangle, displacement ≤ limit, energy not up by more
-    than ``energy_slack`` relative — BGN tangential "snaps" raise E_h slightly — or, for
-    normal-only steps, whose displacement is ∝ τ and which never snap, ``energy_slack_normal``:
-    with 1e-5 they wandered up and down at τ = 10³ with the residual stuck at 0.4–2 where the
-    sheets press on each other at (1.6, 0.9)), adapt τ.
+    than ``energy_slack`` relative, and a rise that does not shrink with τ accepted as a BGN
+    tangential "snap"; normal-only steps, whose displacement is ∝ τ, never snap and have their
+    own ``energy_slack_normal`` — 1e-8 let level-3 (1.6, 0.9) converge before the contact
+    prefilter fix, but stalled (1.5, 0.8) and (1.5, 0.9), so the default is 1e-5), adapt τ.
 Growth ramp: while the targets move, their increment per step shrinks on every rejection and
 τ is capped at ``ramp_tau_max`` (1e-2): the large-τ steps act as Picard iterations on the
 lagged terms and oscillate at a narrow neck, which stalled the ramp at a ≈ 1.25–1.3.
@@ -341,7 +341,7 @@ class Stepper:
                                    surface.face_area_vectors(x_step, self.cells)) > 0)
               and self._step_fraction(x_step, xa - x_step) >= 1.0   # the jump obeys the contact limiter too
               and surface.triangle_angles_deg(xa, self.cells).min() >= self.params.min_angle_deg   # ... and the angle floor
-              and self.total_energy(xa) <= state.energy + self.params.energy_slack_normal * abs(state.energy))
+              and self.total_energy(xa) <= state.energy + self.params.energy_slack_normal * abs(state.energy) * 0.1)
         if not ok:
             self.mixer.reset()
             return x_step
