@@ -267,9 +267,9 @@ class Stepper:
                 if not math.isfinite(W1):
                     why = "energy not finite (a barrier crossed)"
                 elif not ramp and rise > (p.energy_slack_normal if phase == "normal" else p.energy_slack) * abs(W0):
-                    # a BGN rise that does not shrink with τ is the tangential snap (the curvature
+                    # a BGN/Dziuk rise that does not shrink with τ is a tangential snap (the curvature
                     # identity re-projecting the mesh), not a too-large step: accept it
-                    if phase == "bgn" and rise_prev is not None and rise > 0.5 * rise_prev:
+                    if phase != "normal" and rise_prev is not None and rise > 0.5 * rise_prev:
                         state.snaps += 1
                         log.debug("step %d: tangential snap accepted (energy +%.2e)", state.step + 1, rise)
                     else:
