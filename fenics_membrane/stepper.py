@@ -34,7 +34,7 @@ import numpy as np
 
 from . import surface
 from .acceleration import AndersonMixer, project_constraints
-from .remesh import improve_mesh, needs_remesh
+from .remesh import improve_mesh, smallest_angle_deg
 from .errors import DivergenceError, SolverError
 from .model import DiscreteModel
 from .params import StepperParams, TargetParams
@@ -114,7 +114,8 @@ class Stepper:
         p = self.params
         if p.remesh_min_angle_deg <= 0 or self.model_factory is None:
             return x
-        at_floor = surface.triangle_angles_deg(x, self.cells).min() < p.min_angle_deg + FLOOR_BAND_DEG
+        min_angle = smallest_angle_deg(x, self.cells)
+        at_floor = min_angle < p.min_angle_deg + FLOOR_BAND_DEG
         if state.phase == "normal" and not at_floor:
             return x
         counted = state.step > 0 and not self.ramping(state) and not at_floor   # the budget of 2
@@ -125,7 +126,7 @@ class Stepper:
         if state.target_edge <= 0:
             state.target_edge = float(np.mean(surface.edge_lengths(x, self.cells)))
         too_long = surface.edge_lengths(x, self.cells).max() > 1.6 * state.target_edge
-        if not (too_long or needs_remesh(x, self.cells, p.remesh_min_angle_deg)):
+        if not (too_long or min_angle < p.remesh_min_angle_deg):
             return x
         xn, cn, rep = improve_mesh(x, self.cells, target_edge=state.target_edge,
                                    min_angle_deg=p.remesh_min_angle_deg + 5, max_passes=3)
