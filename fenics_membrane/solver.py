@@ -67,7 +67,7 @@ class LinearSolver:
         self.ksp = PETSc.KSP().create(self.comm)
         self.ksp.setOptionsPrefix(params.prefix)
         pc = self.ksp.getPC()
-        pc.setType(self.factor or self.pc_type)
+        pc.setType(self.factor)       # set by set_matrix before every new KSP
         if params.method == "lu":
             self.ksp.setType(params.ksp_type)
             if pc.getType() in ("lu", "cholesky"):

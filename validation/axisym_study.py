@@ -102,13 +102,22 @@ def summary(free, nu_x, confined) -> str:
     return "\n".join(lines)
 
 
+def _point(text: str) -> tuple[float, float]:
+    """argparse type of ``--cases``: 'a,v' → (a, v)."""
+    try:
+        a, v = (float(t) for t in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--cases takes points a,v (e.g. 1.6,0.7), got {text}") from None
+    return a, v
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="short run (coarse ladder, two cases)")
     p.add_argument("--out", default=None, help="JSON file for the result records")
     p.add_argument("--no-free", action="store_true")
     p.add_argument("--no-confined", action="store_true")
-    p.add_argument("--cases", nargs="+", metavar="A,V", help="confined points (default: the Table 1 cases)")
+    p.add_argument("--cases", nargs="+", metavar="A,V", type=_point, help="confined points (default: the Table 1 cases)")
     p.add_argument("--mu", nargs="+", type=float, help="container stiffnesses μ_c (default 1e3 1e4)")
     p.add_argument("--ladder", nargs="+", type=int, help="resolutions N (default 32 48 64 96 128 160)")
     args = p.parse_args(argv)
@@ -120,13 +129,7 @@ def main(argv=None):
     else:
         nus = np.round(np.arange(0.99, 0.5999, -0.01), 2)
         cases, mus, ladder, nm = list(PAPER), (1e3, 1e4), (32, 48, 64, 96, 128, 160), 48
-    try:
-        cases = [tuple(float(t) for t in c.split(",")) for c in args.cases] if args.cases else cases
-    except ValueError:
-        p.error(f"--cases takes points a,v (e.g. 1.6,0.7), got {' '.join(args.cases)}")
-    if any(len(c) != 2 for c in cases):
-        p.error(f"--cases takes points a,v (e.g. 1.6,0.7), got {' '.join(args.cases)}")
-    mus, ladder = tuple(args.mu or mus), tuple(args.ladder or ladder)
+    cases, mus, ladder = args.cases or cases, tuple(args.mu or mus), tuple(args.ladder or ladder)
     free, nu_x = ({}, np.nan) if args.no_free else run_free(nus, nm)
     confined = {} if args.no_confined else run_confined(cases, mus, ladder)
     text = summary(free, nu_x, confined)
