@@ -252,12 +252,12 @@ def main():
     fen = [r for r in fen if r["level"] in a.fenics_levels or a.fenics_json]
 
     # Richardson (O(h^2), h ~ N^-1/2): e* = (4 e_fine - e_coarse)/3 for N ratio 4
+    def richardson(c, f):
+        return (4 * f["e_b"] - c["e_b"]) / 3
+
     def rich(rows):
         rows = [r for r in rows if r["n_vertices"] >= 2000]
-        if len(rows) < 2:
-            return None
-        c, f = rows[-2], rows[-1]
-        return (4 * f["e_b"] - c["e_b"]) / 3
+        return richardson(rows[-2], rows[-1]) if len(rows) >= 2 else None
     rf, re_ = rich(fen), rich(evo)
     print()
     if rf is not None:
@@ -298,7 +298,7 @@ def main():
         # each extrapolation costs both of its runs (same rule for both codes); fenics: the cheapest
         # pair of successive levels whose extrapolated error is at most ACC_SLACK x Evolver's
         ev_wall, ev_cpu = sum(r["wall"] for r in evo[-2:]), sum(r["cpu"] for r in evo[-2:])
-        pairs = [(c, f, (4 * f["e_b"] - c["e_b"]) / 3) for c, f in zip(fen, fen[1:]) if c["n_vertices"] >= 2000]
+        pairs = [(c, f, richardson(c, f)) for c, f in zip(fen, fen[1:]) if c["n_vertices"] >= 2000]
         good = [p for p in pairs if abs(p[2] - e_ref) <= ACC_SLACK * abs(re_ - e_ref)]
         if good:
             c, f, e = good[0]
