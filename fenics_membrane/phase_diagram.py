@@ -14,7 +14,7 @@ import time
 
 from . import parallel
 from .errors import InputError
-from .sweep import _num, case_name, invalid_reason, run_grid, table1_params, write_csv
+from .sweep import _num, case_name, invalid_reason, run_grid, saved_params, table1_params, write_csv
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +51,25 @@ RETRIES = [
     ("remesh_retry", lambda s, p: str(s.get("status", "")).startswith("diverged") and s.get("retry_stage") == RETRY_DIR,
      PHASE_PROTOCOL["high_growth"]),
 ]
+# Last pass: a point that reached its step cap without converging (stationarity 1e-3–1e-1 at
+# 1000 steps: the slow final creep of a contact fold) continues from its checkpoint, with the
+# parameters it ran with, up to CONTINUE_FACTOR × the cap, in OUT/continued/ (in the v6 diagram
+# restarts to 2500 steps converged (1.5, 0.8) at step 1557 and (1.7, 0.7) at 1843).
+CONTINUE_DIR = "continued"
+CONTINUE_FACTOR = 2.5
+
+
+def needs_continue(s: dict, p) -> bool:
+    """A run (made with ``p``) that ended normally at its step cap without converging."""
+    return (s.get("status") == "finished" and not s.get("converged")
+            and (_num(s.get("n_steps")) or 0) >= p.stepper.max_steps)
+
+
+def continued_params(p):
+    """``p`` with the step cap raised CONTINUE_FACTOR times (for ``needs_continue`` runs)."""
+    return p.replace("stepper", max_steps=int(round(CONTINUE_FACTOR * p.stepper.max_steps)))
+
+
 # points where the paper observed a metastable symmetry-broken (ellipsoid-like) state above an
 # axisymmetric global minimum (paper.tex, "High surface growth and symmetry breaking")
 PAPER_METASTABLE = {(1.5, 0.7), (1.6, 0.6)}
@@ -244,7 +263,8 @@ def _contact_option(x):
 
 def phase_diagram_command(args) -> int:
     """``fenics-membrane phase-diagram``: run the (a, v) grid (``PHASE_PROTOCOL``: seeded growth,
-    self-contact barrier, remeshing), write phase_diagram.csv and phase_diagram.png. Resumable:
+    self-contact barrier, remeshing; the ``RETRIES`` passes; points at the step cap continued,
+    ``needs_continue``), write phase_diagram.csv and phase_diagram.png. Resumable:
     points that finished (or diverged) with the same parameters are not run again.
     Optional args (read with getattr): level (default 3), stiffness, max_steps, contact
     (on/off/a₀), remesh (degrees), workers, ranks_per_point (MPI groups under mpirun; world
@@ -286,6 +306,17 @@ def phase_diagram_command(args) -> int:
                               ranks_per_point=rpp).items():
             summaries[pt] = dict(s or {}, retry_stage=stage)
             run_dirs[pt] = os.path.join(rdir, case_name(pt))
+    ran_with = {pt: saved_params(d) for pt, d in run_dirs.items() if os.path.exists(os.path.join(d, "sweep_params.json"))}
+    capped = [pt for pt in ran_with if needs_continue(summaries[pt] or {}, ran_with[pt])]
+    if capped:
+        log.info("%s: %d point(s) at the step cap continue to %g× the cap: %s", CONTINUE_DIR, len(capped),
+                 CONTINUE_FACTOR, ", ".join(case_name(pt) for pt in capped))
+        cdir = os.path.join(args.out, CONTINUE_DIR)
+        for pt, s in run_grid(capped, lambda pt: continued_params(ran_with[pt]),
+                              cdir, workers, accept_diverged=True, ranks_per_point=rpp,
+                              restarts={pt: run_dirs[pt] for pt in capped}).items():
+            summaries[pt] = dict(s or {}, retry_stage=CONTINUE_DIR)
+            run_dirs[pt] = os.path.join(cdir, case_name(pt))
     rows = phase_rows(summaries, run_dirs=run_dirs)
     n_bad = sum(not r["valid"] for r in rows)
     if not root:

@@ -91,23 +91,30 @@ def is_finished(case_dir: str, p: RunParams | None = None, accept_diverged: bool
     st = str(s.get("status"))
     if not (st == "finished" or (accept_diverged and st.startswith("diverged"))):
         return False
-    if p is not None:
-        path = os.path.join(case_dir, "sweep_params.json")
-        if os.path.exists(path):
-            with open(path) as f:
-                saved = json.load(f)
-            try:   # options added since the run was made take their defaults on both sides
-                saved = _params_key(RunParams.from_dict(saved))
-            except InputError:
-                return False
-            if json.loads(json.dumps(saved)) != json.loads(json.dumps(_params_key(p))):
-                return False
+    if p is not None and os.path.exists(os.path.join(case_dir, "sweep_params.json")):
+        try:   # options added since the run was made take their defaults on both sides
+            saved = _params_key(saved_params(case_dir))
+        except InputError:
+            return False
+        if json.loads(json.dumps(saved)) != json.loads(json.dumps(_params_key(p))):
+            return False
     return True
 
 
-def _worker(params: dict, out: str, comm=None) -> dict:
+def saved_params(case_dir: str) -> RunParams:
+    """The RunParams a sweep ran ``case_dir`` with (its sweep_params.json)."""
+    path = os.path.join(case_dir, "sweep_params.json")
+    try:
+        with open(path) as f:
+            return RunParams.from_dict(json.load(f))
+    except (OSError, json.JSONDecodeError) as e:
+        raise InputError(f"{path}: {e}") from None
+
+
+def _worker(params: dict, out: str, comm=None, restart: str | None = None) -> dict:
     """One grid point, in a worker process (imports dolfinx, via simulation, here) or, with
-    ``comm``, on that MPI group in this process (its rank 0 writes and logs to run.log)."""
+    ``comm``, on that MPI group in this process (its rank 0 writes and logs to run.log);
+    ``restart``: a run directory whose checkpoint the point continues from."""
     root = comm is None or comm.rank == 0
     lg = logging.getLogger("fenics_membrane")
     saved = lg.level, lg.propagate
@@ -125,10 +132,10 @@ def _worker(params: dict, out: str, comm=None) -> dict:
         if root:
             with open(os.path.join(out, "sweep_params.json"), "w") as f:
                 json.dump(_params_key(p), f, indent=1)
-        lg.info("start: a=%g v=%g level %d, μ_c %g, seed %g, ramp %d, max %d steps", p.target.a,
+        lg.info("start: a=%g v=%g level %d, μ_c %g, seed %g, ramp %d, max %d steps%s", p.target.a,
                 p.target.v, p.initial.level, p.container.stiffness, p.initial.seed_depth,
-                p.stepper.ramp_steps, p.stepper.max_steps)
-        s = run(p, progress=True, comm=comm)   # stderr is not a tty: progress (every 50 steps) goes to run.log
+                p.stepper.ramp_steps, p.stepper.max_steps, f", continuing {restart}" if restart else "")
+        s = run(p, restart=restart, progress=True, comm=comm)   # stderr is not a tty: progress (every 50 steps) goes to run.log
         lg.info("end: %s after %d steps, %.0f s, converged %s, e_b %.6f, stationarity %.2e, "
                 "%d self-intersections", s["status"], s["n_steps"], s["wall_s"], s["converged"],
                 s["e_b"], s["stationarity"], s["self_intersections"])
@@ -152,12 +159,23 @@ def _log_done(name, s, t0):
              s.get("self_intersections", "?"))
 
 
-def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: bool = False,
-             ranks_per_point: int = 1) -> dict:
-    """Run ``make_params(point)`` (a RunParams) for every point in ``OUT/case_name(point)``.
+def _continued_after(case_dir: str, restart: str | None) -> bool:
+    """True unless the run in ``case_dir`` continued an older checkpoint of ``restart`` than the
+    one there now (its source was rerun since)."""
+    if restart is None:
+        return True
+    src = os.path.join(restart, "checkpoint.npz")
+    mine = os.path.join(case_dir, "summary.json")
+    return os.path.exists(src) and os.path.getmtime(mine) >= os.path.getmtime(src)
 
-    Points already finished with the same parameters are skipped (resumable; with
-    ``accept_diverged`` also points whose run diverged). Serially the runs go to a pool of
+
+def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: bool = False,
+             ranks_per_point: int = 1, restarts: dict | None = None) -> dict:
+    """Run ``make_params(point)`` (a RunParams) for every point in ``OUT/case_name(point)``;
+    a point in ``restarts`` ({point: run directory}) continues from that directory's checkpoint.
+
+    Points already finished with the same parameters (and, when continued, after their source's
+    checkpoint was written) are skipped (resumable; with ``accept_diverged`` also points whose run diverged). Serially the runs go to a pool of
     ``workers`` spawned processes; under mpirun to the MPI groups of ``ranks_per_point`` ranks
     (``parallel``). Returns {point: summary dict} in the order of ``points``, on every rank
     (a failed point has a summary with status 'error: …').
@@ -169,12 +187,14 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
         raise InputError(f"--workers {workers} cannot be combined with MPI groups (mpirun -n "
                          f"{parallel.world_size()}): the points are dealt to the MPI ranks; use one or the other")
     group = parallel.split_groups(ranks_per_point) if mpi else None
+    restarts = restarts or {}
     results, todo = {}, []
     if parallel.is_world_root():   # one rank decides what is finished, before anyone writes
         os.makedirs(out, exist_ok=True)
         for pt in points:
             d = os.path.join(out, case_name(pt))
-            if is_finished(d, make_params(pt).replace("output", out=d), accept_diverged):
+            if (is_finished(d, make_params(pt).replace("output", out=d), accept_diverged)
+                    and _continued_after(d, restarts.get(pt))):
                 log.info("%s: finished earlier, skipped", case_name(pt))
                 results[pt] = read_summary(d)
             else:
@@ -187,7 +207,7 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
             log.info("running %d point(s) on %d MPI group(s) of %d rank(s)", len(todo), n_groups, comm.size)
         for pt in parallel.deal(todo, g, n_groups):
             d = os.path.join(out, case_name(pt))
-            mine[pt] = _worker(make_params(pt).replace("output", out=d).to_dict(), d, comm)
+            mine[pt] = _worker(make_params(pt).replace("output", out=d).to_dict(), d, comm, restarts.get(pt))
         done = parallel.gather(mine, comm)
         comm.Free()
         for pt in todo:
@@ -204,7 +224,7 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
             t0 = {}
             futs = {}
             for pt, p, d in todo:
-                futs[ex.submit(_worker, p.to_dict(), d)] = pt
+                futs[ex.submit(_worker, p.to_dict(), d, None, restarts.get(pt))] = pt
                 t0[pt] = time.perf_counter()
             for fut in cf.as_completed(futs):
                 pt = futs[fut]

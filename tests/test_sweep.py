@@ -203,8 +203,9 @@ def test_phase_params():
 
 
 def test_phase_diagram_command_tiny(tmp_path, capsys):
-    """End to end on a 2-point grid at level 2 with 6 steps and 2 workers: CSV, figure; a second
-    call runs nothing (resumable)."""
+    """End to end on a 2-point grid at level 2 with 6 steps and 2 workers: CSV, figure; both
+    points stop at the cap, so both continue from their checkpoints to 2.5 × 6 = 15 steps in
+    OUT/continued/; a second call runs nothing (resumable)."""
     args = types.SimpleNamespace(a="1.2,1.5", v="0.8", level=2, workers=2, max_steps=6, contact=None,
                                  out=str(tmp_path))
     rc = phase_diagram.phase_diagram_command(args)
@@ -214,7 +215,10 @@ def test_phase_diagram_command_tiny(tmp_path, capsys):
     assert len(table) == 3 and table[0] == phase_diagram.PHASE_COLUMNS
     for r in table[1:]:
         d = dict(zip(table[0], r))
-        assert d["shape_class"] == "invalid" and d["measured_class"] and d["n_steps"] == "6"
+        assert d["shape_class"] == "invalid" and d["measured_class"] and d["n_steps"] == "15"
+        assert d["run_dir"].endswith(os.path.join("continued", sweep.case_name((float(d["a"]), 0.8))))
+    first = json.loads((tmp_path / "a1.2_v0.8" / "summary.json").read_text())
+    assert first["n_steps"] == 6 and not first["converged"]
     assert _is_png(tmp_path / "phase_diagram.png")
     assert json.loads((tmp_path / "a1.5_v0.8" / "sweep_params.json").read_text())["contact"]["enabled"]
     capsys.readouterr()
@@ -258,3 +262,25 @@ def test_phase_diagram_retries_escalate_barrier_then_remeshing():
     assert needs2(diverged, low) and not needs2(dict(diverged, status="finished"), low)
     assert not needs2(dict(diverged, retry_stage=None), low)    # a first-pass divergence stays
     assert ch2["contact"]["enabled"] and ch2["stepper"]["remesh_min_angle_deg"] > 0
+
+
+def test_capped_point_continues_and_a_rerun_source_is_continued_again(tmp_path):
+    """Only a run that finished at its cap unconverged is continued (to CONTINUE_FACTOR × the cap);
+    a continued run counts as done only if it is newer than its source's checkpoint."""
+    p = phase_diagram.phase_params(level=2, max_steps=40)((1.5, 0.8))
+    capped = {"status": "finished", "converged": False, "n_steps": 40}
+    assert phase_diagram.needs_continue(capped, p)
+    assert not phase_diagram.needs_continue(dict(capped, converged=True), p)
+    assert not phase_diagram.needs_continue(dict(capped, n_steps=12), p)     # stopped early: not the cap
+    assert not phase_diagram.needs_continue(dict(capped, status="diverged: x"), p)
+    assert phase_diagram.continued_params(p).stepper.max_steps == 100
+    src, cont = tmp_path / "src", tmp_path / "cont"
+    for d in (src, cont):
+        d.mkdir()
+    (src / "checkpoint.npz").write_bytes(b"")
+    (cont / "summary.json").write_text("{}")
+    os.utime(src / "checkpoint.npz", (1e9, 1e9))
+    assert sweep._continued_after(str(cont), str(src))
+    os.utime(src / "checkpoint.npz", (4e9, 4e9))                              # source rerun since
+    assert not sweep._continued_after(str(cont), str(src))
+    assert sweep._continued_after(str(cont), None)
