@@ -358,8 +358,13 @@ class Stepper:
                               volume0=surface.enclosed_volume(x, self.cells))
         if state.step == 0:        # a start mesh below the remesh threshold is remeshed first
             x_start, x = x, self.maybe_remesh(x, state)
-            if x is not x_start and on_step is not None:
-                on_step(x, self.cells, state)      # the caller's copy must follow the new cells
+            if x is not x_start:
+                # the remesh moved A and V off the start's values (curved midpoints, collapses):
+                # the ramp, if any, restores them gradually instead of in the first step's Newton
+                state.area0 = surface.surface_area(x, self.cells)
+                state.volume0 = surface.enclosed_volume(x, self.cells)
+                if on_step is not None:
+                    on_step(x, self.cells, state)      # the caller's copy must follow the new cells
         while state.step < p.max_steps:
             ramp_done = not self.ramping(state)
             if ramp_done and state.stationarity < p.tol:

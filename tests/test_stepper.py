@@ -161,12 +161,17 @@ def test_normal_steps_remesh_only_at_the_angle_floor():
 def test_start_mesh_below_the_remesh_threshold_is_remeshed_first():
     """A start mesh with a 9° triangle (threshold 12°) is remeshed before the first step, and the
     caller's on_step sees the new cells (a step that switches to normal-only steps at once would
-    otherwise keep the sliver for the whole run)."""
+    otherwise keep the sliver for the whole run). The ramp starts from the remeshed surface's area
+    and volume (the remesh moves them; a ramp then restores them gradually, not in one step)."""
     x, c = _sliver_sphere(9.0)
     st = _remeshing_stepper(x, c, max_steps=1)
     seen = []
-    x1, state = st.run(st.model.mesh.x0, on_step=lambda xs, cs, s: seen.append((len(xs), len(cs), s.step)))
+    A_start = surface.surface_area(st.model.mesh.x0, st.cells)
+    x1, state = st.run(st.model.mesh.x0, on_step=lambda xs, cs, s: seen.append(
+        (len(xs), len(cs), s.step, surface.surface_area(xs, cs), surface.enclosed_volume(xs, cs))))
     assert state.remeshes >= 1 and seen[0][2] == 0
+    assert seen[0][3] != A_start
+    assert (state.area0, state.volume0) == (seen[0][3], seen[0][4])
     assert state.remeshes_after_ramp == 0          # the start's remesh does not use up the budget
     assert seen[-1][:2] == (len(x1), len(st.cells))
     assert surface.triangle_angles_deg(x1, st.cells).min() > 12
