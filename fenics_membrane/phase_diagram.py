@@ -65,9 +65,9 @@ def needs_continue(s: dict, p) -> bool:
             and (_num(s.get("n_steps")) or 0) >= p.stepper.max_steps)
 
 
-def continued_params(p):
-    """``p`` with the step cap raised CONTINUE_FACTOR times (for ``needs_continue`` runs)."""
-    return p.replace("stepper", max_steps=int(round(CONTINUE_FACTOR * p.stepper.max_steps)))
+def continued_params(p, factor: float = CONTINUE_FACTOR):
+    """``p`` with the step cap raised ``factor`` times (for ``needs_continue`` runs)."""
+    return p.replace("stepper", max_steps=int(round(factor * p.stepper.max_steps)))
 
 
 # points where the paper observed a metastable symmetry-broken (ellipsoid-like) state above an
@@ -267,11 +267,14 @@ def phase_diagram_command(args) -> int:
     ``needs_continue``), write phase_diagram.csv and phase_diagram.png. Resumable:
     points that finished (or diverged) with the same parameters are not run again.
     Optional args (read with getattr): level (default 3), stiffness, max_steps, contact
-    (on/off/a₀), remesh (degrees), workers, ranks_per_point (MPI groups under mpirun; world
-    rank 0 writes the table and figure). Exit code 0 if every point is valid, else 1."""
+    (on/off/a₀), remesh (degrees), continue_factor (default CONTINUE_FACTOR), workers,
+    ranks_per_point (MPI groups under mpirun; world rank 0 writes the table and figure). Exit code 0 if every point is valid, else 1."""
     t0 = time.perf_counter()
     root = parallel.is_world_root()
     a_vals, v_vals = parse_range(args.a), parse_range(args.v)
+    factor = getattr(args, "continue_factor", None) or CONTINUE_FACTOR
+    if factor < 1:
+        raise InputError(f"--continue-factor {factor:g} must be >= 1 (1: no continuation)")
     points = []
     for a in a_vals:
         for v in v_vals:
@@ -307,12 +310,12 @@ def phase_diagram_command(args) -> int:
             summaries[pt] = dict(s or {}, retry_stage=stage)
             run_dirs[pt] = os.path.join(rdir, case_name(pt))
     ran_with = {pt: saved_params(d) for pt, d in run_dirs.items() if os.path.exists(os.path.join(d, "sweep_params.json"))}
-    capped = [pt for pt in ran_with if needs_continue(summaries[pt] or {}, ran_with[pt])]
+    capped = [pt for pt in ran_with if needs_continue(summaries[pt] or {}, ran_with[pt])] if factor > 1 else []
     if capped:
         log.info("%s: %d point(s) at the step cap continue to %g× the cap: %s", CONTINUE_DIR, len(capped),
-                 CONTINUE_FACTOR, ", ".join(case_name(pt) for pt in capped))
+                 factor, ", ".join(case_name(pt) for pt in capped))
         cdir = os.path.join(args.out, CONTINUE_DIR)
-        for pt, s in run_grid(capped, lambda pt: continued_params(ran_with[pt]),
+        for pt, s in run_grid(capped, lambda pt: continued_params(ran_with[pt], factor),
                               cdir, workers, accept_diverged=True, ranks_per_point=rpp,
                               restarts={pt: run_dirs[pt] for pt in capped}).items():
             summaries[pt] = dict(s or {}, retry_stage=CONTINUE_DIR)

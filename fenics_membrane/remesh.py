@@ -7,6 +7,8 @@ new self-intersections:
 * ``flip_edges``: flip edge ab (faces abc, bad) to cd when the Delaunay criterion fails
   (∠c + ∠d > π), the smallest angle of the pair rises, and the dihedral angle of both the old
   and the new pair is below ``max_dihedral_deg`` (so the shape is kept).
+* ``flip_low_valence``: flip an edge opposite a vertex of valence ≤ 4 when both its ends keep
+  valence ≥ 5 and the pair's smallest angle stays ≥ min(old, 20°).
 * ``split_edges``: split edges longer than ``factor``·target at the curved midpoint
   m = (a+b)/2 − ((b−a)·(ω_a−ω_b))/8 · ω̄ (exact to O(h⁴) on a sphere; ω BGN vertex normals).
 * ``collapse_edges``: collapse edges shorter than ``factor``·target to the curved midpoint, if
@@ -34,7 +36,7 @@ from .intersection import find_self_intersections
 
 log = logging.getLogger(__name__)
 
-__all__ = ["flip_edges", "split_edges", "collapse_edges", "smooth_tangential", "improve_mesh",
+__all__ = ["flip_edges", "flip_low_valence", "split_edges", "collapse_edges", "smooth_tangential", "improve_mesh",
            "needs_remesh", "edge_topology", "smallest_angle_deg"]
 
 
@@ -140,36 +142,66 @@ def _greedy(order, locks):
 
 # ---------------------------------------------------------------- operations
 
-def flip_edges(x, cells, max_dihedral_deg: float = 15.0, tol_deg: float = 1e-3):
-    """One batch of Delaunay / min-angle improving flips with small dihedral angles.
-
-    Returns (x, cells, number of flips)."""
+def _flippable(x, cells, max_dihedral_deg):
+    """Edge topology and, per edge ab (faces abc, bad), whether the flip to cd is admissible
+    (both old and new pairs within ``max_dihedral_deg``, the new faces not folded over the old
+    ones, cd not an edge yet, a and b keep valence ≥ 3), the Delaunay violation ∠c + ∠d − π, and
+    the smallest angle of the pair before and after."""
     n = len(x)
     top = edge_topology(cells, n)
     (a, b), c, d = top["e"].T, top["c"], top["d"]
     xa, xb, xc, xd = x[a], x[b], x[c], x[d]
     ang1, ang2 = _angles(xa, xb, xc), _angles(xb, xa, xd)
-    viol = ang1[:, 2] + ang2[:, 2] - np.pi
     n1, n2 = _unit(np.cross(xb - xa, xc - xa)), _unit(np.cross(xa - xb, xd - xb))
     m1, m2 = _unit(np.cross(xd - xa, xc - xa)), _unit(np.cross(xb - xd, xc - xd))
     cmax = np.cos(np.radians(max_dihedral_deg))
     dots = np.einsum
-    ok = (viol > np.radians(tol_deg)) & (dots("ij,ij->i", n1, n2) > cmax) & (dots("ij,ij->i", m1, m2) > cmax)
+    ok = (dots("ij,ij->i", n1, n2) > cmax) & (dots("ij,ij->i", m1, m2) > cmax)
     ok &= (dots("ij,ij->i", m1, n1 + n2) > 0) & (dots("ij,ij->i", m2, n1 + n2) > 0)
-    old_min = np.minimum(ang1.min(1), ang2.min(1))
-    new_min = np.minimum(_angles(xa, xd, xc).min(1), _angles(xd, xb, xc).min(1))
-    ok &= new_min > old_min
     ok &= (top["valence"][a] > 3) & (top["valence"][b] > 3)
     cd = c.astype(np.int64) * n + d
     pos = np.minimum(np.searchsorted(top["keys"], cd), len(top["keys"]) - 1)
     ok &= top["keys"][pos] != cd
-    cand = np.flatnonzero(ok)
-    cand = cand[np.argsort(-viol[cand])]
+    old_min = np.minimum(ang1.min(1), ang2.min(1))
+    new_min = np.minimum(_angles(xa, xd, xc).min(1), _angles(xd, xb, xc).min(1))
+    return top, ok, ang1[:, 2] + ang2[:, 2] - np.pi, old_min, new_min
+
+
+def _flip(x, cells, top, cand):
+    """Apply the flips of edges ``cand`` (in priority order) on disjoint quads."""
+    (a, b), c, d = top["e"].T, top["c"], top["d"]
     quad = np.stack([a, b, c, d], 1)
     chosen = _greedy(cand, lambda k: quad[k])
     ops = [{"remove": [top["f1"][k], top["f2"][k]], "add": [[a[k], d[k], c[k]], [d[k], b[k], c[k]]]}
            for k in chosen]
     return _apply(x, cells, ops)
+
+
+def flip_edges(x, cells, max_dihedral_deg: float = 15.0, tol_deg: float = 1e-3):
+    """One batch of Delaunay / min-angle improving flips with small dihedral angles.
+
+    Returns (x, cells, number of flips)."""
+    top, ok, viol, old_min, new_min = _flippable(x, cells, max_dihedral_deg)
+    cand = np.flatnonzero(ok & (viol > np.radians(tol_deg)) & (new_min > old_min))
+    return _flip(x, cells, top, cand[np.argsort(-viol[cand])])
+
+
+def flip_low_valence(x, cells, max_dihedral_deg: float = 15.0, min_angle_deg: float = 20.0):
+    """One batch of flips that raise a vertex of valence ≤ 4: edge ab opposite to it (c or d)
+    is flipped to cd if a and b keep valence ≥ 5 and the pair's smallest angle stays at least
+    min(its old value, ``min_angle_deg``). A valence-4 vertex (every edge split makes one) is
+    a weak spot of the lumped-curvature energy: in the level-3 phase diagram the residual of
+    the runs that stalled at the step cap sat on such vertices.
+
+    Returns (x, cells, number of flips)."""
+    top, ok, _, old_min, new_min = _flippable(x, cells, max_dihedral_deg)
+    (a, b), c, d = top["e"].T, top["c"], top["d"]
+    val = top["valence"]
+    low = np.minimum(val[c], val[d])
+    ok &= (low <= 4) & (val[a] >= 6) & (val[b] >= 6)
+    ok &= new_min >= np.minimum(old_min, np.radians(min_angle_deg))
+    cand = np.flatnonzero(ok)
+    return _flip(x, cells, top, cand[np.lexsort((-new_min[cand], low[cand]))])
 
 
 def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0):
@@ -315,7 +347,7 @@ def needs_remesh(x, cells, min_angle_deg: float = 15.0, max_edge_ratio: float | 
 def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: float = 20.0,
                  max_passes: int = 10, split_factor: float = 4.0 / 3.0, collapse_factor: float = 0.8,
                  max_dihedral_deg: float = 15.0, smooth_lam: float = 0.5, check: bool = True):
-    """Passes of split → collapse → flip → tangential smoothing until the smallest angle
+    """Passes of split → collapse → flip (Delaunay, then low valence) → tangential smoothing until the smallest angle
     reaches ``min_angle_deg`` with no edge left to split or collapse, or a pass changes no
     connectivity and no longer raises the smallest angle.
 
@@ -339,6 +371,11 @@ def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: floa
         nf = 0
         for _ in range(5):
             x, cells, k = flip_edges(x, cells, max_dihedral_deg)
+            nf += k
+            if not k:
+                break
+        for _ in range(5):
+            x, cells, k = flip_low_valence(x, cells, max_dihedral_deg)
             nf += k
             if not k:
                 break

@@ -46,7 +46,10 @@ def test_two_ranks_give_the_serial_summary(case, tmp_path):
 
 # ---------------------------------------------------------------- sweeps over MPI groups
 
-GRID = ["phase-diagram", "--a", "1.1,1.2", "--v", "0.8", "--level", "2", "--max-steps", "12"]
+# 12 steps, not continued (the continuation of such unconverged level-2 shapes amplifies MUMPS's
+# 2-rank rounding in the slice measures beyond 1e-6; continuation is tested serially in test_sweep)
+GRID = ["phase-diagram", "--a", "1.1,1.2", "--v", "0.8", "--level", "2", "--max-steps", "12",
+        "--continue-factor", "1"]
 SAME_AS_SERIAL = ("e_b", "reduced_volume", "stationarity", "n_steps", "shape_class", "measured_class",
                   "self_intersections", "converged", "sheets", "axisymmetry_deviation", "n_vertices")
 

@@ -72,6 +72,39 @@ def test_flip_restores_a_delaunay_edge():
     assert np.array_equal(np.sort(surface.unique_edges(fixed), 0), np.sort(surface.unique_edges(c), 0))
 
 
+def test_low_valence_vertices_from_edge_splits_are_flipped_away():
+    """Every edge split makes a valence-4 vertex; on an icosphere with 20 isolated splits,
+    flip_low_valence (angle floor 15°: unsmoothed, the best flip of a split vertex makes a
+    ≈ 20° angle) raises all 20 to valence ≥ 5 without a vertex below 5 elsewhere, keeps a valid
+    sphere and the smallest angle ≥ min(before, 15°); improve_mesh (with smoothing) does it too."""
+    x, c = surface.icosphere(3)
+    top = remesh.edge_topology(c, len(x))
+    picked, used = [], set()
+    for k in range(len(top["e"])):          # 20 edges with disjoint quads
+        quad = {*top["e"][k], top["c"][k], top["d"][k]}
+        if not quad & used and min(top["valence"][list(quad)]) == 6:
+            picked.append(k)
+            used |= quad
+        if len(picked) == 20:
+            break
+    L = surface.edge_lengths(x, c).mean()
+    xs, cs, n = remesh._apply(x, c, [{"remove": [top["f1"][k], top["f2"][k]],
+                                     "new": 0.5 * (x[top["e"][k, 0]] + x[top["e"][k, 1]]),
+                                     "add": [[top["e"][k, 0], -1, top["c"][k]], [-1, top["e"][k, 1], top["c"][k]],
+                                             [top["e"][k, 1], -1, top["d"][k]], [-1, top["e"][k, 0], top["d"][k]]]}
+                                    for k in picked])
+    assert n == 20
+    val = np.bincount(cs.ravel())
+    assert (val == 4).sum() == 20 and val.min() == 4
+    y, d, k = remesh.flip_low_valence(xs, cs, min_angle_deg=15.0)
+    assert_valid(y, d)
+    assert k >= 20 and np.bincount(d.ravel()).min() >= 5
+    assert remesh.smallest_angle_deg(y, d) >= min(remesh.smallest_angle_deg(xs, cs), 15.0) - 1e-9
+    y2, d2, rep = remesh.improve_mesh(xs, cs, target_edge=L, max_passes=2)
+    assert_valid(y2, d2)
+    assert np.bincount(d2.ravel()).min() >= 5
+
+
 def test_improve_mesh_raises_the_smallest_angle(bad):
     x, c, h = bad
     assert remesh.needs_remesh(x, c, min_angle_deg=15)

@@ -8,6 +8,7 @@ import types
 import pytest
 
 from fenics_membrane import phase_diagram, sweep
+from fenics_membrane.errors import InputError
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -274,6 +275,9 @@ def test_capped_point_continues_and_a_rerun_source_is_continued_again(tmp_path):
     assert not phase_diagram.needs_continue(dict(capped, n_steps=12), p)     # stopped early: not the cap
     assert not phase_diagram.needs_continue(dict(capped, status="diverged: x"), p)
     assert phase_diagram.continued_params(p).stepper.max_steps == 100
+    bad = types.SimpleNamespace(a="1.2", v="0.8", continue_factor=0.5, out=str(tmp_path / "x"))
+    with pytest.raises(InputError, match="--continue-factor 0.5 must be >= 1"):
+        phase_diagram.phase_diagram_command(bad)
     src, cont = tmp_path / "src", tmp_path / "cont"
     for d in (src, cont):
         d.mkdir()
