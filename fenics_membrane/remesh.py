@@ -7,12 +7,13 @@ new self-intersections:
 * ``flip_edges``: flip edge ab (faces abc, bad) to cd when the Delaunay criterion fails
   (∠c + ∠d > π), the smallest angle of the pair rises, and the dihedral angle of both the old
   and the new pair is below ``max_dihedral_deg`` (so the shape is kept).
-* ``flip_low_valence``: flip an edge opposite a vertex of valence ≤ 4 when both its ends keep
-  valence ≥ 5 and the pair's smallest angle stays ≥ min(old, 20°).
+* ``flip_valence``: flip edge ab to cd when that brings the four valences closer to 6 (valence
+  ≤ 4 ruled out) and the pair's smallest angle stays ≥ min(old, 20°).
 * ``split_edges``: split edges longer than ``factor``·target at the curved midpoint
   m = (a+b)/2 − ((b−a)·(ω_a−ω_b))/8 · ω̄ (exact to O(h⁴) on a sphere; ω BGN vertex normals).
 * ``collapse_edges``: collapse edges shorter than ``factor``·target to the curved midpoint, if
-  the link condition holds (a and b share exactly the two opposite vertices), no triangle of
+  the link condition holds (a and b share exactly the two opposite vertices), the merged vertex
+  has valence ≤ 8, no triangle of
   the new fan turns by more than ``max_normal_turn_deg`` or loses min-angle quality, and no
   new edge is longer than the split threshold.
 * ``refine_uniform``: every triangle split into four at the curved edge midpoints (above),
@@ -36,7 +37,7 @@ from .intersection import find_self_intersections
 
 log = logging.getLogger(__name__)
 
-__all__ = ["flip_edges", "flip_low_valence", "split_edges", "collapse_edges", "smooth_tangential", "improve_mesh",
+__all__ = ["flip_edges", "flip_valence", "split_edges", "collapse_edges", "smooth_tangential", "improve_mesh",
            "needs_remesh", "edge_topology", "smallest_angle_deg"]
 
 
@@ -186,22 +187,26 @@ def flip_edges(x, cells, max_dihedral_deg: float = 15.0, tol_deg: float = 1e-3):
     return _flip(x, cells, top, cand[np.argsort(-viol[cand])])
 
 
-def flip_low_valence(x, cells, max_dihedral_deg: float = 15.0, min_angle_deg: float = 20.0):
-    """One batch of flips that raise a vertex of valence ≤ 4: edge ab opposite to it (c or d)
-    is flipped to cd if a and b keep valence ≥ 5 and the pair's smallest angle stays at least
-    min(its old value, ``min_angle_deg``). A valence-4 vertex (every edge split makes one) is
-    a weak spot of the lumped-curvature energy: in the level-3 phase diagram the residual of
-    the runs that stalled at the step cap sat on such vertices.
+def _valence_cost(v):
+    """(v − 6)² + 10·[v ≤ 4]: the regular valence 6, and valence ≤ 4 ruled out."""
+    return (v - 6) ** 2 + 10 * (v <= 4)
+
+
+def flip_valence(x, cells, max_dihedral_deg: float = 15.0, min_angle_deg: float = 20.0):
+    """One batch of flips ab → cd that lower Σ_{a,b,c,d} ``_valence_cost`` (a, b lose an edge,
+    c, d gain one) while the pair's smallest angle stays ≥ min(its old value, ``min_angle_deg``).
+    Irregular vertices are weak spots of the lumped-curvature energy: in the level-3 phase
+    diagram the runs stalled at the step cap carried their residual on valence-4 vertices (every
+    edge split makes one) and, once those were gone, on the valence-9/10 vertices of a mouth.
 
     Returns (x, cells, number of flips)."""
     top, ok, _, old_min, new_min = _flippable(x, cells, max_dihedral_deg)
     (a, b), c, d = top["e"].T, top["c"], top["d"]
-    val = top["valence"]
-    low = np.minimum(val[c], val[d])
-    ok &= (low <= 4) & (val[a] >= 6) & (val[b] >= 6)
-    ok &= new_min >= np.minimum(old_min, np.radians(min_angle_deg))
+    v = top["valence"]
+    gain = sum(_valence_cost(v[p]) - _valence_cost(v[p] + s) for p, s in ((a, -1), (b, -1), (c, 1), (d, 1)))
+    ok &= (gain > 0) & (new_min >= np.minimum(old_min, np.radians(min_angle_deg)))
     cand = np.flatnonzero(ok)
-    return _flip(x, cells, top, cand[np.lexsort((-new_min[cand], low[cand]))])
+    return _flip(x, cells, top, cand[np.lexsort((-new_min[cand], -gain[cand]))])
 
 
 def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0):
@@ -225,9 +230,11 @@ def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0):
 
 
 def collapse_edges(x, cells, target: float, factor: float = 0.8, split_factor: float = 4.0 / 3.0,
-                   max_normal_turn_deg: float = 30.0):
+                   max_normal_turn_deg: float = 30.0, max_valence: int = 8):
     """Collapse edges shorter than factor·target to the curved midpoint (one batch, shortest
-    first), with the link condition and fold / quality / long-edge checks.
+    first), with the link condition and fold / quality / long-edge checks; the merged vertex
+    keeps valence ≤ ``max_valence`` (collapses at a narrow neck made valence-9/10 vertices, on
+    which a stalled run's residual sat; at the neck's dihedral angles no flip can undo them).
 
     Returns (x, cells, number of collapses)."""
     n = len(x)
@@ -251,7 +258,7 @@ def collapse_edges(x, cells, target: float, factor: float = 0.8, split_factor: f
         ring = np.array(sorted(Na | Nb | {ia, ib}))
         if taken[ring].any():
             continue
-        if (Na & Nb) != {c[k], d[k]} or val[c[k]] <= 3 or val[d[k]] <= 3 or val[ia] + val[ib] - 4 < 3:
+        if (Na & Nb) != {c[k], d[k]} or val[c[k]] <= 3 or val[d[k]] <= 3 or not 3 <= val[ia] + val[ib] - 4 <= max_valence:
             continue
         p = _curved_midpoint(x, om, np.array([ia]), np.array([ib]))[0]
         faces = np.unique(np.r_[fa, fb])
@@ -347,7 +354,7 @@ def needs_remesh(x, cells, min_angle_deg: float = 15.0, max_edge_ratio: float | 
 def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: float = 20.0,
                  max_passes: int = 10, split_factor: float = 4.0 / 3.0, collapse_factor: float = 0.8,
                  max_dihedral_deg: float = 15.0, smooth_lam: float = 0.5, check: bool = True):
-    """Passes of split → collapse → flip (Delaunay, then low valence) → tangential smoothing until the smallest angle
+    """Passes of split → collapse → flip (Delaunay, then valence) → tangential smoothing until the smallest angle
     reaches ``min_angle_deg`` with no edge left to split or collapse, or a pass changes no
     connectivity and no longer raises the smallest angle.
 
@@ -375,7 +382,7 @@ def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: floa
             if not k:
                 break
         for _ in range(5):
-            x, cells, k = flip_low_valence(x, cells, max_dihedral_deg)
+            x, cells, k = flip_valence(x, cells, max_dihedral_deg)
             nf += k
             if not k:
                 break

@@ -45,6 +45,8 @@ log = logging.getLogger(__name__)
 LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN trials before normal-only steps
 FLOOR_BAND_DEG = 1.0            # normal-only steps remesh when a triangle angle is this close to min_angle_deg
 FLOOR_REMESHES_MAX = 10         # ... at most this many times per run
+NORMAL_STALL_STEPS = 100        # normal-only steps without a 0.7x drop of the residual: a stall, ...
+STALL_REMESHES_MAX = 5          # ... remeshed whatever the angles, at most this many times per run
 
 
 @dataclass
@@ -72,6 +74,9 @@ class StepState:
     snaps: int = 0              # accepted τ-independent energy rises (BGN tangential snaps)
     bgn_best: float = math.inf  # lowest residual of the current post-ramp BGN phase ...
     bgn_best_step: int = 0      # ... and the step that reached it (stall detection)
+    normal_best: float = math.inf   # the same for the current normal-only phase (stall remeshing)
+    normal_best_step: int = 0
+    stall_remeshes: int = 0
     converged: bool = False
     history: list = field(default_factory=list)
 
@@ -107,6 +112,11 @@ class Stepper:
         keep the mesh unless a triangle is within ``FLOOR_BAND_DEG`` of the angle floor
         ``min_angle_deg``, where every trial that moves it is rejected (a run stuck at τ ~ 1e-14);
         such floor remeshes, in either phase, have their own budget (``FLOOR_REMESHES_MAX``).
+        A normal-only phase that has stalled (no 0.7× drop of its residual in
+        ``NORMAL_STALL_STEPS``) is remeshed too, whatever its angles, with a budget of
+        ``STALL_REMESHES_MAX``: in the level-3 phase diagram and at (1.6, 0.9) level 4 the stalled
+        runs carried their residual on a few vertices of a locally distorted mesh (valence 4,
+        8–10° angles at a fold) that no trigger above caught once the post-ramp budget was spent.
         Also called before the first step (not counted), so a start mesh below the threshold is
         remeshed.
         κ⃗ is recomputed from (1.1) at the next step.
@@ -116,9 +126,12 @@ class Stepper:
             return x
         min_angle = smallest_angle_deg(x, self.cells)
         at_floor = min_angle < p.min_angle_deg + FLOOR_BAND_DEG
-        if state.phase == "normal" and not at_floor:
+        stalled = (state.phase == "normal" and math.isfinite(state.normal_best) and not at_floor
+                   and state.step - state.normal_best_step >= NORMAL_STALL_STEPS
+                   and state.stall_remeshes < STALL_REMESHES_MAX)
+        if state.phase == "normal" and not (at_floor or stalled):
             return x
-        counted = state.step > 0 and not self.ramping(state) and not at_floor   # the budget of 2
+        counted = state.step > 0 and not self.ramping(state) and not (at_floor or stalled)   # the budget of 2
         if counted and state.remeshes_after_ramp >= 2:
             return x
         if at_floor and state.floor_remeshes >= FLOOR_REMESHES_MAX:
@@ -126,8 +139,11 @@ class Stepper:
         if state.target_edge <= 0:
             state.target_edge = float(np.mean(surface.edge_lengths(x, self.cells)))
         too_long = surface.edge_lengths(x, self.cells).max() > 1.6 * state.target_edge
-        if not (too_long or min_angle < p.remesh_min_angle_deg):
+        if not (too_long or min_angle < p.remesh_min_angle_deg or stalled):
             return x
+        if stalled:   # counted whether or not the mesh changes: the next try is a full stall away
+            state.stall_remeshes += 1
+            state.normal_best, state.normal_best_step = math.inf, state.step
         xn, cn, rep = improve_mesh(x, self.cells, target_edge=state.target_edge,
                                    min_angle_deg=p.remesh_min_angle_deg + 5, max_passes=3)
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
@@ -135,9 +151,10 @@ class Stepper:
         state.remeshes += 1
         state.remeshes_after_ramp += int(counted)
         state.floor_remeshes += int(at_floor)
-        log.info("step %d: remeshed (%d splits, %d collapses, %d flips; min angle %.1f° → %.1f°; %d → %d vertices)",
-                 state.step, rep["splits"], rep["collapses"], rep["flips"], rep["min_angle_before"],
-                 rep["min_angle_after"], rep["n_vertices_before"], rep["n_vertices_after"])
+        log.info("step %d: remeshed%s (%d splits, %d collapses, %d flips; min angle %.1f° → %.1f°; %d → %d vertices)",
+                 state.step, " (stalled normal-only phase)" if stalled else "", rep["splits"], rep["collapses"],
+                 rep["flips"], rep["min_angle_before"], rep["min_angle_after"], rep["n_vertices_before"],
+                 rep["n_vertices_after"])
         self._use(self.model_factory(xn, cn))
         return self.model.mesh.x0.copy()
 
@@ -311,6 +328,10 @@ class Stepper:
         state.pressure = float(-lam[1]) if len(lam) > 1 else 0.0
         state.energy = self.total_energy(xn)
         min_angle = float(surface.triangle_angles_deg(xn, self.cells).min())
+        if phase != "normal":
+            state.normal_best, state.normal_best_step = math.inf, state.step
+        elif state.stationarity < 0.7 * state.normal_best:
+            state.normal_best, state.normal_best_step = state.stationarity, state.step
         if phase == "bgn":
             ramp = self.ramping(state)
             state.tangential_streak = state.tangential_streak + 1 if (tangential and not ramp) else 0

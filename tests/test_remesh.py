@@ -72,9 +72,9 @@ def test_flip_restores_a_delaunay_edge():
     assert np.array_equal(np.sort(surface.unique_edges(fixed), 0), np.sort(surface.unique_edges(c), 0))
 
 
-def test_low_valence_vertices_from_edge_splits_are_flipped_away():
+def test_valence_flips_remove_the_valence_4_vertices_of_edge_splits():
     """Every edge split makes a valence-4 vertex; on an icosphere with 20 isolated splits,
-    flip_low_valence (angle floor 15°: unsmoothed, the best flip of a split vertex makes a
+    flip_valence (angle floor 15°: unsmoothed, the best flip of a split vertex makes a
     ≈ 20° angle) raises all 20 to valence ≥ 5 without a vertex below 5 elsewhere, keeps a valid
     sphere and the smallest angle ≥ min(before, 15°); improve_mesh (with smoothing) does it too."""
     x, c = surface.icosphere(3)
@@ -96,7 +96,7 @@ def test_low_valence_vertices_from_edge_splits_are_flipped_away():
     assert n == 20
     val = np.bincount(cs.ravel())
     assert (val == 4).sum() == 20 and val.min() == 4
-    y, d, k = remesh.flip_low_valence(xs, cs, min_angle_deg=15.0)
+    y, d, k = remesh.flip_valence(xs, cs, min_angle_deg=15.0)
     assert_valid(y, d)
     assert k >= 20 and np.bincount(d.ravel()).min() >= 5
     assert remesh.smallest_angle_deg(y, d) >= min(remesh.smallest_angle_deg(xs, cs), 15.0) - 1e-9

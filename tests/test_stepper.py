@@ -158,6 +158,26 @@ def test_normal_steps_remesh_only_at_the_angle_floor():
             assert surface.triangle_angles_deg(y, st.cells).min() > before + 5
 
 
+def test_stalled_normal_phase_is_remeshed_whatever_its_angles():
+    """A normal-only phase whose residual has not dropped 0.7× in NORMAL_STALL_STEPS steps is
+    remeshed although its 9° triangle is above the floor band and the post-ramp budget is spent;
+    the stall counter restarts, and after STALL_REMESHES_MAX such remeshes it is left alone."""
+    from fenics_membrane.stepper import NORMAL_STALL_STEPS, STALL_REMESHES_MAX
+    x, c = _sliver_sphere(9.0)
+    for since, tried, remeshed in ((NORMAL_STALL_STEPS - 1, 0, False), (NORMAL_STALL_STEPS, 0, True),
+                                   (NORMAL_STALL_STEPS, STALL_REMESHES_MAX, False)):
+        st = _remeshing_stepper(x, c)
+        state = _state_at(st, st.model.mesh.x0)
+        state.phase, state.step, state.remeshes_after_ramp = "normal", 500, 2
+        state.normal_best, state.normal_best_step, state.stall_remeshes = 1e-3, 500 - since, tried
+        x0 = st.model.mesh.x0
+        y = st.maybe_remesh(x0, state)
+        assert (y is not x0) == remeshed and state.remeshes == int(remeshed)
+        if remeshed:
+            assert state.stall_remeshes == 1 and state.normal_best_step == 500
+            assert surface.triangle_angles_deg(y, st.cells).min() > 14
+
+
 def test_start_mesh_below_the_remesh_threshold_is_remeshed_first():
     """A start mesh with a 9° triangle (threshold 12°) is remeshed before the first step, and the
     caller's on_step sees the new cells (a step that switches to normal-only steps at once would
