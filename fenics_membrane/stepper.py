@@ -45,7 +45,8 @@ log = logging.getLogger(__name__)
 LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN trials before normal-only steps
 FLOOR_BAND_DEG = 1.0            # normal-only steps remesh when a triangle angle is this close to min_angle_deg
 FLOOR_REMESHES_MAX = 10         # ... at most this many times per run
-NORMAL_STALL_STEPS = 100        # normal-only steps without a 0.7x drop of the residual: a stall, ...
+NORMAL_STALL_STEPS = 400        # normal-only steps without a 0.7x drop of the residual: a stall, ...
+                                # (level-3 (1.4, 0.8) sat 300 steps at 0.11-0.15 before converging)
 STALL_REMESHES_MAX = 5          # ... remeshed whatever the angles, at most this many times per run
 
 
