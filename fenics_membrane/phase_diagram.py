@@ -309,7 +309,12 @@ def phase_diagram_command(args) -> int:
                               ranks_per_point=rpp).items():
             summaries[pt] = dict(s or {}, retry_stage=stage)
             run_dirs[pt] = os.path.join(rdir, case_name(pt))
-    ran_with = {pt: saved_params(d) for pt, d in run_dirs.items() if os.path.exists(os.path.join(d, "sweep_params.json"))}
+    ran_with = {}     # the parameters each point's current run was made with (retries changed some)
+    for pt, d in run_dirs.items():
+        try:
+            ran_with[pt] = saved_params(d)
+        except InputError:      # no run there (a worker that died) or an unreadable record
+            continue
     capped = [pt for pt in ran_with if needs_continue(summaries[pt] or {}, ran_with[pt])] if factor > 1 else []
     if capped:
         log.info("%s: %d point(s) at the step cap continue to %g× the cap: %s", CONTINUE_DIR, len(capped),
