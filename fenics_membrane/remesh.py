@@ -13,7 +13,7 @@ new self-intersections:
   m = (a+b)/2 − ((b−a)·(ω_a−ω_b))/8 · ω̄ (exact to O(h⁴) on a sphere; ω BGN vertex normals).
 * ``collapse_edges``: collapse edges shorter than ``factor``·target to the curved midpoint, if
   the link condition holds (a and b share exactly the two opposite vertices), the merged vertex
-  has valence ≤ 8, no triangle of
+  has valence ≤ ``max_valence`` (if given), no triangle of
   the new fan turns by more than ``max_normal_turn_deg`` or loses min-angle quality, and no
   new edge is longer than the split threshold.
 * ``refine_uniform``: every triangle split into four at the curved edge midpoints (above),
@@ -230,11 +230,11 @@ def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0):
 
 
 def collapse_edges(x, cells, target: float, factor: float = 0.8, split_factor: float = 4.0 / 3.0,
-                   max_normal_turn_deg: float = 30.0, max_valence: int = 8):
+                   max_normal_turn_deg: float = 30.0, max_valence: int | None = None):
     """Collapse edges shorter than factor·target to the curved midpoint (one batch, shortest
-    first), with the link condition and fold / quality / long-edge checks; the merged vertex
-    keeps valence ≤ ``max_valence`` (collapses at a narrow neck made valence-9/10 vertices, on
-    which a stalled run's residual sat; at the neck's dihedral angles no flip can undo them).
+    first), with the link condition and fold / quality / long-edge checks; with ``max_valence``
+    the merged vertex keeps valence ≤ it (collapses at a narrow neck made valence-9/10 vertices,
+    on which a stalled run's residual sat; at the neck's dihedral angles no flip undoes them).
 
     Returns (x, cells, number of collapses)."""
     n = len(x)
@@ -258,7 +258,7 @@ def collapse_edges(x, cells, target: float, factor: float = 0.8, split_factor: f
         ring = np.array(sorted(Na | Nb | {ia, ib}))
         if taken[ring].any():
             continue
-        if (Na & Nb) != {c[k], d[k]} or val[c[k]] <= 3 or val[d[k]] <= 3 or not 3 <= val[ia] + val[ib] - 4 <= max_valence:
+        if (Na & Nb) != {c[k], d[k]} or val[c[k]] <= 3 or val[d[k]] <= 3 or not 3 <= val[ia] + val[ib] - 4 <= (max_valence or n):
             continue
         p = _curved_midpoint(x, om, np.array([ia]), np.array([ib]))[0]
         faces = np.unique(np.r_[fa, fb])
@@ -353,8 +353,9 @@ def needs_remesh(x, cells, min_angle_deg: float = 15.0, max_edge_ratio: float | 
 
 def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: float = 20.0,
                  max_passes: int = 10, split_factor: float = 4.0 / 3.0, collapse_factor: float = 0.8,
-                 max_dihedral_deg: float = 15.0, smooth_lam: float = 0.5, check: bool = True):
-    """Passes of split → collapse → flip (Delaunay, then valence) → tangential smoothing until the smallest angle
+                 max_dihedral_deg: float = 15.0, smooth_lam: float = 0.5, check: bool = True,
+                 regular_valence: bool = False):
+    """Passes of split → collapse → flip → tangential smoothing until the smallest angle
     reaches ``min_angle_deg`` with no edge left to split or collapse, or a pass changes no
     connectivity and no longer raises the smallest angle.
 
@@ -362,6 +363,11 @@ def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: floa
         x (N,3), cells (T,3): closed oriented surface.
         target_edge: target edge length (default: the current mean edge length).
         check: verify closed/oriented sphere topology at the end (surface.check_closed_sphere).
+        regular_valence: also drive valences towards 6 — collapses keep valence ≤ 8, and the
+            Delaunay flips are followed by ``flip_valence``. Off for the remeshing during growth:
+            in the level-3 phase diagram it converged six points that had stalled, but lost
+            the three folded high-v points ((1.6, 0.9), (1.7, 0.8), (1.7, 0.9); contact limiter);
+            the stepper uses it for its stall remeshes.
     Returns:
         (x, cells, report) with report = {passes, splits, collapses, flips, smoothed,
         min_angle_before, min_angle_after, n_vertices_before, n_vertices_after}.
@@ -374,14 +380,15 @@ def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: floa
     last = rep["min_angle_before"]
     for p in range(max_passes):
         x, cells, ns = split_edges(x, cells, target, split_factor)
-        x, cells, nc = collapse_edges(x, cells, target, collapse_factor, split_factor)
+        x, cells, nc = collapse_edges(x, cells, target, collapse_factor, split_factor,
+                                      max_valence=8 if regular_valence else None)
         nf = 0
         for _ in range(5):
             x, cells, k = flip_edges(x, cells, max_dihedral_deg)
             nf += k
             if not k:
                 break
-        for _ in range(5):
+        for _ in range(5 if regular_valence else 0):
             x, cells, k = flip_valence(x, cells, max_dihedral_deg)
             nf += k
             if not k:

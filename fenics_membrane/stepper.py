@@ -115,9 +115,11 @@ class Stepper:
         such floor remeshes, in either phase, have their own budget (``FLOOR_REMESHES_MAX``).
         A normal-only phase that has stalled (no 0.7× drop of its residual in
         ``NORMAL_STALL_STEPS``) is remeshed too, whatever its angles, with a budget of
-        ``STALL_REMESHES_MAX``: in the level-3 phase diagram and at (1.6, 0.9) level 4 the stalled
-        runs carried their residual on a few vertices of a locally distorted mesh (valence 4,
-        8–10° angles at a fold) that no trigger above caught once the post-ramp budget was spent.
+        ``STALL_REMESHES_MAX``, and with valences driven towards 6 (``improve_mesh``'s
+        ``regular_valence``): in the level-3 phase diagram the stalled runs carried their residual
+        on a few irregular vertices (valence 4 from edge splits, 9–10 from collapses at a neck;
+        at (1.6, 0.9) level 4 on 8–10° triangles at a fold) that no trigger above caught once the
+        post-ramp budget was spent.
         Also called before the first step (not counted), so a start mesh below the threshold is
         remeshed.
         κ⃗ is recomputed from (1.1) at the next step.
@@ -146,7 +148,7 @@ class Stepper:
             state.stall_remeshes += 1
             state.normal_best, state.normal_best_step = math.inf, state.step
         xn, cn, rep = improve_mesh(x, self.cells, target_edge=state.target_edge,
-                                   min_angle_deg=p.remesh_min_angle_deg + 5, max_passes=3)
+                                   min_angle_deg=p.remesh_min_angle_deg + 5, max_passes=3, regular_valence=stalled)
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
             return x
         state.remeshes += 1

@@ -76,7 +76,7 @@ def test_valence_flips_remove_the_valence_4_vertices_of_edge_splits():
     """Every edge split makes a valence-4 vertex; on an icosphere with 20 isolated splits,
     flip_valence (angle floor 15°: unsmoothed, the best flip of a split vertex makes a
     ≈ 20° angle) raises all 20 to valence ≥ 5 without a vertex below 5 elsewhere, keeps a valid
-    sphere and the smallest angle ≥ min(before, 15°); improve_mesh (with smoothing) does it too."""
+    sphere and the smallest angle ≥ min(before, 15°); improve_mesh(regular_valence=True) does it too."""
     x, c = surface.icosphere(3)
     top = remesh.edge_topology(c, len(x))
     picked, used = [], set()
@@ -100,7 +100,7 @@ def test_valence_flips_remove_the_valence_4_vertices_of_edge_splits():
     assert_valid(y, d)
     assert k >= 20 and np.bincount(d.ravel()).min() >= 5
     assert remesh.smallest_angle_deg(y, d) >= min(remesh.smallest_angle_deg(xs, cs), 15.0) - 1e-9
-    y2, d2, rep = remesh.improve_mesh(xs, cs, target_edge=L, max_passes=2)
+    y2, d2, rep = remesh.improve_mesh(xs, cs, target_edge=L, max_passes=2, regular_valence=True)
     assert_valid(y2, d2)
     assert np.bincount(d2.ravel()).min() >= 5
 
