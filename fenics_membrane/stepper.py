@@ -45,8 +45,8 @@ log = logging.getLogger(__name__)
 LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN trials before normal-only steps
 FLOOR_BAND_DEG = 1.0            # normal-only steps remesh when a triangle angle is this close to min_angle_deg
 FLOOR_REMESHES_MAX = 10         # ... at most this many times per run
-NORMAL_STALL_STEPS = 400        # normal-only steps without a 0.7x drop of the residual: a stall, ...
-                                # (level-3 (1.4, 0.8) sat 300 steps at 0.11-0.15 before converging)
+NORMAL_STALL_STEPS = 200        # normal-only steps with neither a 0.7x drop of the residual nor ...
+STALL_ENERGY_DROP = 1e-5        # ... a relative energy drop of this much: a stall, ...
 STALL_REMESHES_MAX = 5          # ... remeshed whatever the angles, at most this many times per run
 
 
@@ -75,14 +75,27 @@ class StepState:
     snaps: int = 0              # accepted τ-independent energy rises (BGN tangential snaps)
     bgn_best: float = math.inf  # lowest residual of the current post-ramp BGN phase ...
     bgn_best_step: int = 0      # ... and the step that reached it (stall detection)
-    normal_best: float = math.inf   # the same for the current normal-only phase (stall remeshing)
-    normal_best_step: int = 0
+    normal_best: float = math.inf   # residual, step and energy at the last progress of the
+    normal_best_step: int = 0       # current normal-only phase (stall remeshing)
+    normal_best_energy: float = math.inf
     stall_remeshes: int = 0
     converged: bool = False
     history: list = field(default_factory=list)
 
     def to_dict(self):
         return asdict(self)
+
+
+def note_normal_progress(state: StepState, phase: str) -> None:
+    """After a step taken in ``phase``: a normal-only step whose residual fell below 0.7× the
+    reference, or whose energy fell by STALL_ENERGY_DROP relative, is progress and becomes the
+    new reference (``maybe_remesh``'s stall test); any other phase clears the reference."""
+    if phase != "normal":
+        state.normal_best, state.normal_best_step, state.normal_best_energy = math.inf, state.step, math.inf
+    elif (state.stationarity < 0.7 * state.normal_best
+          or state.energy < state.normal_best_energy - STALL_ENERGY_DROP * abs(state.normal_best_energy)):
+        state.normal_best, state.normal_best_step = state.stationarity, state.step
+        state.normal_best_energy = state.energy
 
 
 class Stepper:
@@ -113,8 +126,11 @@ class Stepper:
         keep the mesh unless a triangle is within ``FLOOR_BAND_DEG`` of the angle floor
         ``min_angle_deg``, where every trial that moves it is rejected (a run stuck at τ ~ 1e-14);
         such floor remeshes, in either phase, have their own budget (``FLOOR_REMESHES_MAX``).
-        A normal-only phase that has stalled (no 0.7× drop of its residual in
-        ``NORMAL_STALL_STEPS``) is remeshed too, whatever its angles, with a budget of
+        A normal-only phase that has stalled (in ``NORMAL_STALL_STEPS`` steps neither a 0.7× drop
+        of the residual nor a relative energy drop of ``STALL_ENERGY_DROP``: the residual of a
+        slowly descending fold, level-3 (1.7, 0.9), sits at 2–4 for 500 steps while the energy
+        falls 1 % per 100 steps; a stalled run's energy wanders by 1e-6) is remeshed too, whatever
+        its angles, with a budget of
         ``STALL_REMESHES_MAX``, and with valences driven towards 6 (``improve_mesh``'s
         ``regular_valence``): in the level-3 phase diagram the stalled runs carried their residual
         on a few irregular vertices (valence 4 from edge splits, 9–10 from collapses at a neck;
@@ -146,7 +162,7 @@ class Stepper:
             return x
         if stalled:   # counted whether or not the mesh changes: the next try is a full stall away
             state.stall_remeshes += 1
-            state.normal_best, state.normal_best_step = math.inf, state.step
+            state.normal_best, state.normal_best_step, state.normal_best_energy = math.inf, state.step, math.inf
         xn, cn, rep = improve_mesh(x, self.cells, target_edge=state.target_edge,
                                    min_angle_deg=p.remesh_min_angle_deg + 5, max_passes=3, regular_valence=stalled)
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
@@ -331,10 +347,7 @@ class Stepper:
         state.pressure = float(-lam[1]) if len(lam) > 1 else 0.0
         state.energy = self.total_energy(xn)
         min_angle = float(surface.triangle_angles_deg(xn, self.cells).min())
-        if phase != "normal":
-            state.normal_best, state.normal_best_step = math.inf, state.step
-        elif state.stationarity < 0.7 * state.normal_best:
-            state.normal_best, state.normal_best_step = state.stationarity, state.step
+        note_normal_progress(state, phase)
         if phase == "bgn":
             ramp = self.ramping(state)
             state.tangential_streak = state.tangential_streak + 1 if (tangential and not ramp) else 0

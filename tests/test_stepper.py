@@ -10,7 +10,7 @@ from fenics_membrane.mesh import MembraneMesh
 from fenics_membrane.model import DiscreteModel
 from fenics_membrane.params import ContainerParams, SolverParams, StepperParams, TargetParams
 from fenics_membrane.solver import LinearSolver
-from fenics_membrane.stepper import Stepper
+from fenics_membrane.stepper import Stepper, StepState
 
 FREE = Container(ContainerParams(enabled=False))
 
@@ -110,7 +110,6 @@ def test_anderson_point_must_keep_the_angle_floor():
 
 
 def _state_at(st, x):
-    from fenics_membrane.stepper import StepState
     return StepState(area0=surface.surface_area(x, st.cells), volume0=surface.enclosed_volume(x, st.cells),
                      energy=1.0, ramp_s=1.0)
 
@@ -159,9 +158,10 @@ def test_normal_steps_remesh_only_at_the_angle_floor():
 
 
 def test_stalled_normal_phase_is_remeshed_whatever_its_angles():
-    """A normal-only phase whose residual has not dropped 0.7× in NORMAL_STALL_STEPS steps is
-    remeshed although its 9° triangle is above the floor band and the post-ramp budget is spent;
-    the stall counter restarts, and after STALL_REMESHES_MAX such remeshes it is left alone."""
+    """A normal-only phase whose residual has not dropped 0.7× (nor its energy) in
+    NORMAL_STALL_STEPS steps is remeshed although its 9° triangle is above the floor band and the
+    post-ramp budget is spent; the stall counter restarts, and after STALL_REMESHES_MAX such
+    remeshes it is left alone."""
     from fenics_membrane.stepper import NORMAL_STALL_STEPS, STALL_REMESHES_MAX
     x, c = _sliver_sphere(9.0)
     for since, tried, remeshed in ((NORMAL_STALL_STEPS - 1, 0, False), (NORMAL_STALL_STEPS, 0, True),
@@ -170,12 +170,32 @@ def test_stalled_normal_phase_is_remeshed_whatever_its_angles():
         state = _state_at(st, st.model.mesh.x0)
         state.phase, state.step, state.remeshes_after_ramp = "normal", 500, 2
         state.normal_best, state.normal_best_step, state.stall_remeshes = 1e-3, 500 - since, tried
+        state.normal_best_energy = 1.0
         x0 = st.model.mesh.x0
         y = st.maybe_remesh(x0, state)
         assert (y is not x0) == remeshed and state.remeshes == int(remeshed)
         if remeshed:
             assert state.stall_remeshes == 1 and state.normal_best_step == 500
             assert surface.triangle_angles_deg(y, st.cells).min() > 14
+
+
+def test_a_falling_energy_is_progress_for_the_stall_test():
+    """A normal-only step counts as progress if its residual fell 0.7× or its energy fell by
+    STALL_ENERGY_DROP relative (a slowly descending fold); a flat energy with a flat residual
+    is not; a BGN step clears the reference."""
+    from fenics_membrane.stepper import STALL_ENERGY_DROP, note_normal_progress
+    state = StepState(step=300, stationarity=0.9, energy=10.0 * (1 - 2 * STALL_ENERGY_DROP))
+    state.normal_best, state.normal_best_step, state.normal_best_energy = 1.0, 100, 10.0
+    note_normal_progress(state, "normal")
+    assert state.normal_best_step == 300 and state.normal_best_energy == state.energy
+    state.step, state.energy = 301, state.energy * (1 - 0.1 * STALL_ENERGY_DROP)
+    note_normal_progress(state, "normal")
+    assert state.normal_best_step == 300                        # flat: no progress
+    state.step, state.stationarity = 302, 0.5                    # 0.5 < 0.7 · 0.9
+    note_normal_progress(state, "normal")
+    assert (state.normal_best_step, state.normal_best) == (302, 0.5)
+    note_normal_progress(state, "bgn")
+    assert state.normal_best == math.inf
 
 
 def test_start_mesh_below_the_remesh_threshold_is_remeshed_first():
