@@ -51,10 +51,10 @@ RETRIES = [
     ("remesh_retry", lambda s, p: str(s.get("status", "")).startswith("diverged") and s.get("retry_stage") == RETRY_DIR,
      PHASE_PROTOCOL["high_growth"]),
 ]
-# Last pass: a point that reached its step cap without converging (stationarity 1e-3–1e-1 at
-# 1000 steps: the slow final creep of a contact fold) continues from its checkpoint, with the
-# parameters it ran with, up to CONTINUE_FACTOR × the cap, in OUT/continued/ (in the v6 diagram
-# restarts to 2500 steps converged (1.5, 0.8) at step 1557 and (1.7, 0.7) at 1843).
+# Last pass: a point that reached its step cap without converging continues from its
+# checkpoint, with the parameters it ran with, up to CONTINUE_FACTOR × the cap, in
+# OUT/continued/ (level-3 diagram v10: four of the 35 points converge only here, at steps
+# 1097–1557; docs/phase_diagram.md).
 CONTINUE_DIR = "continued"
 CONTINUE_FACTOR = 2.5
 
@@ -268,7 +268,8 @@ def phase_diagram_command(args) -> int:
     points that finished (or diverged) with the same parameters are not run again.
     Optional args (read with getattr): level (default 3), stiffness, max_steps, contact
     (on/off/a₀), remesh (degrees), continue_factor (default CONTINUE_FACTOR), workers,
-    ranks_per_point (MPI groups under mpirun; world rank 0 writes the table and figure). Exit code 0 if every point is valid, else 1."""
+    ranks_per_point (MPI groups under mpirun; world rank 0 writes the table and figure).
+    Exit code 0 if every point is valid, else 1."""
     t0 = time.perf_counter()
     root = parallel.is_world_root()
     a_vals, v_vals = parse_range(args.a), parse_range(args.v)
