@@ -155,14 +155,23 @@ class LinearSolver:
         j = 0
         while j < cols.shape[1]:
             b.setArray(cols[r0:r1, j])
-            self.ksp.solve(b, z)
+            try:
+                self.ksp.solve(b, z)
+            except PETSc.Error as e:     # e.g. MUMPS INFOG(1) = −3 in its solve phase
+                self._new_ksp()
+                raise SolverError(f"linear solve failed in PETSc: {e}") from None
             reason = self.ksp.getConvergedReason()
             if reason == PETSc.KSP.ConvergedReason.DIVERGED_PCSETUP_FAILED and self._mumps_workspace_failed():
                 continue                           # refactor with more workspace, same column
             self.iterations.append(self.ksp.getIterationNumber())
             if reason < 0:
-                raise SolverError(f"linear solve failed: KSP reason {reason}, "
-                                  f"{self.ksp.getIterationNumber()} iterations, residual {self.ksp.getResidualNorm():.3e}")
+                message = (f"linear solve failed: KSP reason {reason}, {self.ksp.getIterationNumber()} "
+                           f"iterations, residual {self.ksp.getResidualNorm():.3e}")
+                # a KSP whose factorisation failed keeps a dead factor: the next solve on the same
+                # pattern (a smaller τ) would call MUMPS's solve phase on it (INFOG(1) = −3, a
+                # PETSc error that ended a level-4 run)
+                self._new_ksp()
+                raise SolverError(message)
             gather.scatter(z, z_all, addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
             out[:, j] = z_all.getArray()
             j += 1

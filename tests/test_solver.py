@@ -2,6 +2,7 @@
 import math
 
 import numpy as np
+import scipy.sparse as sp
 import pytest
 
 from fenics_membrane import surface
@@ -99,6 +100,23 @@ def test_mumps_workspace_failure_is_retried_with_more_workspace(free):
     z = solver.solve(b)
     assert solver.mumps_workspace == 80
     assert np.linalg.norm(A @ z - b) <= 1e-10 * np.linalg.norm(b)
+
+
+def test_a_failed_factorisation_does_not_poison_the_next_solve():
+    """A singular matrix (a zero row) fails MUMPS's factorisation: SolverError. The next matrix
+    on the same pattern must solve — the failed KSP used to keep its dead factor, and MUMPS's
+    solve phase then raised a PETSc error (INFOG(1) = −3) that ended a level-4 run."""
+    n = 50
+    A = sp.diags([np.full(n - 1, -1.0), np.full(n, 2.5), np.full(n - 1, -1.3)], [-1, 0, 1]).tocsr()
+    B = A.copy()
+    B.data[B.indptr[10]:B.indptr[11]] = 0.0
+    solver = LinearSolver(SolverParams())
+    solver.set_matrix(B)
+    with pytest.raises(SolverError, match="KSP reason"):
+        solver.solve(np.ones(n))
+    solver.set_matrix(A)
+    z = solver.solve(np.ones(n))
+    assert np.linalg.norm(A @ z - 1) <= 1e-12 * np.sqrt(n)
 
 
 def test_krylov_failure_is_a_solver_error(free):
