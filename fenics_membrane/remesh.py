@@ -383,16 +383,12 @@ def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: floa
         x, cells, nc = collapse_edges(x, cells, target, collapse_factor, split_factor,
                                       max_valence=8 if regular_valence else None)
         nf = 0
-        for _ in range(5):
-            x, cells, k = flip_edges(x, cells, max_dihedral_deg)
-            nf += k
-            if not k:
-                break
-        for _ in range(5 if regular_valence else 0):
-            x, cells, k = flip_valence(x, cells, max_dihedral_deg)
-            nf += k
-            if not k:
-                break
+        for flip in (flip_edges, flip_valence) if regular_valence else (flip_edges,):
+            for _ in range(5):
+                x, cells, k = flip(x, cells, max_dihedral_deg)
+                nf += k
+                if not k:
+                    break
         x, cells, nm = smooth_tangential(x, cells, smooth_lam)
         rep["passes"] = p + 1
         rep["splits"] += ns; rep["collapses"] += nc; rep["flips"] += nf; rep["smoothed"] += nm

@@ -86,12 +86,17 @@ class StepState:
         return asdict(self)
 
 
+def clear_normal_progress(state: StepState) -> None:
+    """No reference yet: the stall window of the normal-only phase starts at this step."""
+    state.normal_best, state.normal_best_step, state.normal_best_energy = math.inf, state.step, math.inf
+
+
 def note_normal_progress(state: StepState, phase: str) -> None:
     """After a step taken in ``phase``: a normal-only step whose residual fell below 0.7× the
     reference, or whose energy fell by STALL_ENERGY_DROP relative, is progress and becomes the
     new reference (``maybe_remesh``'s stall test); any other phase clears the reference."""
     if phase != "normal":
-        state.normal_best, state.normal_best_step, state.normal_best_energy = math.inf, state.step, math.inf
+        clear_normal_progress(state)
     elif (state.stationarity < 0.7 * state.normal_best
           or state.energy < state.normal_best_energy - STALL_ENERGY_DROP * abs(state.normal_best_energy)):
         state.normal_best, state.normal_best_step = state.stationarity, state.step
@@ -130,12 +135,11 @@ class Stepper:
         of the residual nor a relative energy drop of ``STALL_ENERGY_DROP``: the residual of a
         slowly descending fold, level-3 (1.7, 0.9), sits at 2–4 for 500 steps while the energy
         falls 1 % per 100 steps; a stalled run's energy wanders by 1e-6) is remeshed too, whatever
-        its angles, with a budget of
-        ``STALL_REMESHES_MAX``, and with valences driven towards 6 (``improve_mesh``'s
-        ``regular_valence``): in the level-3 phase diagram the stalled runs carried their residual
-        on a few irregular vertices (valence 4 from edge splits, 9–10 from collapses at a neck;
-        at (1.6, 0.9) level 4 on 8–10° triangles at a fold) that no trigger above caught once the
-        post-ramp budget was spent.
+        its angles, with a budget of ``STALL_REMESHES_MAX``, and with valences driven towards 6
+        (``improve_mesh``'s ``regular_valence``): in the level-3 phase diagram the stalled runs
+        carried their residual on a few irregular vertices (valence 4 from edge splits, 9–10 from
+        collapses at a neck; at (1.6, 0.9) level 4 on 8–10° triangles at a fold) that no trigger
+        above caught once the post-ramp budget was spent.
         Also called before the first step (not counted), so a start mesh below the threshold is
         remeshed.
         κ⃗ is recomputed from (1.1) at the next step.
@@ -162,7 +166,7 @@ class Stepper:
             return x
         if stalled:   # counted whether or not the mesh changes: the next try is a full stall away
             state.stall_remeshes += 1
-            state.normal_best, state.normal_best_step, state.normal_best_energy = math.inf, state.step, math.inf
+            clear_normal_progress(state)
         xn, cn, rep = improve_mesh(x, self.cells, target_edge=state.target_edge,
                                    min_angle_deg=p.remesh_min_angle_deg + 5, max_passes=3, regular_valence=stalled)
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
