@@ -359,6 +359,26 @@ class SelfContact:
                 "min_gap": float(pr["d"].min()) if len(pr["d"]) else float("inf"),
                 "n_pairs": int(len(pr["vi"]))}
 
+    def smallest_gap(self, x, cells) -> float:
+        """min_i s_i, s_i = d_i/d̂ the soft gap of vertex i in barrier units (∞: no pair within d̂;
+        ≤ 0: infinite barrier)."""
+        if not self.params.enabled:
+            return float("inf")
+        ds = self.pairs(x, cells)["ds"]
+        return float(ds.min() / self.dhat) if len(ds) else float("inf")
+
+    def points_closer_than(self, x, cells, s: float) -> np.ndarray:
+        """(M,3) the vertices with soft gap s_i < s and the closest points of their candidate
+        triangles: where the two sheets come within s·d̂ of each other."""
+        if not self.params.enabled:
+            return np.zeros((0, 3))
+        pr = self.pairs(x, cells)
+        close = np.flatnonzero(pr["ds"] < s * self.dhat)
+        pair = np.isin(pr["grp"], close)
+        P = np.asarray(x, float)[np.asarray(cells)[pr["t"][pair]]]
+        feet = np.einsum("pj,pjk->pk", pr["lam"][pair], P)
+        return np.vstack([np.asarray(x, float)[pr["vi"][close]], feet])
+
     # ------------------------------------------------------------ step limiting
     def max_step_fraction(self, x, dx, cells, eta: float = 0.5, reach: float | None = None) -> float:
         """Largest α ∈ (0, 1] such that along x + a·dx, 0 ≤ a ≤ α, no non-neighbouring

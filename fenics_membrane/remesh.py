@@ -23,14 +23,16 @@ new self-intersections:
 
 Batches of operations are applied at once on disjoint vertex neighbourhoods; any operation whose
 new triangles intersect another triangle (oracle ``intersection.find_self_intersections``) is
-undone and the batch re-applied. ``improve_mesh`` drives the passes; ``needs_remesh`` is the
-trigger.
+undone and the batch re-applied. Every operation takes an optional ``frozen`` (N,) mask of
+vertices it must leave as they are (no split, collapse or flip touches them, smoothing does not
+move them). ``improve_mesh`` drives the passes; ``needs_remesh`` is the trigger.
 """
 from __future__ import annotations
 
 import logging
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from . import surface
 from .intersection import find_self_intersections
@@ -143,7 +145,7 @@ def _greedy(order, locks):
 
 # ---------------------------------------------------------------- operations
 
-def _flippable(x, cells, max_dihedral_deg):
+def _flippable(x, cells, max_dihedral_deg, frozen=None):
     """Edge topology and, per edge ab (faces abc, bad), whether the flip to cd is admissible
     (both old and new pairs within ``max_dihedral_deg``, the new faces not folded over the old
     ones, cd not an edge yet, a and b keep valence ≥ 3), the Delaunay violation ∠c + ∠d − π, and
@@ -163,6 +165,8 @@ def _flippable(x, cells, max_dihedral_deg):
     cd = c.astype(np.int64) * n + d
     pos = np.minimum(np.searchsorted(top["keys"], cd), len(top["keys"]) - 1)
     ok &= top["keys"][pos] != cd
+    if frozen is not None:
+        ok &= ~(frozen[a] | frozen[b] | frozen[c] | frozen[d])
     old_min = np.minimum(ang1.min(1), ang2.min(1))
     new_min = np.minimum(_angles(xa, xd, xc).min(1), _angles(xd, xb, xc).min(1))
     return top, ok, ang1[:, 2] + ang2[:, 2] - np.pi, old_min, new_min
@@ -178,11 +182,11 @@ def _flip(x, cells, top, cand):
     return _apply(x, cells, ops)
 
 
-def flip_edges(x, cells, max_dihedral_deg: float = 15.0, tol_deg: float = 1e-3):
+def flip_edges(x, cells, max_dihedral_deg: float = 15.0, tol_deg: float = 1e-3, frozen=None):
     """One batch of Delaunay / min-angle improving flips with small dihedral angles.
 
     Returns (x, cells, number of flips)."""
-    top, ok, viol, old_min, new_min = _flippable(x, cells, max_dihedral_deg)
+    top, ok, viol, old_min, new_min = _flippable(x, cells, max_dihedral_deg, frozen)
     cand = np.flatnonzero(ok & (viol > np.radians(tol_deg)) & (new_min > old_min))
     return _flip(x, cells, top, cand[np.argsort(-viol[cand])])
 
@@ -192,7 +196,7 @@ def _valence_cost(v):
     return (v - 6) ** 2 + 10 * (v <= 4)
 
 
-def flip_valence(x, cells, max_dihedral_deg: float = 15.0, min_angle_deg: float = 20.0):
+def flip_valence(x, cells, max_dihedral_deg: float = 15.0, min_angle_deg: float = 20.0, frozen=None):
     """One batch of flips ab → cd that lower Σ_{a,b,c,d} ``_valence_cost`` (a, b lose an edge,
     c, d gain one) while the pair's smallest angle stays ≥ min(its old value, ``min_angle_deg``).
     Irregular vertices are weak spots of the lumped-curvature energy: in the level-3 phase
@@ -200,7 +204,7 @@ def flip_valence(x, cells, max_dihedral_deg: float = 15.0, min_angle_deg: float 
     edge split makes one) and, once those were gone, on the valence-9/10 vertices of a mouth.
 
     Returns (x, cells, number of flips)."""
-    top, ok, _, old_min, new_min = _flippable(x, cells, max_dihedral_deg)
+    top, ok, _, old_min, new_min = _flippable(x, cells, max_dihedral_deg, frozen)
     (a, b), c, d = top["e"].T, top["c"], top["d"]
     v = top["valence"]
     gain = sum(_valence_cost(v[p]) - _valence_cost(v[p] + s) for p, s in ((a, -1), (b, -1), (c, 1), (d, 1)))
@@ -209,14 +213,17 @@ def flip_valence(x, cells, max_dihedral_deg: float = 15.0, min_angle_deg: float 
     return _flip(x, cells, top, cand[np.lexsort((-new_min[cand], -gain[cand]))])
 
 
-def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0):
+def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0, frozen=None):
     """Split edges longer than factor·target at the curved midpoint (one batch, longest first).
 
     Returns (x, cells, number of splits)."""
     top = edge_topology(cells, len(x))
     (a, b), c, d = top["e"].T, top["c"], top["d"]
     L = np.linalg.norm(x[a] - x[b], axis=1)
-    cand = np.flatnonzero(L > factor * target)
+    long = L > factor * target
+    if frozen is not None:
+        long &= ~(frozen[a] | frozen[b] | frozen[c] | frozen[d])   # nor the triangles at them
+    cand = np.flatnonzero(long)
     cand = cand[np.argsort(-L[cand])]
     quad = np.stack([a, b, c, d], 1)
     chosen = _greedy(cand, lambda k: quad[k])
@@ -230,7 +237,7 @@ def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0):
 
 
 def collapse_edges(x, cells, target: float, factor: float = 0.8, split_factor: float = 4.0 / 3.0,
-                   max_normal_turn_deg: float = 30.0, max_valence: int | None = None):
+                   max_normal_turn_deg: float = 30.0, max_valence: int | None = None, frozen=None):
     """Collapse edges shorter than factor·target to the curved midpoint (one batch, shortest
     first), with the link condition and fold / quality / long-edge checks; with ``max_valence``
     the merged vertex keeps valence ≤ it (collapses at a narrow neck made valence-9/10 vertices,
@@ -249,7 +256,7 @@ def collapse_edges(x, cells, target: float, factor: float = 0.8, split_factor: f
     om = surface.vertex_normals(x, cells)
     val = top["valence"]
     cmin = np.cos(np.radians(max_normal_turn_deg))
-    taken = np.zeros(n, bool)
+    taken = np.zeros(n, bool) if frozen is None else frozen.copy()   # a frozen ring is never taken
     ops = []
     for k in cand:
         ia, ib = a[k], b[k]
@@ -283,7 +290,7 @@ def collapse_edges(x, cells, target: float, factor: float = 0.8, split_factor: f
     return _apply(x, cells, ops)
 
 
-def smooth_tangential(x, cells, lam: float = 0.5, max_normal_turn_deg: float = 30.0):
+def smooth_tangential(x, cells, lam: float = 0.5, max_normal_turn_deg: float = 30.0, frozen=None):
     """One tangential smoothing step towards area-weighted centroids (folds and intersections
     undone vertex-wise). Returns (x, cells, number of moved vertices)."""
     n = len(x)
@@ -296,6 +303,8 @@ def smooth_tangential(x, cells, lam: float = 0.5, max_normal_turn_deg: float = 3
     dv = cbar - x
     dv -= np.einsum("ij,ij->i", dv, om)[:, None] * om
     dv *= lam
+    if frozen is not None:
+        dv[frozen] = 0.0
     nold = fa / A[:, None]
     cmin = np.cos(np.radians(max_normal_turn_deg))
     amin_old = _angles(*(x[cells[:, j]] for j in range(3))).min(1)
@@ -351,10 +360,22 @@ def needs_remesh(x, cells, min_angle_deg: float = 15.0, max_edge_ratio: float | 
     return False
 
 
+def frozen_mask(x, keep_near) -> np.ndarray | None:
+    """(N,) True for the vertices within ``radius`` of one of ``points``, keep_near = (points,
+    radius); None for keep_near None."""
+    if keep_near is None:
+        return None
+    points, radius = keep_near
+    if not len(points):
+        return np.zeros(len(x), bool)
+    d, _ = cKDTree(np.asarray(points, float).reshape(-1, 3)).query(x, distance_upper_bound=radius)
+    return np.isfinite(d)
+
+
 def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: float = 20.0,
                  max_passes: int = 10, split_factor: float = 4.0 / 3.0, collapse_factor: float = 0.8,
                  max_dihedral_deg: float = 15.0, smooth_lam: float = 0.5, check: bool = True,
-                 regular_valence: bool = False):
+                 regular_valence: bool = False, keep_near=None):
     """Passes of split → collapse → flip → tangential smoothing until the smallest angle
     reaches ``min_angle_deg`` with no edge left to split or collapse, or a pass changes no
     connectivity and no longer raises the smallest angle.
@@ -368,6 +389,9 @@ def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: floa
             in the level-3 phase diagram it converged six points that had stalled, but lost
             the three folded high-v points ((1.6, 0.9), (1.7, 0.8), (1.7, 0.9); contact limiter);
             the stepper uses it for its stall remeshes.
+        keep_near: None or (points (M,3), radius): vertices within radius of a point are frozen
+            in every operation (the stepper's remesh keeps the surface as it is where a change
+            would close a gap between sheets).
     Returns:
         (x, cells, report) with report = {passes, splits, collapses, flips, smoothed,
         min_angle_before, min_angle_after, n_vertices_before, n_vertices_after}.
@@ -379,17 +403,18 @@ def improve_mesh(x, cells, target_edge: float | None = None, min_angle_deg: floa
            "min_angle_before": smallest_angle_deg(x, cells), "n_vertices_before": len(x)}
     last = rep["min_angle_before"]
     for p in range(max_passes):
-        x, cells, ns = split_edges(x, cells, target, split_factor)
+        x, cells, ns = split_edges(x, cells, target, split_factor, frozen=frozen_mask(x, keep_near))
         x, cells, nc = collapse_edges(x, cells, target, collapse_factor, split_factor,
-                                      max_valence=8 if regular_valence else None)
+                                      max_valence=8 if regular_valence else None,
+                                      frozen=frozen_mask(x, keep_near))
         nf = 0
         for flip in (flip_edges, flip_valence) if regular_valence else (flip_edges,):
             for _ in range(5):
-                x, cells, k = flip(x, cells, max_dihedral_deg)
+                x, cells, k = flip(x, cells, max_dihedral_deg, frozen=frozen_mask(x, keep_near))
                 nf += k
                 if not k:
                     break
-        x, cells, nm = smooth_tangential(x, cells, smooth_lam)
+        x, cells, nm = smooth_tangential(x, cells, smooth_lam, frozen=frozen_mask(x, keep_near))
         rep["passes"] = p + 1
         rep["splits"] += ns; rep["collapses"] += nc; rep["flips"] += nf; rep["smoothed"] += nm
         now = smallest_angle_deg(x, cells)

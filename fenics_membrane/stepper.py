@@ -48,6 +48,8 @@ FLOOR_REMESHES_MAX = 10         # ... at most this many times per run
 NORMAL_STALL_STEPS = 200        # normal-only steps with neither a 0.7x drop of the residual nor ...
 STALL_ENERGY_DROP = 1e-5        # ... a relative energy drop of this much: a stall, ...
 STALL_REMESHES_MAX = 5          # ... remeshed whatever the angles, at most this many times per run
+REMESH_GAP_KEEP = 0.5           # a remesh keeps every soft gap ≥ this × min(the old smallest gap, d̂) ...
+REMESH_GAP_TRIES = 3            # ... freezing where it closed one and remeshing again, at most this often
 
 
 @dataclass
@@ -167,8 +169,8 @@ class Stepper:
         if stalled:   # counted whether or not the mesh changes: the next try is a full stall away
             state.stall_remeshes += 1
             clear_normal_progress(state)
-        xn, cn, rep = improve_mesh(x, self.cells, target_edge=state.target_edge,
-                                   min_angle_deg=p.remesh_min_angle_deg + 5, max_passes=3, regular_valence=stalled)
+        xn, cn, rep = self.remesh_keeping_gaps(x, state.target_edge, min_angle_deg=p.remesh_min_angle_deg + 5,
+                                               max_passes=3, regular_valence=stalled)
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
             return x
         state.remeshes += 1
@@ -180,6 +182,32 @@ class Stepper:
                  rep["n_vertices_after"])
         self._use(self.model_factory(xn, cn))
         return self.model.mesh.x0.copy()
+
+    def remesh_keeping_gaps(self, x, target_edge: float, **kw):
+        """``improve_mesh`` that closes no gap between sheets: with s = d/d̂ the soft gaps of the
+        penalties that have them (``smallest_gap``, self-contact), the remeshed surface must keep
+        s ≥ REMESH_GAP_KEEP · min(s_min(old), 1). A split midpoint or a smoothed vertex at a fold
+        can land next to the opposite sheet; at s ≤ 0 the barrier is infinite and its gradient
+        NaN, and the run cannot take another step (level-4 (1.7, 0.9), fifth session: every trial
+        after a floor remesh non-finite). Where a gap closed (``points_closer_than``, both sheets),
+        the surface within 2 target edges is frozen and the remesh redone, at most
+        REMESH_GAP_TRIES times; if that does not help, the surface is returned unchanged."""
+        gapped = [t for t in self.penalties if hasattr(t, "smallest_gap")]
+        floor = REMESH_GAP_KEEP * min([t.smallest_gap(x, self.cells) for t in gapped] + [1.0])
+        keep = np.zeros((0, 3))
+        for attempt in range(REMESH_GAP_TRIES + 1):
+            xn, cn, rep = improve_mesh(x, self.cells, target_edge=target_edge,
+                                       keep_near=(keep, 2.0 * target_edge) if len(keep) else None, **kw)
+            closed = [t.points_closer_than(xn, cn, floor) for t in gapped]
+            closed = np.vstack(closed) if closed else np.zeros((0, 3))
+            if not len(closed):
+                return xn, cn, rep
+            log.info("remesh closed a gap between sheets below %.3g d̂ at %d points; frozen there, remeshing again",
+                     floor, len(closed))
+            keep = np.vstack([keep, closed])
+        log.warning("remesh kept the old surface: it closes a gap between sheets wherever it is frozen")
+        rep = dict(rep, splits=0, collapses=0, flips=0, min_angle_after=rep["min_angle_before"])
+        return x, self.cells, rep
 
     # ------------------------------------------------------------------ pieces
     def geometry(self, x) -> Geometry:

@@ -139,6 +139,20 @@ def test_soft_distance_of_a_vertex_facing_a_vertex():
     assert sc.report(x, c)["min_gap"] == pytest.approx(0.05, rel=1e-12)
 
 
+def test_smallest_gap_and_where_the_sheets_are_closer():
+    """Aligned sheets 0.05 apart, d̂ = 0.1: the smallest soft gap is (0.05 − ε ln 6)/d̂ (a vertex
+    facing a valence-6 vertex, above); points_closer_than(s) gives, for s just above it, points
+    on both sheets (vertices and their feet on the other sheet), for s at it none."""
+    x, c, n = two_sheets(6, 0.1, 0.05)
+    sc = SelfContact(ON, h=0.1)
+    s = sc.smallest_gap(x, c)
+    assert s == pytest.approx((0.05 - ON.smoothing * 0.1 * np.log(6)) / 0.1, rel=1e-9)
+    assert len(sc.points_closer_than(x, c, s)) == 0
+    P = sc.points_closer_than(x, c, s + 1e-9)
+    assert len(P) >= 2 and set(np.round(P[:, 2], 12)) == {0.0, 0.05}
+    assert SelfContact(ContactParams(enabled=False), h=0.1).smallest_gap(x, c) == np.inf
+
+
 def test_gauss_newton_matrix_is_the_curvature_of_rigid_approaches():
     """Aligned sheets (every pair's normal along z, masses fixed under translation): P(δ)
     depends only on the soft distances, so d²P/dδ² = vᵀHv exactly for (i) the lower sheet

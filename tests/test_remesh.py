@@ -2,6 +2,7 @@
 driver raises the smallest angle of a distorted icosphere and keeps vertices on the sphere."""
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from fenics_membrane import remesh, surface
 from fenics_membrane.intersection import count_self_intersections
@@ -143,3 +144,26 @@ def test_refine_uniform_curved_midpoints():
     surface.check_closed_sphere(y, d)
     err, err_flat = (np.abs(np.linalg.norm(z, axis=1) - 1).max() for z in (y, yf))
     assert err < err_flat / 7, (err, err_flat)
+
+
+def test_frozen_vertices_are_left_as_they_are(bad):
+    """improve_mesh with keep_near = (points, r): every vertex within r of a point keeps its
+    position and its triangles (no split, collapse or flip touches it, smoothing does not move
+    it), while the rest of the distorted sphere is remeshed."""
+    x, c, h = bad
+    keep = (x[:3], 2.5 * h)
+    inside = remesh.frozen_mask(x, keep)
+    assert 5 < inside.sum() < len(x) // 4
+    y, d, rep = remesh.improve_mesh(x, c, min_angle_deg=25, max_passes=4, keep_near=keep)
+    assert_valid(y, d)
+    assert rep["splits"] + rep["collapses"] > 0
+    # each frozen vertex is still there, at the same position ...
+    dist, where = cKDTree(y).query(x[inside])
+    assert dist.max() == 0.0
+    new_id = np.full(len(x), -1)
+    new_id[inside] = where
+    # ... with as many triangles around it, and every triangle of frozen vertices kept
+    assert np.array_equal(np.bincount(c.ravel(), minlength=len(x))[inside],
+                          np.bincount(d.ravel(), minlength=len(y))[where])
+    kept = {tuple(sorted(t)) for t in d.tolist()}
+    assert all(tuple(sorted(new_id[t])) in kept for t in c[inside[c].all(1)])

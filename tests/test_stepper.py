@@ -215,3 +215,54 @@ def test_start_mesh_below_the_remesh_threshold_is_remeshed_first():
     assert state.remeshes_after_ramp == 0          # the start's remesh does not use up the budget
     assert seen[-1][:2] == (len(x1), len(st.cells))
     assert surface.triangle_angles_deg(x1, st.cells).min() > 12
+
+
+def _closing_remesher(respect_frozen: bool, dhat: float):
+    """improve_mesh followed by a defect: the top-sheet vertex nearest the axis of a pancake
+    dropped to 0.05 d̂ above the bottom sheet (as a split midpoint or a smoothed vertex at a fold
+    can land next to the opposite sheet) — unless ``respect_frozen`` and it is frozen."""
+    from fenics_membrane.remesh import frozen_mask, improve_mesh
+
+    def remesher(x, cells, keep_near=None, **kw):
+        y, c, rep = improve_mesh(x, cells, keep_near=keep_near, **kw)
+        top = np.flatnonzero(y[:, 2] > 0)
+        i = top[np.argmin(np.linalg.norm(y[top, :2], axis=1))]
+        frozen = frozen_mask(y, keep_near)
+        if not (respect_frozen and frozen is not None and frozen[i]):
+            y = y.copy()
+            y[i, 2] = -0.1 + 0.05 * dhat
+        return y, c, rep
+    return remesher
+
+
+@pytest.mark.parametrize("respect_frozen", [True, False])
+def test_a_remesh_closes_no_gap_between_sheets(monkeypatch, respect_frozen):
+    """A remesh that would bring a vertex within 0.05 d̂ of the other sheet of a pancake (its
+    smallest soft gap is 0.33 d̂) is redone with the surface frozen where the gap closed; the
+    result keeps every gap ≥ REMESH_GAP_KEEP × the old one. A remesh that closes the gap
+    wherever it is frozen leaves the surface unchanged (at a soft gap ≤ 0 the run could not take
+    another step: infinite barrier, NaN gradient)."""
+    from fenics_membrane import stepper as stepper_module
+    from fenics_membrane.contact import SelfContact
+    from fenics_membrane.params import ContactParams
+    from fenics_membrane.stepper import REMESH_GAP_KEEP
+    x, c = surface.ellipsoid(3, (1.0, 1.0, 0.1))
+    h = surface.edge_lengths(x, c).mean()
+    contact = SelfContact(ContactParams(enabled=True), h=h)
+    st = Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE, contact],
+                 TargetParams(a=surface.surface_area(x, c) / (4 * math.pi)),
+                 StepperParams(ramp_steps=0, remesh_min_angle_deg=12.0), LinearSolver(SolverParams()),
+                 model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+    x0 = st.model.mesh.x0
+    s0 = contact.smallest_gap(x0, st.cells)
+    assert 0.3 < s0 < 1
+    y, cells, _ = _closing_remesher(False, contact.dhat)(x0, st.cells, min_angle_deg=17.0, max_passes=1)
+    assert contact.smallest_gap(y, cells) < 0.1
+    monkeypatch.setattr(stepper_module, "improve_mesh", _closing_remesher(respect_frozen, contact.dhat))
+    y, cells, rep = st.remesh_keeping_gaps(x0, h, min_angle_deg=17.0, max_passes=1)
+    if respect_frozen:
+        assert y is not x0
+        assert contact.smallest_gap(y, cells) >= REMESH_GAP_KEEP * s0
+    else:
+        assert y is x0 and cells is st.cells
+        assert rep["splits"] == rep["collapses"] == rep["flips"] == 0
