@@ -331,17 +331,23 @@ def smooth_tangential(x, cells, lam: float = 0.5, max_normal_turn_deg: float = 3
 
 # ---------------------------------------------------------------- driver
 
-def refine_uniform(x, cells, times: int = 1, curved: bool = True):
+def refine_uniform(x, cells, times: int = 1, curved: bool = True, flat_near=None):
     """``times`` 1-to-4 subdivisions at the curved (or, ``curved=False``, flat) edge midpoints:
     (x, cells) with 4^times the triangles. Flat midpoints keep the surface itself, hence every
-    gap between sheets; curved ones move it by O(h²) and may close a gap narrower than that."""
+    gap between sheets, but not its discrete energy: a coarse polyhedron's creases stay creases,
+    resolved by finer edges (level-3 stomatocyte-like (1.7, 0.9): e_b 2.995 → 5.963). Curved
+    ones smooth the creases but move the surface by O(h²) and may close a gap narrower than
+    that; ``flat_near`` = (points, radius) keeps the flat midpoint on the edges with an end
+    within radius of a point (where two sheets are close)."""
     for _ in range(times):
         om = surface.vertex_normals(x, cells)
         e = surface.unique_edges(cells)
         n = len(x)
+        flat = frozen_mask(x, flat_near)
         x, cells = surface.refine_midpoint(x, cells)
         if curved:
-            x[n:] = _curved_midpoint(x, om, e[:, 0], e[:, 1])
+            lifted = np.ones(len(e), bool) if flat is None else ~(flat[e[:, 0]] | flat[e[:, 1]])
+            x[n + np.flatnonzero(lifted)] = _curved_midpoint(x, om, e[lifted, 0], e[lifted, 1])
     return x, cells
 
 

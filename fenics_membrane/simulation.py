@@ -37,11 +37,27 @@ from .io import (TrajectoryWriter, read_checkpoint, read_surface, write_checkpoi
 from .mesh import MembraneMesh
 from .model import DiscreteModel
 from .remesh import refine_uniform
-from .params import RunParams
+from .params import ContactParams, RunParams
 from .solver import LinearSolver
 from .stepper import Stepper, StepState
 
 log = logging.getLogger(__name__)
+
+
+def refined_start(x, cells, times: int, contact: ContactParams):
+    """``times`` uniform refinements at curved midpoints (a grown shape's creases smoothed);
+    with self-contact on, flat midpoints within one edge of where two sheets are within the
+    barrier range d̂ = ``contact.distance`` · mean edge (a gap must not close), and flat ones
+    everywhere if the curved ones still make the surface intersect itself."""
+    if not contact.enabled:
+        return refine_uniform(x, cells, times)
+    h = float(surface.edge_lengths(x, cells).mean())
+    close = SelfContact(contact, h=h).points_closer_than(x, cells, 1.0)
+    y, c = refine_uniform(x, cells, times, flat_near=(close, h))
+    if count_self_intersections(y, c):
+        log.info("curved refinement intersects itself; flat midpoints everywhere")
+        return refine_uniform(x, cells, times, curved=False)
+    return y, c
 
 
 def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
@@ -68,8 +84,8 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
             else:
                 aspect = guess
         x = stretch(aspect)
-    if ini.refine:   # with self-contact on, flat midpoints: a gap between sheets must not close
-        x, cells = refine_uniform(x, cells, ini.refine, curved=not p.contact.enabled)
+    if ini.refine:
+        x, cells = refined_start(x, cells, ini.refine, p.contact)
     if ini.seed_depth > 0 and p.container.enabled and ini.shape == "sphere":
         c = x - x.mean(0)
         r = np.linalg.norm(c, axis=1)

@@ -114,3 +114,26 @@ def test_axis_ignores_inner_sheets_pressed_to_the_wall():
     C = np.vstack([c, cells2])
     axis, info = symmetry_axis(X, C, contact_tol=0.02)
     assert axis @ np.array([0, 0, 1.0]) > 0.999, axis
+
+
+def test_refined_start_is_flat_only_where_sheets_are_close():
+    """Stage 2's subdivision (``simulation.refined_start``) with the barrier on: a pancake
+    (level-3 spheroid with semi-axes 1, 1, 0.1) has its two sheets within d̂ of each other over
+    most of its faces; there the midpoints stay flat, so its smallest soft gap is the flat
+    subdivision's; the curved midpoints elsewhere (the rim) smooth the coarse creases."""
+    from fenics_membrane.contact import SelfContact
+    from fenics_membrane.params import ContactParams
+    from fenics_membrane.simulation import refined_start
+    from fenics_membrane.intersection import count_self_intersections
+    x, c = surface.ellipsoid(3, (1.0, 1.0, 0.1))
+    on = ContactParams(enabled=True)
+    y, d = refined_start(x, c, 1, on)
+    e = surface.unique_edges(c)
+    flat = np.all(np.isclose(y[len(x):], 0.5 * (x[e[:, 0]] + x[e[:, 1]]), rtol=0, atol=1e-14), axis=1)
+    assert 0.5 * len(e) < flat.sum() < len(e)
+    h = surface.edge_lengths(y, d).mean()
+    assert SelfContact(on, h=h).smallest_gap(y, d) == pytest.approx(
+        SelfContact(on, h=h).smallest_gap(*surface.refine_midpoint(x, c)), rel=1e-12)
+    assert count_self_intersections(y, d) == 0
+    y_off, _ = refined_start(x, c, 1, ContactParams(enabled=False))   # no barrier: curved everywhere
+    assert not np.any(np.all(np.isclose(y_off[len(x):], 0.5 * (x[e[:, 0]] + x[e[:, 1]]), rtol=0, atol=1e-14), axis=1))

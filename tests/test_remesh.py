@@ -146,6 +146,23 @@ def test_refine_uniform_curved_midpoints():
     assert err < err_flat / 7, (err, err_flat)
 
 
+def test_refine_uniform_keeps_flat_midpoints_near_given_points():
+    """flat_near = (points, r): the edges with an end within r of a point get the flat
+    midpoint (inside the unit sphere by ≈ L²/8), all others the curved one (5× closer to it)."""
+    from fenics_membrane.remesh import frozen_mask, refine_uniform
+    x, c = surface.icosphere(2)
+    x = x / np.linalg.norm(x, axis=1)[:, None]
+    near = (x[:1], 1e-6)                       # vertex 0 only
+    y, d = refine_uniform(x, c, flat_near=near)
+    e = surface.unique_edges(c)
+    at0 = np.any(e == 0, axis=1)
+    mid = y[len(x):]
+    assert np.allclose(mid[at0], 0.5 * (x[e[at0, 0]] + x[e[at0, 1]]), atol=1e-15)
+    chord = 1 - np.linalg.norm(0.5 * (x[e[:, 0]] + x[e[:, 1]]), axis=1)       # flat: ≈ L²/8 inside
+    assert np.all(np.abs(1 - np.linalg.norm(mid[~at0], axis=1)) < chord[~at0] / 5)
+    assert frozen_mask(x, near).sum() == 1
+
+
 def test_frozen_vertices_are_left_as_they_are(bad):
     """improve_mesh with keep_near = (points, r): every vertex within r of a point keeps its
     position and its triangles (no split, collapse or flip touches it, smoothing does not move
