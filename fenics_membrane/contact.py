@@ -24,10 +24,26 @@ Potential (a lumped single surface integral of the IPC barrier of the gap to the
     (r·ν_T)(r·ω_i) < 0 for r = x_i − p_T (this admits both the gap outside the membrane, e.g. a
     neck slit, and inside it, e.g. two flattened sheets), and dist < d̂.
 
+Edge–edge term: two creases can touch with every vertex still far from the other sheet
+(crossed ridge edges; at level 4 a stomatocyte's crease pair sat at 5·10⁻⁹ while every vertex
+gap was ≥ 3·10⁻⁴, and the step limiter, which sees edge–edge pairs, froze the run). So
+
+  P_e = (μ d̂ / 2) h² Σ_{(a,b)} β(d_ab / d_ref,ab),   d_ref = (Σ_{k ∈ ends} g_k^−p)^(−1/p),
+
+over pairs of non-neighbouring edges of facing sheets (edge normals ω_a0 + ω_a1), d_ab their
+segment distance, g_k = min(d_k, d̂) the soft gaps of the four ends, p = REF_POWER (a smooth
+minimum within 4^(−1/p) = 0.84 of the smallest, at any scale: an exponential soft minimum of
+width ε = 0.02 d̂ falls below zero when the gaps are ≪ ε, as in pressed level-4 folds, where
+the creases then went unseen). It vanishes (C²) wherever an
+edge pair is no closer than its ends, so flat or smoothly curved contact, whose vertex gaps are
+its edge gaps, keeps the pressure balance of P_s; it grows without bound as a crease pair closes.
+
 Exact gradient (Danskin: the closest point p = Σ λ_j y_j of T = (y_0, y_1, y_2) is optimal),
 per candidate pair (i, T) with n = (x_i − p)/d_iT:
   ∂P_s/∂x_i  += (μ/2) m_i β'(s_i) w_T n,   ∂P_s/∂y_j −= (μ/2) m_i β'(s_i) w_T λ_j n,
-  plus the mass variation (μ d̂/2) Σ_T (⅓ Σ_{j∈T} β_j) ∂|T|/∂x.
+  plus the mass variation (μ d̂/2) Σ_T (⅓ Σ_{j∈T} β_j) ∂|T|/∂x; for an edge pair with closest
+  points c_a = (1 − s) a₀ + s a₁, c_b = (1 − t) b₀ + t b₁ and n = (c_a − c_b)/d_ab, ∂d_ab is
+  n (1 − s, s, −(1 − t), −t) on (a₀, a₁, b₀, b₁), and d_ref contributes through the ends' d_k.
 C(i) is piecewise constant in x: the facing filter switching on inside d̂ is a jump of P_s (a
 set of measure zero); a triangle entering at d̂ changes d_i by at most ε e^{−(d̂ − min d)/ε}.
 
@@ -46,6 +62,7 @@ from . import surface
 from .params import ContactParams
 
 log = logging.getLogger(__name__)
+REF_POWER = 8.0     # the p-norm soft minimum of the edge–edge reference gap
 
 __all__ = ["SelfContact", "barrier", "barrier_derivative", "barrier_second_derivative",
            "closest_point_triangle", "segment_segment_distance", "ring_keys"]
@@ -124,6 +141,17 @@ def closest_point_triangle(p, a, b, c):
 
 def segment_segment_distance(p1, q1, p2, q2):
     """(M,) distances between segments p1q1 and p2q2 (M,3) (Ericson, RTCD §5.1.9)."""
+    return np.linalg.norm(segment_segment_offset(p1, q1, p2, q2), axis=1)
+
+
+def segment_segment_offset(p1, q1, p2, q2):
+    """(M,3) c₁ − c₂ for the closest points c₁ ∈ p1q1, c₂ ∈ p2q2 (Ericson, RTCD §5.1.9)."""
+    return segment_segment_closest(p1, q1, p2, q2)[0]
+
+
+def segment_segment_closest(p1, q1, p2, q2):
+    """(r, s, t): r = c₁ − c₂ (M,3) for the closest points c₁ = p1 + s(q1 − p1),
+    c₂ = p2 + t(q2 − p2), s, t ∈ [0, 1] (M,) (Ericson, RTCD §5.1.9)."""
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
     a, e, f = _dot(d1, d1), _dot(d2, d2), _dot(d2, r)
     c, b = _dot(d1, r), _dot(d1, d2)
@@ -134,7 +162,7 @@ def segment_segment_distance(p1, q1, p2, q2):
         lo, hi = t < 0, t > 1
         s = np.where(lo, np.clip(-c / a, 0, 1), np.where(hi, np.clip((b - c) / a, 0, 1), s))
         t = np.clip(t, 0, 1)
-    return np.linalg.norm(p1 + s[:, None] * d1 - p2 - t[:, None] * d2, axis=1)
+    return p1 + s[:, None] * d1 - p2 - t[:, None] * d2, s, t
 
 
 def ring_keys(cells: np.ndarray, n: int, k: int) -> np.ndarray:
@@ -215,7 +243,8 @@ class SelfContact:
         Returns dict with, per pair: i (P,) vertices, t (P,) triangles, d (P,) distances,
         lam (P,3) barycentric coordinates of the closest point, n (P,3) unit vectors
         (x_i − p)/d, w (P,) soft-minimum weights, grp (P,) index of the pair's vertex in vi;
-        per active vertex: vi (V,) vertex ids, ds (V,) soft distances d_i.
+        per active vertex: vi (V,) vertex ids, ds (V,) soft distances d_i; and "ee", the
+        active edge–edge pairs (``_edge_pairs``).
         """
         x = np.asarray(x, float)
         cells = np.asarray(cells, np.int64)
@@ -252,8 +281,46 @@ class SelfContact:
         z = np.bincount(grp, e, minlength=len(vi))
         out = {"i": i, "t": t, "d": d, "lam": lam, "n": r, "w": e / z[grp], "grp": grp,
                "vi": vi, "ds": dmin - eps * np.log(z)}
+        out["ee"] = self._edge_pairs(x, cells, keys, om, vi, out["ds"])
         self._last = (x.copy(), sig, out)
         return out
+
+    def _edge_pairs(self, x, cells, keys, om, vi, ds) -> dict:
+        """Edge–edge pairs (a, b) of facing sheets closer than the reference gap of their four
+        ends: d_ab < d_ref = (Σ_k g_k^−p)^(−1/p), g_k = min(d_k, d̂) the ends' soft gaps, p =
+        REF_POWER (module docstring). Returns a (M,2), b (M,2) edges, ends (M,4) = (a, b), d (M,),
+        n (M,3) unit c_a − c_b, s, t (M,) closest-point parameters along a and b, dref (M,),
+        wref (M,4) the soft-minimum weights of the ends in d_ref."""
+        n, dhat = len(x), self.dhat
+        e = surface.unique_edges(cells)
+        mid = 0.5 * (x[e[:, 0]] + x[e[:, 1]])
+        half = 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
+        pp = cKDTree(mid).query_pairs(dhat + 2 * half.max(), output_type="ndarray").astype(np.int64)
+        a, b = e[pp[:, 0]], e[pp[:, 1]]
+        keep = ((a[:, :1] != b) & (a[:, 1:] != b)).all(1)
+        keep &= np.linalg.norm(mid[pp[:, 0]] - mid[pp[:, 1]], axis=1) - half[pp[:, 0]] - half[pp[:, 1]] < dhat
+        na, nb = om[a].sum(1), om[b].sum(1)
+        keep &= _dot(na, nb) < 0                                        # sheets face each other
+        a, b, na, nb = a[keep], b[keep], na[keep], nb[keep]
+        keep = ~(self.excluded(a[:, 0], b, n, keys) | self.excluded(a[:, 1], b, n, keys))
+        a, b, na, nb = a[keep], b[keep], na[keep], nb[keep]
+        r, sa, tb = segment_segment_closest(x[a[:, 0]], x[a[:, 1]], x[b[:, 0]], x[b[:, 1]])
+        d = np.linalg.norm(r, axis=1)
+        g = np.full(n, dhat)
+        g[vi] = np.minimum(ds, dhat)
+        ends = np.column_stack([a, b])
+        G = np.maximum(g[ends], 1e-300)
+        dref = np.sum(G ** -REF_POWER, axis=1) ** (-1.0 / REF_POWER)
+        keep = (d > 0) & (d < dref) & (_dot(r, nb) * _dot(r, na) < 0)
+        return {"a": a[keep], "b": b[keep], "ends": ends[keep], "d": d[keep], "n": r[keep] / d[keep, None],
+                "s": sa[keep], "t": tb[keep], "dref": dref[keep],
+                "wref": ((dref[:, None] / G) ** (REF_POWER + 1))[keep]}
+
+    def _edge_jacobian(self, ee) -> tuple[np.ndarray, np.ndarray]:
+        """(nodes (M,4), vec (M,4,3)): ∂d_ab/∂x on the ends a₀, a₁, b₀, b₁ (Danskin), n times
+        (1 − s, s, −(1 − t), −t)."""
+        coef = np.column_stack([1 - ee["s"], ee["s"], -(1 - ee["t"]), -ee["t"]])
+        return ee["ends"], coef[:, :, None] * ee["n"][:, None, :]
 
     # ------------------------------------------------------------ energy and derivatives
     def energy(self, x, cells) -> float:
@@ -262,7 +329,9 @@ class SelfContact:
             return 0.0
         pr = self.pairs(x, cells)
         m = surface.lumped_masses(x, cells)
-        return 0.5 * self.params.stiffness * self.dhat * float(np.sum(m[pr["vi"]] * barrier(pr["ds"] / self.dhat)))
+        ee = pr["ee"]
+        return 0.5 * self.params.stiffness * self.dhat * float(
+            np.sum(m[pr["vi"]] * barrier(pr["ds"] / self.dhat)) + self.h ** 2 * np.sum(barrier(ee["d"] / ee["dref"])))
 
     def gradient(self, x, cells) -> np.ndarray:
         """(N,3) exact gradient of P_s (for the current candidate set)."""
@@ -274,9 +343,21 @@ class SelfContact:
         m = surface.lumped_masses(x, cells)
         s = pr["ds"] / dhat
         coef = 0.5 * mu * m[pr["vi"]] * barrier_derivative(s)                   # ∂P/∂d_i per vertex
+        # edge–edge terms c₀ β(q), q = d_ab/d_ref, c₀ = (μ d̂/2) h²: ∂/∂d_ab on the edge ends,
+        # and −q/d_ref · ∂/∂q through d_ref = soft-min of the ends' soft gaps d_k
+        ee = pr["ee"]
+        c0 = 0.5 * mu * dhat * self.h ** 2
+        gq = c0 * barrier_derivative(ee["d"] / ee["dref"]) / ee["dref"]          # ∂/∂d_ab
+        nodes, vec = self._edge_jacobian(ee)
+        via = np.zeros(N, bool)
+        via[pr["vi"]] = True
+        through = via[ee["ends"]] & (ee["wref"] > 0)                              # ends with a soft gap
+        np.add.at(coef, np.searchsorted(pr["vi"], ee["ends"][through]),
+                  (-gq[:, None] * ee["d"][:, None] / ee["dref"][:, None] * ee["wref"])[through])
         g = (coef[pr["grp"]] * pr["w"])[:, None] * pr["n"]                       # (P,3) on x_i
-        idx = np.concatenate([pr["i"], cells[pr["t"]].T.ravel()])
-        val = np.concatenate([g] + [-pr["lam"][:, j:j + 1] * g for j in range(3)])
+        idx = np.concatenate([pr["i"], cells[pr["t"]].T.ravel(), nodes.ravel()])
+        val = np.concatenate([g] + [-pr["lam"][:, j:j + 1] * g for j in range(3)]
+                             + [(gq[:, None, None] * vec).reshape(-1, 3)])
         grad = np.stack([np.bincount(idx, val[:, a], minlength=N) for a in range(3)], 1)
         beta = np.zeros(N)
         beta[pr["vi"]] = barrier(s)
@@ -307,7 +388,7 @@ class SelfContact:
         if self._hess is not None and self._hess[0] is pr:     # blocks and coupling of one state
             return self._hess[1]
         P = len(pr["i"])
-        if P == 0:
+        if P == 0 and not len(pr["ee"]["d"]):
             return sparse.csr_matrix((3 * N, 3 * N))
         cells = np.asarray(cells)
         mu, dhat, eps = self.params.stiffness, self.dhat, self.params.smoothing * self.dhat
@@ -323,8 +404,17 @@ class SelfContact:
         V = len(pr["vi"])
         rows = np.concatenate([np.repeat(pr["grp"], 12), V + np.repeat(np.arange(P), 12)])
         vals = np.concatenate([(pr["w"][:, None, None] * vec).ravel(), vec.ravel()])
-        G = sparse.csr_matrix((vals, (rows, np.r_[cols, cols])), shape=(V + P, 3 * N))
-        Gam = np.r_[gam - zeta / eps, zeta[pr["grp"]] * pr["w"] / eps]
+        # rows V+P…: the edge–edge distances, weight c₀ β''(q)/d_ref² (d_ref held fixed)
+        ee = pr["ee"]
+        enodes, evec = self._edge_jacobian(ee)
+        M = len(ee["d"])
+        rows = np.concatenate([rows, V + P + np.repeat(np.arange(M), 12)])
+        vals = np.concatenate([vals, evec.ravel()])
+        cols = np.r_[cols, cols, (3 * enodes[:, :, None] + np.arange(3)).ravel()]
+        G = sparse.csr_matrix((vals, (rows, cols)), shape=(V + P + M, 3 * N))
+        c0 = 0.5 * mu * dhat * self.h ** 2
+        Gam = np.r_[gam - zeta / eps, zeta[pr["grp"]] * pr["w"] / eps,
+                    c0 * barrier_second_derivative(ee["d"] / ee["dref"]) / ee["dref"] ** 2]
         H = (G.T @ sparse.diags(Gam) @ G).tocsr()
         self._hess = (pr, H)
         return H
@@ -360,16 +450,17 @@ class SelfContact:
                 "n_pairs": int(len(pr["vi"]))}
 
     def smallest_gap(self, x, cells) -> float:
-        """min_i s_i, s_i = d_i/d̂ the soft gap of vertex i in barrier units (∞: no pair within d̂;
-        ≤ 0: infinite barrier)."""
+        """min_i s_i, s_i = d_i/d̂ the soft gap of vertex i in barrier units, or an active
+        edge–edge distance d_ab/d̂ if smaller (∞: no pair within d̂; ≤ 0: infinite barrier)."""
         if not self.params.enabled:
             return float("inf")
-        ds = self.pairs(x, cells)["ds"]
-        return float(ds.min() / self.dhat) if len(ds) else float("inf")
+        pr = self.pairs(x, cells)
+        return float(np.min(np.r_[pr["ds"], pr["ee"]["d"]], initial=np.inf) / self.dhat)
 
     def points_closer_than(self, x, cells, s: float) -> np.ndarray:
         """(M,3) the vertices with soft gap s_i < s and the closest points of their candidate
-        triangles: where the two sheets come within s·d̂ of each other."""
+        triangles, and both closest points of the edge–edge pairs within s·d̂: where the two
+        sheets come within s·d̂ of each other."""
         if not self.params.enabled:
             return np.zeros((0, 3))
         pr = self.pairs(x, cells)
@@ -377,16 +468,26 @@ class SelfContact:
         pair = np.isin(pr["grp"], close)
         P = np.asarray(x, float)[np.asarray(cells)[pr["t"][pair]]]
         feet = np.einsum("pj,pjk->pk", pr["lam"][pair], P)
-        return np.vstack([np.asarray(x, float)[pr["vi"][close]], feet])
+        ee = pr["ee"]
+        k = ee["d"] < s * self.dhat
+        x = np.asarray(x, float)
+        on_a = x[ee["a"][k, 0]] + ee["s"][k, None] * (x[ee["a"][k, 1]] - x[ee["a"][k, 0]])
+        return np.vstack([x[pr["vi"][close]], feet, on_a, on_a - ee["d"][k, None] * ee["n"][k]])
 
     # ------------------------------------------------------------ step limiting
     def max_step_fraction(self, x, dx, cells, eta: float = 0.5, reach: float | None = None) -> float:
         """Largest α ∈ (0, 1] such that along x + a·dx, 0 ≤ a ≤ α, no non-neighbouring
         vertex–triangle or edge–edge pair comes closer than η times its current distance.
 
-        Conservative CCD: for a pair with current distance d₀ the distance along the step is
-        ≥ d₀ − a·u, u = max over the corner pairs of |dx_p − dx_q| (the closest points are convex
-        combinations of corners), so α_pair = (1 − η) d₀ / u is safe. Pairs are searched within
+        Conservative CCD: for a pair with current distance d₀ and closest points c₁, c₂, the
+        plane through c₂ normal to n = (c₁ − c₂)/d₀ separates the two (convex) pieces,
+        n·(y₁ − y₂) ≥ d₀ for all their points; moving their corners linearly, the distance along
+        the step stays ≥ n·(y₁(a) − y₂(a)) ≥ d₀ − a·u, u = max_q n·dx_q − min_p n·dx_p (p the
+        corners of the first piece, q of the second; the points move by convex combinations of
+        their corners' steps), so α_pair = (1 − η) d₀ / u is safe. Only the approach along n
+        counts: two sheets sliding along each other are not cut (the bound |dx_p − dx_q| used
+        before held the normal-only steps of a level-4 stomatocyte at τ ~ 1e-6, sheets
+        3·10⁻⁴ apart sliding by more). Pairs are searched within
         ρ = min(2 max|dx| / (1 − η), reach) (reach default 2·max(h, d̂)); pairs farther than ρ are
         covered by α ≤ (1 − η) ρ / (2 max|dx|). Independent of the facing filter (a sheet
         passing through another has flipped facing); k-ring pairs are excluded. A disabled term
@@ -421,8 +522,7 @@ class SelfContact:
         i, t = i[keep], t[keep]
         if len(i):
             q, _ = closest_point_triangle(x[i], P[t, 0], P[t, 1], P[t, 2])
-            d0 = np.linalg.norm(x[i] - q, axis=1)
-            u = np.max([np.linalg.norm(dx[i] - dx[cells[t, j]], axis=1) for j in range(3)], axis=0)
+            d0, u = _approach(x[i] - q, dx[i][:, None], dx[cells[t]])
             keep = (1 - eta) * d0 < alpha * u
             i, t, d0, u = i[keep], t[keep], d0[keep], u[keep]
             keep = ~self.excluded(i, cells[t], n, keys)
@@ -439,13 +539,28 @@ class SelfContact:
         keep &= (1 - eta) * lb < alpha * (sp[ea].max(1) + sp[eb].max(1))
         ea, eb = ea[keep], eb[keep]
         if len(ea):
-            d0 = segment_segment_distance(x[ea[:, 0]], x[ea[:, 1]], x[eb[:, 0]], x[eb[:, 1]])
-            u = np.max([np.linalg.norm(dx[ea[:, p]] - dx[eb[:, q]], axis=1) for p in (0, 1) for q in (0, 1)], axis=0)
+            d0, u = _approach(segment_segment_offset(x[ea[:, 0]], x[ea[:, 1]], x[eb[:, 0]], x[eb[:, 1]]),
+                              dx[ea], dx[eb])
             keep = (1 - eta) * d0 < alpha * u
             ea, eb, d0, u = ea[keep], eb[keep], d0[keep], u[keep]
             keep = ~(self.excluded(ea[:, 0], eb, n, keys) | self.excluded(ea[:, 1], eb, n, keys))
             alpha = min(alpha, _pair_alpha(d0[keep], u[keep], eta))
         return float(alpha)
+
+
+def _approach(r, d1, d2):
+    """Distances d₀ = |r| of pairs with closest-point offsets r = c₁ − c₂ (M,3), and the bound
+    u ≥ 0 on their approach rate along n = r/d₀ for corner steps d1 (M,k,3) of the first piece and
+    d2 (M,l,3) of the second: u = max(0, max_q n·d2_q − min_p n·d1_p); pairs at d₀ = 0 get
+    u = max |d1_p − d2_q| (no direction)."""
+    d0 = np.linalg.norm(r, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        n = np.where(d0[:, None] > 0, r / d0[:, None], 0.0)
+    u = np.maximum(0.0, np.einsum("mqk,mk->mq", d2, n).max(1) - np.einsum("mpk,mk->mp", d1, n).min(1))
+    touch = d0 == 0
+    if touch.any():
+        u[touch] = np.linalg.norm(d1[touch][:, :, None] - d2[touch][:, None], axis=-1).max((1, 2))
+    return d0, u
 
 
 def _pair_alpha(d0, u, eta):

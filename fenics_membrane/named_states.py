@@ -7,9 +7,10 @@ the symmetry-broken branch). Two stages per run (``stage_params``):
 
 1. growth on icosphere level L − 1: the phase-diagram protocol at high growth (seed depth 0.2,
    ramp 100 steps, self-contact barrier, remeshing below 12°), in DIR/<seed>_L<L-1>/a…_v…;
-2. its final shape subdivided once at flat edge midpoints (``remesh.refine_uniform``, 4× the
-   triangles: the vertex count of level L) and relaxed at fixed targets with the same barrier
-   and remeshing, in DIR/<seed>_L<L>/a…_v… . Stage 2 runs only from a stage-1 shape free of
+2. its final shape subdivided once (``simulation.refined_start``: 4× the triangles, the vertex
+   count of level L; curved edge midpoints, flat ones where two sheets are within the barrier
+   range) and relaxed with the same barrier and remeshing, the targets ramped back over
+   ``REFINED_RAMP_STEPS`` steps (the curved midpoints move A and V), in DIR/<seed>_L<L>/a…_v… . Stage 2 runs only from a stage-1 shape free of
    self-intersections; its result counts only if it is valid (converged, 0 intersections).
 3. two more starts test whether a slit-like neck is a local minimum: the final level-L dimple
    shape with its neck squeezed by a mode-2 deformation (``slit_start``), 'slit' (section
@@ -57,6 +58,9 @@ SLIT_STARTS = {"slit": (SLIT_SQUEEZE, None), "slit_closed": (0.9, 0.12)}
 BRANCHES = tuple(SEEDS) + tuple(SLIT_STARTS)
 STAGE_MAX_STEPS = 1500
 GROWTH_RAMP_STEPS = 100                    # stage 1 ramp (the phase-diagram protocol's)
+# stage 2 ramp: the curved midpoints of the subdivision move A and V by O(h²); restored in one
+# step, the jump raised the energy by 7 whatever τ (level-4 (1.7, 0.9): the run stopped at step 1)
+REFINED_RAMP_STEPS = 10
 NAMED_COLUMNS = (["a", "v", "seed", "shape_class", "e_b", "converged", "self_intersections", "valid",
                   "paper_state", "n_vertices", "n_steps", "stationarity", "sheets",
                   "axisymmetry_deviation", "neck_aspect", "contact_area", "min_gap", "remeshes"]
@@ -78,7 +82,7 @@ def stage_params(seed: str, level: int, out: str, max_steps: int | None = None):
 
     def relax(pt, start, refine):
         return (grow(pt).replace("initial", mesh=start, refine=refine, seed_depth=0.0, level=level)
-                .replace("stepper", ramp_steps=0))
+                .replace("stepper", ramp_steps=REFINED_RAMP_STEPS if refine else 0))
 
     if seed in SLIT_STARTS:
         return None, lambda pt: relax(pt, os.path.join(stage_dir(out, seed, level), case_name(pt), "start.vtu"), 0)

@@ -34,6 +34,7 @@ import numpy as np
 
 from . import surface
 from .acceleration import AndersonMixer, project_constraints
+from .intersection import count_self_intersections
 from .remesh import improve_mesh, smallest_angle_deg
 from .errors import DivergenceError, SolverError
 from .model import DiscreteModel
@@ -170,7 +171,8 @@ class Stepper:
             state.stall_remeshes += 1
             clear_normal_progress(state)
         xn, cn, rep = self.remesh_keeping_gaps(x, state.target_edge, min_angle_deg=p.remesh_min_angle_deg + 5,
-                                               max_passes=3, regular_valence=stalled)
+                                               max_passes=3, regular_valence=stalled,
+                                               targets=None if self.ramping(state) else self.targets(state, 1.0))
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
             return x
         state.remeshes += 1
@@ -183,21 +185,30 @@ class Stepper:
         self._use(self.model_factory(xn, cn))
         return self.model.mesh.x0.copy()
 
-    def remesh_keeping_gaps(self, x, target_edge: float, **kw):
-        """``improve_mesh`` that closes no gap between sheets: with s = d/d̂ the soft gaps of the
-        penalties that have them (``smallest_gap``, self-contact), the remeshed surface must keep
-        s ≥ REMESH_GAP_KEEP · min(s_min(old), 1). A split midpoint or a smoothed vertex at a fold
-        can land next to the opposite sheet; at s ≤ 0 the barrier is infinite and its gradient
-        NaN, and the run cannot take another step (level-4 (1.7, 0.9), fifth session: every trial
-        after a floor remesh non-finite). Where a gap closed (``points_closer_than``, both sheets),
-        the surface within 2 target edges is frozen and the remesh redone, at most
-        REMESH_GAP_TRIES times; if that does not help, the surface is returned unchanged."""
+    def remesh_keeping_gaps(self, x, target_edge: float, targets=None, **kw):
+        """``improve_mesh`` that closes no gap between sheets, then (``targets`` = (A, V)) the
+        projection back onto the constraints (``project_constraints``; a remesh moves A and V
+        by ~1e-4 relative, and the next step's Newton restored them in one move that does not
+        shrink with τ: at level-4 (1.7, 0.9), after a stall remesh, that move raised the energy
+        by 1.2e-2 at every τ, 10× the energy slack, against a residual of 237, and the run
+        stopped). With s = d/d̂ the soft gaps of the penalties that have them
+        (``smallest_gap``, self-contact), the new surface must keep s ≥ REMESH_GAP_KEEP ·
+        min(s_min(old), 1): a split midpoint or a smoothed vertex at a fold can land next to the
+        opposite sheet; at s ≤ 0 the barrier is infinite and its gradient NaN. Where a gap closed
+        (``points_closer_than``, both sheets), the surface within 2 target edges is frozen and
+        the remesh redone, at most REMESH_GAP_TRIES times; if that does not help, or the
+        projection makes the surface intersect itself, it is returned unchanged."""
         gapped = [t for t in self.penalties if hasattr(t, "smallest_gap")]
         floor = REMESH_GAP_KEEP * min([t.smallest_gap(x, self.cells) for t in gapped] + [1.0])
         keep = np.zeros((0, 3))
         for attempt in range(REMESH_GAP_TRIES + 1):
             xn, cn, rep = improve_mesh(x, self.cells, target_edge=target_edge,
                                        keep_near=(keep, 2.0 * target_edge) if len(keep) else None, **kw)
+            if targets is not None:
+                xn = project_constraints(xn, cn, *targets)
+                if count_self_intersections(xn, cn):
+                    log.warning("remesh kept the old surface: its projection onto A, V intersects itself")
+                    break
             closed = [t.points_closer_than(xn, cn, floor) for t in gapped]
             closed = np.vstack(closed) if closed else np.zeros((0, 3))
             if not len(closed):
@@ -205,7 +216,8 @@ class Stepper:
             log.info("remesh closed a gap between sheets below %.3g d̂ at %d points; frozen there, remeshing again",
                      floor, len(closed))
             keep = np.vstack([keep, closed])
-        log.warning("remesh kept the old surface: it closes a gap between sheets wherever it is frozen")
+        else:
+            log.warning("remesh kept the old surface: it closes a gap between sheets wherever it is frozen")
         rep = dict(rep, splits=0, collapses=0, flips=0, min_angle_after=rep["min_angle_before"])
         return x, self.cells, rep
 

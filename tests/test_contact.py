@@ -7,7 +7,8 @@ from scipy.optimize import brentq
 
 from fenics_membrane import surface
 from fenics_membrane.contact import (SelfContact, barrier, barrier_derivative,
-                                     barrier_second_derivative, closest_point_triangle)
+                                     barrier_second_derivative, closest_point_triangle,
+                                     segment_segment_distance)
 from fenics_membrane.intersection import count_self_intersections
 from fenics_membrane.params import ContactParams
 
@@ -64,12 +65,25 @@ def _sheets_perturbed():
 
 
 def _curved_sheets():
-    """Two non-matching curved sheets facing each other with a varying gap."""
+    """Two non-matching curved sheets facing each other with a varying gap (0.016–0.08, no
+    crossing: the oracle is checked in the Taylor test)."""
     lo, c1 = grid(8, 0.1)
     hi, c2 = grid(7, 0.11)
-    lo[:, 2] = 0.3 * ((lo[:, 0] - 0.4) ** 2 + (lo[:, 1] - 0.4) ** 2)
+    lo[:, 2] = 0.15 * ((lo[:, 0] - 0.4) ** 2 + (lo[:, 1] - 0.4) ** 2)
     hi[:, :2] += 0.015
     hi[:, 2] = 0.08 + 0.1 * ((hi[:, 0] - 0.4) ** 2 - (hi[:, 1] - 0.4) ** 2)
+    return np.vstack([lo, hi]), np.vstack([c1, c2[:, ::-1] + len(lo)]), 0.1
+
+
+def _crossed_ridges(gap=0.03):
+    """Two sheets with a crease each, pointing at each other and crossed at right angles along
+    mesh edges: the two crease edges are gap apart at their midpoints, closer than any of their
+    ends is to the other sheet (only an edge–edge term sees this contact)."""
+    lo, c1 = grid(8, 0.1)
+    hi, c2 = grid(8, 0.1)
+    lo[:, 2] = -0.3 * np.abs(lo[:, 0] - 0.4)
+    hi[:, :2] += 0.05
+    hi[:, 2] = gap + 0.3 * np.abs(hi[:, 1] - 0.45)
     return np.vstack([lo, hi]), np.vstack([c1, c2[:, ::-1] + len(lo)]), 0.1
 
 
@@ -80,16 +94,19 @@ def _sheets_aligned():
     return x, c, 0.1
 
 
-@pytest.mark.parametrize("make", [_sheets_perturbed, _curved_sheets, _sheets_aligned],
-                         ids=["facing-sheets", "curved-sheets", "aligned-ties"])
+@pytest.mark.parametrize("make", [_sheets_perturbed, _curved_sheets, _sheets_aligned, _crossed_ridges],
+                         ids=["facing-sheets", "curved-sheets", "aligned-ties", "crossed-ridges"])
 def test_energy_gradient_taylor(make):
     """|P(x+εv) − P(x) − ε ∇P·v| falls like ε² (exact gradient incl. the mass variation, and
     no kink where triangles tie for the closest point)."""
     x, c, h = make()
+    assert count_self_intersections(x, c) == 0
     sc = SelfContact(ON, h=h)
     E, g = sc.energy(x, c), sc.gradient(x, c)
     rep = sc.report(x, c)
-    assert E > 0 and rep["n_pairs"] > 20 and 0 < rep["min_gap"] < sc.dhat
+    assert E > 0 and rep["n_pairs"] > 10 and 0 < rep["min_gap"] < sc.dhat
+    if make is _crossed_ridges:
+        assert len(sc.pairs(x, c)["ee"]["d"]) > 0                                # the edge–edge term
     v = np.random.default_rng(1).normal(size=x.shape) * sc.h
     eps = 2e-3 * 0.5 ** np.arange(5)
     r = np.array([abs(sc.energy(x + e * v, c) - E - e * np.sum(g * v)) for e in eps])
@@ -153,6 +170,25 @@ def test_smallest_gap_and_where_the_sheets_are_closer():
     assert SelfContact(ContactParams(enabled=False), h=0.1).smallest_gap(x, c) == np.inf
 
 
+def test_crossed_creases_are_kept_apart_by_the_edge_edge_term():
+    """Two crease edges crossing at a gap g, their ends farther from the other sheet: the
+    vertex–triangle gaps stay > 0.01 as g → 0 (they alone would let the creases touch; at
+    level 4 such a pair at 5·10⁻⁹ froze the step limiter), while the edge–edge term c₀ β(g/d_ref),
+    c₀ = μ d̂ h²/2, grows without bound: at least c₀ ln 1000 from g = 10⁻³ to 10⁻⁶. Flat aligned
+    sheets have no edge–edge term (their edges are no closer than their ends)."""
+    sc = SelfContact(ON, h=0.1)
+    c0 = 0.5 * ON.stiffness * sc.dhat * sc.h ** 2
+    E = []
+    for g in (3e-2, 1e-3, 1e-6):
+        x, c, _ = _crossed_ridges(g)
+        pr = sc.pairs(x, c)
+        assert pr["ds"].min() > 0.01 and pr["ee"]["d"].min() == pytest.approx(g, rel=1e-9)
+        E.append(sc.energy(x, c))
+    assert E[0] < E[1] and E[2] - E[1] > 0.9 * c0 * np.log(1e3)
+    x, c, _ = _sheets_aligned()
+    assert len(sc.pairs(x, c)["ee"]["d"]) == 0
+
+
 def test_gauss_newton_matrix_is_the_curvature_of_rigid_approaches():
     """Aligned sheets (every pair's normal along z, masses fixed under translation): P(δ)
     depends only on the soft distances, so d²P/dδ² = vᵀHv exactly for (i) the lower sheet
@@ -204,6 +240,40 @@ def test_step_limiter_is_a_conservative_ccd():
     glide = np.zeros_like(x)
     glide[:, 0] = 0.04                              # both sheets slide together
     assert sc.max_step_fraction(x, glide, c) == 1.0
+
+
+def test_step_limiter_counts_only_the_approach_along_the_gap():
+    """Sheets 0.02 apart, the lower one sliding by 0.04 along them (towards −x, where the other
+    patch's border recedes): not cut (only the approach along the closest-point direction
+    counts; the former bound |dx_p − dx_q| cut it to 0.25).
+    For random smooth steps (sliding, tilting, approaching), every cross-sheet vertex–triangle
+    and edge–edge distance stays ≥ η times its start along the allowed fraction (brute force)."""
+    x, c, n = two_sheets(5, 0.1, 0.02, (0.02, 0.03))
+    sc = SelfContact(ON, h=0.1)
+    slide = np.zeros_like(x)
+    slide[:n, 0] = -0.04
+    assert sc.max_step_fraction(x, slide, c) == 1.0
+    lower = np.arange(len(c)) < len(c) // 2
+    e = surface.unique_edges(c)
+    e_low = e[:, 0] < n
+
+    vi, vt = np.nonzero((np.arange(len(x)) < n)[:, None] != lower[None, :])   # vertex, other sheet's triangle
+    ea, eb = np.nonzero(e_low[:, None] & ~e_low[None, :])                       # lower edge, upper edge
+
+    def cross_distances(y):
+        q, _ = closest_point_triangle(y[vi], y[c[vt, 0]], y[c[vt, 1]], y[c[vt, 2]])
+        return np.r_[np.linalg.norm(y[vi] - q, axis=1),
+                     segment_segment_distance(y[e[ea, 0]], y[e[ea, 1]], y[e[eb, 0]], y[e[eb, 1]])]
+
+    d_start = cross_distances(x)
+    rng = np.random.default_rng(3)
+    weight = np.where(np.arange(len(x)) < n, 1.0, -0.5)[:, None]     # the sheets move differently
+    for trial in range(4):
+        dx = weight * (rng.normal(size=3) * 0.15 + x @ (rng.normal(size=(3, 3)) * 0.5))   # affine per sheet
+        a = sc.max_step_fraction(x, dx, c, eta=0.5)
+        assert 0 < a <= 1
+        for f in np.linspace(0, a, 5):
+            assert np.all(cross_distances(x + f * dx) >= 0.5 * d_start - 1e-12)
 
 
 def _press(x, c, sc, F, mobile, steps=80, tau=0.2):

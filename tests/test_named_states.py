@@ -47,6 +47,7 @@ def test_fig3_two_stages_tiny(tmp_path, monkeypatch, capsys):
     dimple's stage 2; CSV/markdown/pictures written."""
     monkeypatch.setattr(named_states, "NAMED_STATES", {(1.02, 0.98): "test"})
     monkeypatch.setattr(named_states, "GROWTH_RAMP_STEPS", 2)     # on the targets after 2-3 steps
+    monkeypatch.setattr(named_states, "REFINED_RAMP_STEPS", 2)    # stage 2 too (the slit starts need it)
     # 6 steps grow no neck to squeeze: the slit start is the dimple's shape itself here
     # (slit_start has its own test below)
     monkeypatch.setattr(named_states, "slit_start",
