@@ -266,3 +266,28 @@ def test_a_remesh_closes_no_gap_between_sheets(monkeypatch, respect_frozen):
     else:
         assert y is x0 and cells is st.cells
         assert rep["splits"] == rep["collapses"] == rep["flips"] == 0
+
+
+def test_a_remesh_after_the_ramp_lands_on_the_constraints():
+    """A floor remesh in the normal-only phase (targets fixed) moves A and V by the splits and
+    collapses; the remeshed surface is projected back onto them, so the next step needs no
+    τ-independent restoring move (after a level-4 stall remesh that move raised the energy by
+    1.2e-2 at every τ and the run stopped). Checked: A, V on their targets to 1e-12 after the
+    remesh, off them by > 1e-6 without the projection."""
+    from fenics_membrane.stepper import FLOOR_BAND_DEG
+    x, c = _sliver_sphere(5.0 + 0.5 * FLOOR_BAND_DEG)
+    A, V = surface.surface_area(x, c), surface.enclosed_volume(x, c)
+    target = TargetParams(a=A / (4 * math.pi), v=V / (4 * math.pi / 3))
+    st = Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], target,
+                 StepperParams(ramp_steps=0, remesh_min_angle_deg=12.0), LinearSolver(SolverParams()),
+                 model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+    state = _state_at(st, st.model.mesh.x0)
+    state.phase, state.step, state.remeshes_after_ramp = "normal", 100, 2
+    x0 = st.model.mesh.x0
+    raw, raw_cells, _ = st.remesh_keeping_gaps(x0, surface.edge_lengths(x0, st.cells).mean(), min_angle_deg=17.0,
+                                               max_passes=3)
+    assert abs(surface.surface_area(raw, raw_cells) / A - 1) > 1e-6
+    y = st.maybe_remesh(x0, state)
+    assert y is not x0 and state.floor_remeshes == 1
+    assert surface.surface_area(y, st.cells) == pytest.approx(A, rel=1e-12)
+    assert surface.enclosed_volume(y, st.cells) == pytest.approx(V, rel=1e-12)
