@@ -221,6 +221,11 @@ class SelfContact:
     def dhat(self) -> float:
         return self.params.distance * self.h
 
+    @property
+    def edge_coefficient(self) -> float:
+        """c₀ = (μ d̂/2) h², the weight of an edge–edge term (an area h² in place of m_i)."""
+        return 0.5 * self.params.stiffness * self.dhat * self.h ** 2
+
     # ------------------------------------------------------------ topology and candidates
     def _setup(self, x, cells):
         if self.h is None:
@@ -324,14 +329,14 @@ class SelfContact:
 
     # ------------------------------------------------------------ energy and derivatives
     def energy(self, x, cells) -> float:
-        """P_s = (μ d̂/2) Σ_i m_i β(d_i/d̂)."""
+        """P_s + P_e = (μ d̂/2) Σ_i m_i β(d_i/d̂) + c₀ Σ_(a,b) β(d_ab/d_ref) (module docstring)."""
         if not self.params.enabled:
             return 0.0
         pr = self.pairs(x, cells)
         m = surface.lumped_masses(x, cells)
         ee = pr["ee"]
-        return 0.5 * self.params.stiffness * self.dhat * float(
-            np.sum(m[pr["vi"]] * barrier(pr["ds"] / self.dhat)) + self.h ** 2 * np.sum(barrier(ee["d"] / ee["dref"])))
+        return (0.5 * self.params.stiffness * self.dhat * float(np.sum(m[pr["vi"]] * barrier(pr["ds"] / self.dhat)))
+                + self.edge_coefficient * float(np.sum(barrier(ee["d"] / ee["dref"]))))
 
     def gradient(self, x, cells) -> np.ndarray:
         """(N,3) exact gradient of P_s (for the current candidate set)."""
@@ -346,12 +351,11 @@ class SelfContact:
         # edge–edge terms c₀ β(q), q = d_ab/d_ref, c₀ = (μ d̂/2) h²: ∂/∂d_ab on the edge ends,
         # and −q/d_ref · ∂/∂q through d_ref = soft-min of the ends' soft gaps d_k
         ee = pr["ee"]
-        c0 = 0.5 * mu * dhat * self.h ** 2
-        gq = c0 * barrier_derivative(ee["d"] / ee["dref"]) / ee["dref"]          # ∂/∂d_ab
+        gq = self.edge_coefficient * barrier_derivative(ee["d"] / ee["dref"]) / ee["dref"]   # ∂/∂d_ab
         nodes, vec = self._edge_jacobian(ee)
         via = np.zeros(N, bool)
         via[pr["vi"]] = True
-        through = via[ee["ends"]] & (ee["wref"] > 0)                              # ends with a soft gap
+        through = via[ee["ends"]]                                                 # ends with a soft gap
         np.add.at(coef, np.searchsorted(pr["vi"], ee["ends"][through]),
                   (-gq[:, None] * ee["d"][:, None] / ee["dref"][:, None] * ee["wref"])[through])
         g = (coef[pr["grp"]] * pr["w"])[:, None] * pr["n"]                       # (P,3) on x_i
@@ -380,7 +384,8 @@ class SelfContact:
         J_i = Σ_T w_T J_T that of the soft distance; the second term is the curvature of the soft
         minimum (what smooths the kink where two triangles tie). Only the distances' own
         curvature is dropped. Assembled as Gᵀ diag(Γ) G with rows J_i (weight γ_i − ζ_i/ε) and
-        J_T (weight ζ_i w_T/ε): Σ_T w_T J_TᵀJ_T − J_iᵀJ_i is the weighted variance form above."""
+        J_T (weight ζ_i w_T/ε): Σ_T w_T J_TᵀJ_T − J_iᵀJ_i is the weighted variance form above.
+        Plus, per edge–edge pair, c₀ β''(q)/d_ref² J_abᵀJ_ab (J_ab of d_ab, d_ref held fixed)."""
         N = len(x)
         if not self.params.enabled:
             return sparse.csr_matrix((3 * N, 3 * N))
@@ -412,9 +417,8 @@ class SelfContact:
         vals = np.concatenate([vals, evec.ravel()])
         cols = np.r_[cols, cols, (3 * enodes[:, :, None] + np.arange(3)).ravel()]
         G = sparse.csr_matrix((vals, (rows, cols)), shape=(V + P + M, 3 * N))
-        c0 = 0.5 * mu * dhat * self.h ** 2
         Gam = np.r_[gam - zeta / eps, zeta[pr["grp"]] * pr["w"] / eps,
-                    c0 * barrier_second_derivative(ee["d"] / ee["dref"]) / ee["dref"] ** 2]
+                    self.edge_coefficient * barrier_second_derivative(ee["d"] / ee["dref"]) / ee["dref"] ** 2]
         H = (G.T @ sparse.diags(Gam) @ G).tocsr()
         self._hess = (pr, H)
         return H
