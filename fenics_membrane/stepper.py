@@ -47,7 +47,7 @@ LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN 
 FLOOR_BAND_DEG = 1.0            # normal-only steps remesh when a triangle angle is this close to min_angle_deg
 FLOOR_REMESHES_MAX = 10         # ... at most this many times per run
 NORMAL_STALL_STEPS = 200        # normal-only steps with neither a 0.7x drop of the residual nor ...
-STALL_ENERGY_DROP = 1e-5        # ... a relative energy drop of this much: a stall, ...
+STALL_ENERGY_DROP = 1e-3        # ... a relative energy drop of this much: a stall, ...
 STALL_REMESHES_MAX = 5          # ... remeshed whatever the angles, at most this many times per run
 REMESH_GAP_KEEP = 0.5           # a remesh keeps every soft gap ≥ this × min(the old smallest gap, d̂) ...
 REMESH_GAP_TRIES = 3            # ... freezing where it closed one and remeshing again, at most this often
@@ -137,7 +137,9 @@ class Stepper:
         A normal-only phase that has stalled (in ``NORMAL_STALL_STEPS`` steps neither a 0.7× drop
         of the residual nor a relative energy drop of ``STALL_ENERGY_DROP``: the residual of a
         slowly descending fold, level-3 (1.7, 0.9), sits at 2–4 for 500 steps while the energy
-        falls 1 % per 100 steps; a stalled run's energy wanders by 1e-6) is remeshed too, whatever
+        falls 1 % per 100 steps; a level-4 stomatocyte-like run crept at 2.4e-5 per 200 steps with
+        its residual, 0.2, 80 % on ten vertices of valence 3, 4 and 8–9, which the former 1e-5
+        counted as progress) is remeshed too, whatever
         its angles, with a budget of ``STALL_REMESHES_MAX``, and with valences driven towards 6
         (``improve_mesh``'s ``regular_valence``): in the level-3 phase diagram the stalled runs
         carried their residual on a few irregular vertices (valence 4 from edge splits, 9–10 from
