@@ -59,13 +59,15 @@ def run_confined(cases, mus, ladder):
         prev = None
         for a in sorted(a for a, vv in cases if vv == v):
             for mu in mus:
+                # a start from a neighbouring case is its solution at N = ladder[0]
                 if mu == mus[0]:
                     start = None if prev is None else prev
-                    res = ax.solve_confined(a, v, mu, ladder, x_start=start, n_ramp=4 if start is not None else 6)
+                    res = ax.solve_confined(a, v, mu, ladder, x_start=start, n_ramp=4 if start is not None else 6,
+                                            n_start=ladder[0] if start is not None else 32)
                     prev = res[0][1]
                     base = res[0][1]
                 else:
-                    res = ax.solve_confined(a, v, mu, ladder, x_start=base, n_ramp=1)
+                    res = ax.solve_confined(a, v, mu, ladder, x_start=base, n_ramp=1, n_start=ladder[0])
                 out[(a, v, mu)] = [r for r, _ in res]
     return out
 
