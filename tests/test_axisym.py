@@ -193,6 +193,12 @@ def test_study_cases_option(capsys):
     from validation import axisym_study
     free, _, confined = axisym_study.main(["--no-free", "--cases", "1.1,0.9", "--mu", "1e3", "--ladder", "32"])
     assert list(confined) == [(1.1, 0.9, 1e3)] and confined[(1.1, 0.9, 1e3)][-1]["converged"]
+    # two points at one v: the second continues from the first's solution at N = ladder[0]
+    # (a ladder not starting at 32 used to crash there)
+    free, _, confined = axisym_study.main(["--no-free", "--cases", "1.1,0.9", "1.15,0.9", "--mu", "1e3",
+                                           "--ladder", "40"])
+    assert sorted(confined) == [(1.1, 0.9, 1e3), (1.15, 0.9, 1e3)]
+    assert all(recs[-1]["converged"] for recs in confined.values())
     with pytest.raises(SystemExit) as e:
         axisym_study.main(["--no-free", "--cases", "1.6"])
     assert e.value.code == 2 and "--cases takes points a,v" in capsys.readouterr().err
