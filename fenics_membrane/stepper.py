@@ -153,7 +153,10 @@ class Stepper:
         if p.remesh_min_angle_deg <= 0 or self.model_factory is None:
             return x
         min_angle = smallest_angle_deg(x, self.cells)
-        at_floor = min_angle < p.min_angle_deg + FLOOR_BAND_DEG
+        # a normal-only phase whose mesh has degraded (what used to send it back to BGN steps,
+        # whose τ-independent tangential snap then exceeded max_displacement at every τ:
+        # level-3 (1.7, 0.9), step 365) is remeshed like one at the angle floor
+        at_floor = min_angle < p.min_angle_deg + FLOOR_BAND_DEG or self.degraded(state, min_angle)
         stalled = (state.phase == "normal" and math.isfinite(state.normal_best) and not at_floor
                    and state.step - state.normal_best_step >= NORMAL_STALL_STEPS
                    and state.stall_remeshes < STALL_REMESHES_MAX)
@@ -167,7 +170,7 @@ class Stepper:
         if state.target_edge <= 0:
             state.target_edge = float(np.mean(surface.edge_lengths(x, self.cells)))
         too_long = surface.edge_lengths(x, self.cells).max() > 1.6 * state.target_edge
-        if not (too_long or min_angle < p.remesh_min_angle_deg or stalled):
+        if not (too_long or min_angle < p.remesh_min_angle_deg or stalled or self.degraded(state, min_angle)):
             return x
         if stalled:   # counted whether or not the mesh changes: the next try is a full stall away
             state.stall_remeshes += 1
@@ -176,7 +179,12 @@ class Stepper:
                                                max_passes=3, regular_valence=stalled,
                                                targets=None if self.ramping(state) else self.targets(state, 1.0))
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
+            if self.degraded(state, min_angle):       # nothing to gain here: BGN steps, as before
+                state.phase, state.tangential_streak = "bgn", 0
+                state.bgn_best, state.bgn_best_step = math.inf, state.step
             return x
+        if self.degraded(state, min_angle):
+            state.switch_min_angle = smallest_angle_deg(xn, cn)
         state.remeshes += 1
         state.remeshes_after_ramp += int(counted)
         state.floor_remeshes += int(at_floor)
@@ -186,6 +194,16 @@ class Stepper:
                  rep["n_vertices_after"])
         self._use(self.model_factory(xn, cn))
         return self.model.mesh.x0.copy()
+
+    def can_floor_remesh(self, state) -> bool:
+        """Remeshing is on and the floor-remesh budget not spent."""
+        return (self.params.remesh_min_angle_deg > 0 and self.model_factory is not None
+                and state.floor_remeshes < FLOOR_REMESHES_MAX)
+
+    @staticmethod
+    def degraded(state, min_angle: float) -> bool:
+        """A normal-only phase whose smallest angle fell below 0.6× its value at the switch."""
+        return state.phase == "normal" and min_angle < 0.6 * state.switch_min_angle
 
     def remesh_keeping_gaps(self, x, target_edge: float, targets=None, **kw):
         """``improve_mesh`` that closes no gap between sheets, then (``targets`` = (A, V)) the
@@ -404,7 +422,7 @@ class Stepper:
                 state.phase, state.switch_min_angle = "normal", min_angle
                 log.info("step %d: %s; switching to normal-only steps", state.step,
                          "BGN steps stalled" if stalled else "motion is tangential")
-        elif phase == "normal" and min_angle < 0.6 * state.switch_min_angle:
+        elif phase == "normal" and min_angle < 0.6 * state.switch_min_angle and not self.can_floor_remesh(state):
             state.phase, state.tangential_streak = "bgn", 0
             state.bgn_best, state.bgn_best_step = math.inf, state.step
             log.info("step %d: mesh quality fell (min angle %.1f°); back to BGN steps", state.step, min_angle)
