@@ -44,6 +44,7 @@ from .solver import LinearSolver
 
 log = logging.getLogger(__name__)
 LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN trials before normal-only steps
+SNAP_REJECTS_TO_NORMAL = 3      # ... and consecutive too-large displacements that do not shrink with τ
 FLOOR_BAND_DEG = 1.0            # normal-only steps remesh when a triangle angle is this close to min_angle_deg
 FLOOR_REMESHES_MAX = 10         # ... at most this many times per run
 NORMAL_STALL_STEPS = 200        # normal-only steps with neither a 0.7x drop of the residual nor ...
@@ -343,7 +344,7 @@ class Stepper:
         h = float(np.mean(surface.edge_lengths(x, self.cells)))
         n_old = surface.face_area_vectors(x, self.cells)
         tau = state.tau
-        rise_prev, limited = None, 0
+        rise_prev, limited, snap_prev, snapped = None, 0, None, 0
         for attempt in range(60):
             A_t, V_t = self.targets(state, state.ramp_s + ds)
             try:
@@ -383,6 +384,17 @@ class Stepper:
             state.rejected += 1
             log.debug("step %d rejected (%s), tau %.2e", state.step + 1, why, tau)
             limited = limited + 1 if why.startswith("step would carry") else 0
+            # a displacement that does not shrink with τ is BGN's τ-independent tangential snap:
+            # no τ makes it acceptable (a refined level-4 start, step 1: 5e-2 > 0.5 h at every τ)
+            snapped = snapped + 1 if (why.startswith("displacement") and snap_prev is not None
+                                      and dmax > 0.5 * snap_prev) else 0
+            snap_prev = dmax if why.startswith("displacement") else None
+            if snapped >= SNAP_REJECTS_TO_NORMAL and phase == "bgn":
+                phase, scheme = "normal", self.schemes["normal"]
+                state.phase, state.switch_min_angle = "normal", float(surface.triangle_angles_deg(x, self.cells).min())
+                log.info("step %d: BGN's tangential snap exceeds max_displacement at every τ; switching to "
+                         "normal-only steps", state.step + 1)
+                snapped = 0
             if limited >= LIMITER_REJECTS_TO_NORMAL and phase == "bgn":
                 # BGN's τ-independent tangential correction slides vertices along a sheet in near
                 # contact, which the limiter cannot tell from approach: take normal-only steps

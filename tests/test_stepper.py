@@ -308,3 +308,30 @@ def test_a_degraded_normal_phase_is_remeshed_not_sent_back_to_bgn():
     assert y is not x0 and state.floor_remeshes == 1 and state.phase == "normal"
     assert state.switch_min_angle == pytest.approx(surface.triangle_angles_deg(y, st.cells).min())
     assert not st.degraded(state, surface.triangle_angles_deg(y, st.cells).min())
+
+
+def test_a_bgn_snap_too_large_at_every_tau_switches_to_normal_steps():
+    """A BGN trial whose displacement exceeds max_displacement and does not shrink with τ (its
+    tangential snap) is retried SNAP_REJECTS_TO_NORMAL + 1 times, then the step is taken
+    normal-only (before: τ shrank to 1e-14 and the run stopped; a refined level-4 start)."""
+    from fenics_membrane.stepper import SNAP_REJECTS_TO_NORMAL
+    x, c = surface.icosphere(2)
+    st = Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], TargetParams(a=surface.surface_area(x, c) / (4 * math.pi)),
+                 StepperParams(ramp_steps=0), LinearSolver(SolverParams()))
+    x0 = st.model.mesh.x0
+    h = surface.edge_lengths(x0, st.cells).mean()
+    calls = []
+    real = st._trial
+
+    def trial(geo, scheme, tau, F0, A_t, V_t, lam0=None):
+        calls.append(scheme.name)
+        xn, lam, F = real(geo, scheme, tau, F0, A_t, V_t, lam0)
+        if scheme.name == "bgn":                       # a snap of 0.8 h, whatever τ
+            xn = xn + 0.8 * h * surface.vertex_normals(x0, st.cells) * np.sign(x0[:, :1])
+        return xn, lam, F
+    st._trial = trial
+    state = _state_at(st, x0)
+    state.tau = 1e-3
+    st.step(x0, state)
+    assert calls[:SNAP_REJECTS_TO_NORMAL + 1] == ["bgn"] * (SNAP_REJECTS_TO_NORMAL + 1)
+    assert calls[SNAP_REJECTS_TO_NORMAL + 1] == "normal" and state.phase == "normal" and state.step == 1
