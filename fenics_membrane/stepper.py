@@ -44,7 +44,7 @@ from .solver import LinearSolver
 
 log = logging.getLogger(__name__)
 LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN trials before normal-only steps
-SNAP_REJECTS_TO_NORMAL = 3      # ... and consecutive too-large displacements that do not shrink with τ
+SNAP_REJECTS_TO_NORMAL = 8      # ... and consecutive too-large displacements that do not shrink with τ (÷4 each)
 FLOOR_BAND_DEG = 1.0            # normal-only steps remesh when a triangle angle is this close to min_angle_deg
 FLOOR_REMESHES_MAX = 10         # ... at most this many times per run
 NORMAL_STALL_STEPS = 200        # normal-only steps with neither a 0.7x drop of the residual nor ...
@@ -387,7 +387,7 @@ class Stepper:
             # a displacement that does not shrink with τ is BGN's τ-independent tangential snap:
             # no τ makes it acceptable (a refined level-4 start, step 1: 5e-2 > 0.5 h at every τ)
             snapped = snapped + 1 if (why.startswith("displacement") and snap_prev is not None
-                                      and dmax > 0.5 * snap_prev) else 0
+                                      and dmax > 0.8 * snap_prev) else 0
             snap_prev = dmax if why.startswith("displacement") else None
             if snapped >= SNAP_REJECTS_TO_NORMAL and phase == "bgn":
                 phase, scheme = "normal", self.schemes["normal"]
