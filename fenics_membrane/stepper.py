@@ -44,7 +44,7 @@ from .solver import LinearSolver
 
 log = logging.getLogger(__name__)
 LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN trials before normal-only steps
-SNAP_REJECTS_TO_NORMAL = 8      # ... and consecutive too-large displacements that do not shrink with τ (÷4 each)
+SNAP_REJECTS_TO_NORMAL = 8      # ... and consecutive too-large displacements that do not shrink (> 0.8×) as τ is cut
 FLOOR_BAND_DEG = 1.0            # normal-only steps remesh when a triangle angle is this close to min_angle_deg
 FLOOR_REMESHES_MAX = 10         # ... at most this many times per run
 NORMAL_STALL_STEPS = 200        # normal-only steps with neither a 0.7x drop of the residual nor ...
