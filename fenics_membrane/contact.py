@@ -200,6 +200,20 @@ def _vertex_triangle_candidates(x, P, radius):
     return sd["i"][keep].astype(np.int64), sd["j"][keep].astype(np.int64)
 
 
+def _edge_edge_candidates(x, cells, radius):
+    """Pairs of edges sharing no vertex whose midpoints lie within radius + 2 max half-length:
+    (ea (M,2), eb (M,2), lb (M,)) with lb = |m_a − m_b| − ½|a| − ½|b| ≤ their distance."""
+    e = surface.unique_edges(cells)
+    mid = 0.5 * (x[e[:, 0]] + x[e[:, 1]])
+    half = 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
+    pp = cKDTree(mid).query_pairs(radius + 2 * half.max(), output_type="ndarray").astype(np.int64)
+    a, b = pp[:, 0], pp[:, 1]
+    ea, eb = e[a], e[b]
+    keep = ((ea[:, :1] != eb) & (ea[:, 1:] != eb)).all(1)
+    lb = np.linalg.norm(mid[a] - mid[b], axis=1) - half[a] - half[b]
+    return ea[keep], eb[keep], lb[keep]
+
+
 # ---------------------------------------------------------------- the term
 
 class SelfContact:
@@ -297,13 +311,8 @@ class SelfContact:
         n (M,3) unit c_a − c_b, s, t (M,) closest-point parameters along a and b, dref (M,),
         wref (M,4) the soft-minimum weights of the ends in d_ref."""
         n, dhat = len(x), self.dhat
-        e = surface.unique_edges(cells)
-        mid = 0.5 * (x[e[:, 0]] + x[e[:, 1]])
-        half = 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
-        pp = cKDTree(mid).query_pairs(dhat + 2 * half.max(), output_type="ndarray").astype(np.int64)
-        a, b = e[pp[:, 0]], e[pp[:, 1]]
-        keep = ((a[:, :1] != b) & (a[:, 1:] != b)).all(1)
-        keep &= np.linalg.norm(mid[pp[:, 0]] - mid[pp[:, 1]], axis=1) - half[pp[:, 0]] - half[pp[:, 1]] < dhat
+        a, b, lb = _edge_edge_candidates(x, cells, dhat)
+        keep = lb < dhat
         na, nb = om[a].sum(1), om[b].sum(1)
         keep &= _dot(na, nb) < 0                                        # sheets face each other
         a, b, na, nb = a[keep], b[keep], na[keep], nb[keep]
@@ -467,14 +476,13 @@ class SelfContact:
         sheets come within s·d̂ of each other."""
         if not self.params.enabled:
             return np.zeros((0, 3))
+        x = np.asarray(x, float)
         pr = self.pairs(x, cells)
         close = np.flatnonzero(pr["ds"] < s * self.dhat)
         pair = np.isin(pr["grp"], close)
-        P = np.asarray(x, float)[np.asarray(cells)[pr["t"][pair]]]
-        feet = np.einsum("pj,pjk->pk", pr["lam"][pair], P)
+        feet = np.einsum("pj,pjk->pk", pr["lam"][pair], x[np.asarray(cells)[pr["t"][pair]]])
         ee = pr["ee"]
         k = ee["d"] < s * self.dhat
-        x = np.asarray(x, float)
         on_a = x[ee["a"][k, 0]] + ee["s"][k, None] * (x[ee["a"][k, 1]] - x[ee["a"][k, 0]])
         return np.vstack([x[pr["vi"][close]], feet, on_a, on_a - ee["d"][k, None] * ee["n"][k]])
 
@@ -532,15 +540,8 @@ class SelfContact:
             keep = ~self.excluded(i, cells[t], n, keys)
             alpha = min(alpha, _pair_alpha(d0[keep], u[keep], eta))
         # edge–edge pairs, same filters
-        e = surface.unique_edges(cells)
-        mid = 0.5 * (x[e[:, 0]] + x[e[:, 1]])
-        half = 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
-        pp = cKDTree(mid).query_pairs(rho + 2 * half.max(), output_type="ndarray").astype(np.int64)
-        a, b = pp[:, 0], pp[:, 1]
-        ea, eb = e[a], e[b]
-        keep = ((ea[:, :1] != eb) & (ea[:, 1:] != eb)).all(1)
-        lb = np.linalg.norm(mid[a] - mid[b], axis=1) - half[a] - half[b]
-        keep &= (1 - eta) * lb < alpha * (sp[ea].max(1) + sp[eb].max(1))
+        ea, eb, lb = _edge_edge_candidates(x, cells, rho)
+        keep = (1 - eta) * lb < alpha * (sp[ea].max(1) + sp[eb].max(1))
         ea, eb = ea[keep], eb[keep]
         if len(ea):
             d0, u = _approach(segment_segment_offset(x[ea[:, 0]], x[ea[:, 1]], x[eb[:, 0]], x[eb[:, 1]]),

@@ -157,7 +157,8 @@ class Stepper:
         # a normal-only phase whose mesh has degraded (what used to send it back to BGN steps,
         # whose τ-independent tangential snap then exceeded max_displacement at every τ:
         # level-3 (1.7, 0.9), step 365) is remeshed like one at the angle floor
-        at_floor = min_angle < p.min_angle_deg + FLOOR_BAND_DEG or self.degraded(state, min_angle)
+        degraded = self.degraded(state, min_angle)
+        at_floor = min_angle < p.min_angle_deg + FLOOR_BAND_DEG or degraded
         stalled = (state.phase == "normal" and math.isfinite(state.normal_best) and not at_floor
                    and state.step - state.normal_best_step >= NORMAL_STALL_STEPS
                    and state.stall_remeshes < STALL_REMESHES_MAX)
@@ -171,7 +172,7 @@ class Stepper:
         if state.target_edge <= 0:
             state.target_edge = float(np.mean(surface.edge_lengths(x, self.cells)))
         too_long = surface.edge_lengths(x, self.cells).max() > 1.6 * state.target_edge
-        if not (too_long or min_angle < p.remesh_min_angle_deg or stalled or self.degraded(state, min_angle)):
+        if not (too_long or min_angle < p.remesh_min_angle_deg or stalled or degraded):
             return x
         if stalled:   # counted whether or not the mesh changes: the next try is a full stall away
             state.stall_remeshes += 1
@@ -180,11 +181,11 @@ class Stepper:
                                                max_passes=3, regular_valence=stalled,
                                                targets=None if self.ramping(state) else self.targets(state, 1.0))
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
-            if self.degraded(state, min_angle):       # nothing to gain here: BGN steps, as before
+            if degraded:       # nothing to gain here: BGN steps, as before
                 state.phase, state.tangential_streak = "bgn", 0
                 state.bgn_best, state.bgn_best_step = math.inf, state.step
             return x
-        if self.degraded(state, min_angle):
+        if degraded:
             state.switch_min_angle = smallest_angle_deg(xn, cn)
         state.remeshes += 1
         state.remeshes_after_ramp += int(counted)
