@@ -72,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed-aspect", type=_number(float),
                    help="length/width of the seed dimple (> 1: a trough along x, the symmetry-broken seed)")
     r.add_argument("--refine", type=_number(int), help="1-to-4 subdivisions of the initial mesh (e.g. a grown --mesh)")
+    r.add_argument("--keep-size", action="store_true",
+                   help="start from --mesh as it is (not scaled to the target area, no seed): the ramp carries "
+                        "area and volume from the mesh's to the targets (continuation from a neighbouring state)")
     r.add_argument("--config", help="TOML configuration file (see 'fenics-membrane config')")
     r.add_argument("--out", help="output directory")
     r.add_argument("--restart", metavar="DIR", help="continue the run saved in DIR")
@@ -128,7 +131,8 @@ def params_from_args(args):
     p = p.replace("target", **t) if t else p
     ini = {k: v for k, v in (("level", args.level), ("mesh", args.mesh), ("shape", args.initial),
                               ("aspect", args.aspect), ("seed_depth", args.seed_depth),
-                              ("seed_aspect", args.seed_aspect), ("refine", args.refine)) if v is not None}
+                              ("seed_aspect", args.seed_aspect), ("refine", args.refine),
+                              ("keep_size", args.keep_size or None)) if v is not None}
     p = p.replace("initial", **ini) if ini else p
     if args.no_container:
         p = p.replace("container", enabled=False)

@@ -44,6 +44,7 @@ class DiscreteModel:
     def stiffness(self, x: np.ndarray) -> sp.csr_matrix:
         """K_ij = ∫∇φ_j·∇φ_i dA on the surface with vertices ``x`` (N,3)."""
         self.mesh.set_positions(x)
+        self._K.assemble()   # no-op unless a Ctrl-C left an assembly half done (zeroEntries would refuse)
         self._K.zeroEntries()
         fem.petsc.assemble_matrix(self._K, self._K_form)
         self._K.assemble()

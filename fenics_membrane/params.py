@@ -61,6 +61,8 @@ class InitialParams:
     seed_depth: float = 0.2        # inward dimple at +z (growth seed; confined sphere starts only)
     seed_aspect: float = 1.0       # dimple length/width; > 1: a trough along x (seeds the symmetry-broken branch)
     refine: int = 0                # 1-to-4 subdivisions of the initial mesh (curved midpoints; flat with contact on)
+    keep_size: bool = False        # a mesh start as it is, not scaled to the target area: the ramp moves
+                                   # A and V from the mesh's to the targets (continuation from a neighbouring (a, v))
 
     def __post_init__(self):
         _check(self.shape in ("sphere", "prolate", "oblate"),
@@ -75,6 +77,7 @@ class InitialParams:
         _positive("seed_aspect", self.seed_aspect, "length/width of the seed dimple")
         _check(isinstance(self.refine, int) and 0 <= self.refine <= 3,
                f"refine (subdivisions of the initial mesh) must be an integer in 0..3, got {self.refine}")
+        _check(not self.keep_size or self.mesh, "keep_size applies to a mesh start only (give --mesh)")
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,9 @@ stretches it into a trough along x, widths 0.35·√aspect × 0.35/√aspect, th
 symmetry-broken branch), then move the targets linearly from the start's (A, V) to
 (a·4π, v·4π/3) over ``stepper.ramp_steps`` steps while the flow relaxes, then relax at fixed
 targets to stationarity. Free runs start from the spheroid of the target reduced volume at the
-target area, so no ramp is needed.
+target area, so no ramp is needed. A mesh start is scaled to the target area, unless
+``initial.keep_size`` (continuation from a neighbouring state: no seed, and the ramp carries
+A and V from the mesh's values to the targets).
 """
 from __future__ import annotations
 
@@ -86,7 +88,7 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
         x = stretch(aspect)
     if ini.refine:
         x, cells = refined_start(x, cells, ini.refine, p.contact)
-    if ini.seed_depth > 0 and p.container.enabled and ini.shape == "sphere":
+    if ini.seed_depth > 0 and p.container.enabled and ini.shape == "sphere" and not ini.keep_size:
         c = x - x.mean(0)
         r = np.linalg.norm(c, axis=1)
         theta = np.arccos(np.clip(c[:, 2] / r, -1, 1))
@@ -94,7 +96,9 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
         wx, wy = 0.35 * np.sqrt(ini.seed_aspect), 0.35 / np.sqrt(ini.seed_aspect)
         g = np.exp(-0.5 * theta**2 * (np.cos(phi)**2 / wx**2 + np.sin(phi)**2 / wy**2))
         x = x.mean(0) + c * (1 - ini.seed_depth * g)[:, None]
-    if p.container.enabled and ini.shape == "sphere" and not ini.mesh:
+    if ini.keep_size:
+        pass  # continuation: the ramp carries A and V from this shape's values to the targets
+    elif p.container.enabled and ini.shape == "sphere" and not ini.mesh:
         scale = p.container.radius * np.sqrt(4 * np.pi / surface.surface_area(*surface.icosphere(ini.level)))
         x = x * scale  # the unit sphere: touches the container, grows by the ramp
     else:

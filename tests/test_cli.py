@@ -7,6 +7,7 @@ import sys
 import time
 
 import meshio
+import numpy as np
 import pytest
 
 from fenics_membrane import surface
@@ -156,3 +157,27 @@ def test_restarted_contact_run_keeps_its_barrier_range(tmp_path):
     s = simulation.run(p.replace("stepper", max_steps=35), restart=str(tmp_path), progress=False)
     assert read_checkpoint(str(tmp_path))[2]["contact_h"] == pytest.approx(h0, rel=1e-12)
     assert s["n_steps"] > 30                                     # it went on from step 30
+
+
+def test_keep_size_continues_from_the_mesh_area_and_volume(tmp_path):
+    """--keep-size: the mesh is not rescaled to the target area and gets no seed, so the ramp
+    starts at the mesh's own (A, V) and carries them to the targets (continuation in a, v)."""
+    from fenics_membrane import simulation
+    from fenics_membrane.io import read_checkpoint
+    x, c = surface.icosphere(2)
+    x = 0.9 * x
+    mesh = str(tmp_path / "start.vtu")
+    meshio.write(mesh, meshio.Mesh(x, [("triangle", c)]))
+    a0, v0 = surface.surface_area(x, c) / (4 * np.pi), surface.enclosed_volume(x, c) / (4 * np.pi / 3)
+    args = ["run", "--mesh", mesh, "--area", f"{a0 * 1.03:.6f}", "--volume", f"{v0:.6f}",
+            "--keep-size", "--ramp-steps", "10", "--max-steps", "40", "--no-picture", "--quiet"]
+    from fenics_membrane.cli import build_parser, params_from_args
+    p = params_from_args(build_parser().parse_args(args + ["--out", str(tmp_path / "run")]))
+    xs, cs = simulation.initial_surface(p)
+    np.testing.assert_allclose(np.linalg.norm(xs, axis=1), 0.9)     # as it is: no rescale, no seed
+    s = simulation.run(p, progress=False)
+    st = read_checkpoint(str(tmp_path / "run"))[2]
+    assert st["area0"] == pytest.approx(a0 * 4 * np.pi, rel=1e-12)   # the ramp's start
+    assert s["a"] == pytest.approx(a0 * 1.03, rel=1e-3) and s["v"] == pytest.approx(v0, rel=1e-3)
+    rc, _, err = cli("run", "--keep-size", "--no-picture")
+    assert rc == 2 and "--mesh" in error_line(err)

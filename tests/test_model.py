@@ -112,3 +112,14 @@ def test_hand_written_gradient_equals_ufl_shape_derivative(perturbed_ellipsoid):
     dL = ufl.derivative(L, ufl.SpatialCoordinate(d.mesh.msh), ufl.TestFunction(d.mesh.V))
     auto = fem.petsc.assemble_vector(compat.form(dL)).getArray().reshape(-1, 3)
     assert np.abs(auto - g).max() < 1e-12 * np.abs(g).max()
+
+
+def test_stiffness_recovers_from_an_assembly_cut_short_by_ctrl_c():
+    """A Ctrl-C between dolfinx's value insertion and its flush leaves K with values set but
+    not assembled; the interrupted run's summary assembles K again and must get the same K
+    (a PETSc "wrong state" error there once turned a clean interrupt into a traceback)."""
+    x, c = surface.icosphere(2)
+    d = model_for(x, c)
+    K = d.stiffness(d.mesh.x0).toarray()
+    d._K.setValue(0, 0, 1.0, addv=True)     # inserted, never assembled: the interrupted state
+    assert np.allclose(d.stiffness(d.mesh.x0).toarray(), K, atol=1e-14)
