@@ -55,7 +55,9 @@ Measurements (``measure_profile``), on the longest closed polyline of the vertic
       (So h2 + h3 = depth, averaged over the two sides.)
     Each vertical plane (``n_azimuths`` planes at azimuths kπ/n_azimuths) gives one set; the
     reported value is the mean over the planes where it is defined, the spread (max − min) is
-    reported alongside.
+    reported alongside. A plane that passes beside a narrow neck lying off the axis by more than
+    its half-width cuts the invagination off as a separate loop; such planes are left out
+    (``split_azimuths`` counts them) when the others show the invagination.
 
 Axisymmetry deviation (``axisymmetry``)
     Horizontal slice (plane ⊥ ê) at the height z_b of the invagination's broadest point (the
@@ -346,12 +348,17 @@ def measure_shape(x, cells, container_radius: float = 1.0, center=(0.0, 0.0, 0.0
         for k in range(n_azimuths):
             loops = vertical_profile(x, cells, ax, np.pi * k / n_azimuths, center)
             if loops:
-                profs.append(measure_profile(loops[0], **kw))
-        tried.append((ax, profs))
+                profs.append((len(loops) == 1, measure_profile(loops[0], **kw)))
+        whole = [pr for one, pr in profs if one]
+        # a plane that passes beside a narrow neck (off the axis by more than its half-width)
+        # cuts the invagination off as a loop of its own: its outer loop is no profile of it
+        split = len(profs) - len(whole) if any(pr["invagination"] for pr in whole) else 0
+        profs = whole if split else [pr for _, pr in profs]
+        tried.append((ax, profs, split))
         if any(pr["invagination"] for pr in profs):
             break
     else:
-        ax, profs = tried[0]                         # no invagination either way: keep sign +
+        ax, profs, split = tried[0]                  # no invagination either way: keep sign +
     axis = ax
     inv = [pr for pr in profs if pr["invagination"]]
     meas, spread = {}, {}
@@ -383,4 +390,5 @@ def measure_shape(x, cells, container_radius: float = 1.0, center=(0.0, 0.0, 0.0
     return {"measurements": meas, "measurements_spread": spread, "invagination": bool(inv),
             "reason": reason, "axis": [float(a) for a in axis], "axis_info": info,
             "axisymmetry_deviation": None if axi is None else axi["deviation"],
-            "axisymmetry": axi, "profile": details, "n_azimuths": n_azimuths}
+            "axisymmetry": axi, "profile": details, "n_azimuths": n_azimuths,
+            "split_azimuths": split}

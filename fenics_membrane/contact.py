@@ -324,7 +324,8 @@ class SelfContact:
         g[vi] = np.minimum(ds, dhat)
         ends = np.column_stack([a, b])
         G = np.maximum(g[ends], 1e-300)
-        dref = np.sum(G ** -REF_POWER, axis=1) ** (-1.0 / REF_POWER)
+        Gmin = G.min(1)   # scaled by the smallest end gap: G^−p overflows for gaps ≲ 1e-39
+        dref = Gmin * np.sum((Gmin[:, None] / G) ** REF_POWER, axis=1) ** (-1.0 / REF_POWER)
         keep = (d > 0) & (d < dref) & (_dot(r, nb) * _dot(r, na) < 0)
         return {"a": a[keep], "b": b[keep], "ends": ends[keep], "d": d[keep], "n": r[keep] / d[keep, None],
                 "s": sa[keep], "t": tb[keep], "dref": dref[keep],

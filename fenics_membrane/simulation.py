@@ -112,7 +112,7 @@ def shape_report(x, cells, container_radius: float = 1.0) -> dict:
     shape = measure_shape(x, cells, container_radius=container_radius)
     rep = {"measurements": shape["measurements"], "axisymmetry_deviation": shape["axisymmetry_deviation"],
            "invagination": shape["invagination"],
-           "shape_analysis": {k: shape[k] for k in ("reason", "axis", "measurements_spread", "profile")}}
+           "shape_analysis": {k: shape[k] for k in ("reason", "axis", "measurements_spread", "profile", "split_azimuths")}}
     cls = classify_shape(x, cells, shape, container_radius=container_radius)
     rep["shape_class"] = cls.pop("shape_class")
     rep["shape_analysis"]["classification"] = cls

@@ -93,3 +93,21 @@ def test_bud_hanging_off_the_axis_is_not_axisymmetric():
     res = classify_shape(x, c)
     assert res["shape_class"] == "ellipsoid-like", res
     assert res["slice_spread"] > 0.15 and "vertical slices differ" in res["reason"]
+
+
+def test_narrow_neck_beside_the_slice_plane_is_still_axisymmetric():
+    """A round bud with a narrow neck (half-width 0.04) whose neck and bud sit 0.05 R off the
+    container's axis: the vertical plane at azimuth π/2 passes beside the neck and cuts the bud
+    off as a separate loop. That plane is left out; the others measure the same round bud (a
+    continuation run's axisymmetric state was once labelled ellipsoid-like this way, h3
+    "differing" by 1.43 R between planes)."""
+    from fenics_membrane.analysis import measure_shape
+    P, _, _ = bulb_profile((0.25, 0.75), 0.0, h=0.015)
+    x, c = revolve_profile(P[:, 0], P[:, 1], 128)
+    x[:, 1] += 0.05 * np.clip((0.985 - np.linalg.norm(x, axis=1)) / 0.03, 0, 1)
+    assert count_self_intersections(x, c) == 0
+    shape = measure_shape(x, c)
+    assert shape["split_azimuths"] == 1
+    res = classify_shape(x, c, shape)
+    assert res["shape_class"] == "axisymmetric", res
+    assert res["slice_spread"] < 0.05
