@@ -47,6 +47,7 @@ LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN 
 SNAP_REJECTS_TO_NORMAL = 8      # ... and consecutive too-large displacements that do not shrink (> 0.8×) as τ is cut
 FLOOR_BAND_DEG = 1.0            # normal-only steps remesh when a triangle angle is this close to min_angle_deg
 FLOOR_REMESHES_MAX = 10         # ... at most this many times per run
+DEGRADED_REMESHES_MAX = 10      # remeshes of a degraded normal-only phase (min angle < 0.6× at the switch), per run
 NORMAL_STALL_STEPS = 200        # normal-only steps with neither a 0.7x drop of the residual nor ...
 STALL_ENERGY_DROP = 1e-3        # ... a relative energy drop of this much: a stall, ...
 STALL_REMESHES_MAX = 5          # ... remeshed whatever the angles, at most this many times per run
@@ -74,6 +75,7 @@ class StepState:
     remeshes: int = 0
     remeshes_after_ramp: int = 0
     floor_remeshes: int = 0         # remeshes of a triangle at the angle floor (own budget)
+    degraded_remeshes: int = 0      # remeshes of a degraded normal-only phase (own budget)
     target_edge: float = 0.0    # remeshing target edge length (0: the mean edge at the first remesh)
     contact_h: float = 0.0      # self-contact length scale h (d̂ = distance·h), kept across restarts
     snaps: int = 0              # accepted τ-independent energy rises (BGN tangential snaps)
@@ -135,6 +137,9 @@ class Stepper:
         keep the mesh unless a triangle is within ``FLOOR_BAND_DEG`` of the angle floor
         ``min_angle_deg``, where every trial that moves it is rejected (a run stuck at τ ~ 1e-14);
         such floor remeshes, in either phase, have their own budget (``FLOOR_REMESHES_MAX``).
+        A degraded normal-only phase (``degraded``) is remeshed too, from a budget of its own
+        (``DEGRADED_REMESHES_MAX``; drawn from the floor budget, it spent that at level-3
+        (1.6, 0.9), which then stopped at the floor).
         A normal-only phase that has stalled (in ``NORMAL_STALL_STEPS`` steps neither a 0.7× drop
         of the residual nor a relative energy drop of ``STALL_ENERGY_DROP``: the residual of a
         slowly descending fold, level-3 (1.7, 0.9), sits at 2–4 for 500 steps while the energy
@@ -158,7 +163,8 @@ class Stepper:
         # whose τ-independent tangential snap then exceeded max_displacement at every τ:
         # level-3 (1.7, 0.9), step 365) is remeshed like one at the angle floor
         degraded = self.degraded(state, min_angle)
-        at_floor = min_angle < p.min_angle_deg + FLOOR_BAND_DEG or degraded
+        near_floor = min_angle < p.min_angle_deg + FLOOR_BAND_DEG
+        at_floor = near_floor or degraded
         stalled = (state.phase == "normal" and math.isfinite(state.normal_best) and not at_floor
                    and state.step - state.normal_best_step >= NORMAL_STALL_STEPS
                    and state.stall_remeshes < STALL_REMESHES_MAX)
@@ -167,7 +173,9 @@ class Stepper:
         counted = state.step > 0 and not self.ramping(state) and not (at_floor or stalled)   # the budget of 2
         if counted and state.remeshes_after_ramp >= 2:
             return x
-        if at_floor and state.floor_remeshes >= FLOOR_REMESHES_MAX:
+        if degraded and state.degraded_remeshes >= DEGRADED_REMESHES_MAX:
+            return x
+        if near_floor and not degraded and state.floor_remeshes >= FLOOR_REMESHES_MAX:
             return x
         if state.target_edge <= 0:
             state.target_edge = float(np.mean(surface.edge_lengths(x, self.cells)))
@@ -189,7 +197,8 @@ class Stepper:
             state.switch_min_angle = smallest_angle_deg(xn, cn)
         state.remeshes += 1
         state.remeshes_after_ramp += int(counted)
-        state.floor_remeshes += int(at_floor)
+        state.floor_remeshes += int(near_floor and not degraded)
+        state.degraded_remeshes += int(degraded)
         log.info("step %d: remeshed%s (%d splits, %d collapses, %d flips; min angle %.1f° → %.1f°; %d → %d vertices)",
                  state.step, " (stalled normal-only phase)" if stalled else "", rep["splits"], rep["collapses"],
                  rep["flips"], rep["min_angle_before"], rep["min_angle_after"], rep["n_vertices_before"],
@@ -197,10 +206,10 @@ class Stepper:
         self._use(self.model_factory(xn, cn))
         return self.model.mesh.x0.copy()
 
-    def can_floor_remesh(self, state) -> bool:
-        """Remeshing is on and the floor-remesh budget not spent."""
+    def can_remesh_degraded(self, state) -> bool:
+        """Remeshing is on and the degraded-phase remesh budget not spent."""
         return (self.params.remesh_min_angle_deg > 0 and self.model_factory is not None
-                and state.floor_remeshes < FLOOR_REMESHES_MAX)
+                and state.degraded_remeshes < DEGRADED_REMESHES_MAX)
 
     @staticmethod
     def degraded(state, min_angle: float) -> bool:
@@ -435,7 +444,7 @@ class Stepper:
                 state.phase, state.switch_min_angle = "normal", min_angle
                 log.info("step %d: %s; switching to normal-only steps", state.step,
                          "BGN steps stalled" if stalled else "motion is tangential")
-        elif phase == "normal" and min_angle < 0.6 * state.switch_min_angle and not self.can_floor_remesh(state):
+        elif phase == "normal" and self.degraded(state, min_angle) and not self.can_remesh_degraded(state):
             state.phase, state.tangential_streak = "bgn", 0
             state.bgn_best, state.bgn_best_step = math.inf, state.step
             log.info("step %d: mesh quality fell (min angle %.1f°); back to BGN steps", state.step, min_angle)

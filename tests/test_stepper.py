@@ -295,17 +295,19 @@ def test_a_remesh_after_the_ramp_lands_on_the_constraints():
 
 def test_a_degraded_normal_phase_is_remeshed_not_sent_back_to_bgn():
     """A normal-only phase whose smallest angle fell below 0.6× its value at the switch (9° <
-    0.6·30°, above the floor band, post-ramp budget spent) is remeshed from the floor budget and
-    stays normal-only, with the new smallest angle as its reference: sent back to BGN steps, a
+    0.6·30°, above the floor band, post-ramp and floor budgets spent) is remeshed from its own
+    budget and stays normal-only, with the new smallest angle as its reference: sent back to BGN steps, a
     level-3 (1.7, 0.9) run wanted a τ-independent tangential snap > 0.5 h and stopped."""
     x, c = _sliver_sphere(9.0)
     st = _remeshing_stepper(x, c)
     state = _state_at(st, st.model.mesh.x0)
     state.phase, state.step, state.remeshes_after_ramp, state.switch_min_angle = "normal", 100, 2, 30.0
-    assert st.degraded(state, 9.0) and st.can_floor_remesh(state)
+    from fenics_membrane.stepper import FLOOR_REMESHES_MAX
+    state.floor_remeshes = FLOOR_REMESHES_MAX               # spent (level-3 (1.6, 0.9) in v13)
+    assert st.degraded(state, 9.0) and st.can_remesh_degraded(state)
     x0 = st.model.mesh.x0
     y = st.maybe_remesh(x0, state)
-    assert y is not x0 and state.floor_remeshes == 1 and state.phase == "normal"
+    assert y is not x0 and state.degraded_remeshes == 1 and state.phase == "normal"
     assert state.switch_min_angle == pytest.approx(surface.triangle_angles_deg(y, st.cells).min())
     assert not st.degraded(state, surface.triangle_angles_deg(y, st.cells).min())
 
