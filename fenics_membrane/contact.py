@@ -20,9 +20,11 @@ Potential (a lumped single surface integral of the IPC barrier of the gap to the
     within ε ln k below the minimum for a k-fold tie, and its weights w_T = exp(−d_iT/ε)/Σ
     enter the gradient and the Gauss–Newton matrix (``hessian``).
   * C(i): triangles with no vertex in the k-ring of i (k = ``exclusion_rings``), whose normal
-    faces the vertex normal (ω_i · ν_T < 0), with i off the sheet along the normals,
-    (r·ν_T)(r·ω_i) < 0 for r = x_i − p_T (this admits both the gap outside the membrane, e.g. a
-    neck slit, and inside it, e.g. two flattened sheets), and dist < d̂.
+    faces the vertex normal (ω_i · ν_T < 0), and dist < d̂ (the gap outside the membrane, e.g.
+    a neck slit, and inside it, e.g. two flattened sheets, alike). A former side test,
+    (r·ν_T)(r·ω_i) < 0 for r = x_i − p_T, flipped where the closest point lies on T's boundary
+    and r turns perpendicular to ω_i: a jump of P_s (+2.5e-5 of the total energy at level-3
+    (1.6, 0.9)) that the flow pressed into, stalling it at τ ~ 1e-13.
 
 Edge–edge term: two creases can touch with every vertex still far from the other sheet
 (crossed ridge edges; at level 4 a stomatocyte's crease pair sat at 5·10⁻⁹ while every vertex
@@ -278,9 +280,7 @@ class SelfContact:
         om = surface.vertex_normals(x, cells)
         keep = _dot(om[i], nu[t]) < 0                                   # sheets face each other
         i, t = i[keep], t[keep]
-        # plane distance r·ν_T (the same for any foot point); the side test (r·ν_T)(r·ω_i) < 0
-        # needs the closest point itself (below): with a corner as foot point, r·ω_i picks up the
-        # in-plane offset times the tilt of ω_i and drops true pairs of a vertex near T's plane
+        # plane distance |r·ν_T| ≤ dist (the same for any foot point): a cheap prefilter
         keep = np.abs(_dot(x[i] - P[t, 0], nu[t])) < dhat
         i, t = i[keep], t[keep]
         keep = ~self.excluded(i, cells[t], n, keys)                     # not a k-ring neighbour
@@ -288,7 +288,7 @@ class SelfContact:
         q, lam = closest_point_triangle(x[i], P[t, 0], P[t, 1], P[t, 2])
         r = x[i] - q
         d = np.linalg.norm(r, axis=1)
-        keep = (d < dhat) & (d > 0) & (_dot(r, nu[t]) * _dot(r, om[i]) < 0)
+        keep = (d < dhat) & (d > 0)
         i, t, d, lam, r = i[keep], t[keep], d[keep], lam[keep], r[keep]
         r = r / d[:, None]
         # soft minimum over each vertex's candidate triangles (module docstring)

@@ -354,7 +354,7 @@ def test_pressed_sheet_on_a_non_matching_wall():
 def test_vertex_near_the_other_sheet_with_a_tilted_normal_is_seen():
     """A vertex 0.002 above a flat sheet, its normal tilted ~35° (the tip of a tilted cone, as a
     sheet pressed on the outer one at (1.6, 0.9)): every triangle within d̂ counts, so its soft
-    distance is the soft minimum over all of them that pass the side test at their closest point. (The side prefilter once used a triangle
+    distance is the soft minimum over all of them. (A side prefilter once used a triangle
     corner as foot point, whose in-plane offset times the tilt flipped the sign and dropped
     the pair: the vertex then walked onto the sheet unseen by the barrier.)"""
     xl, cl = grid(8, 0.1)
@@ -372,10 +372,28 @@ def test_vertex_near_the_other_sheet_with_a_tilted_normal_is_seen():
     q, _ = closest_point_triangle(np.repeat(x[[n0]], len(cl), 0), P[:, 0], P[:, 1], P[:, 2])
     r = x[n0] - q
     d = np.linalg.norm(r, axis=1)
-    d = d[(d < sc.dhat) & (r[:, 2] * (r @ om) < 0)]               # the side test at the closest point
+    d = d[d < sc.dhat]
     eps = ON.smoothing * sc.dhat
     want = d.min() - eps * np.log(np.sum(np.exp(-(d - d.min()) / eps)))
     k = np.searchsorted(pr["vi"], n0)
     assert pr["vi"][k] == n0 and np.sum(pr["i"] == n0) == len(d)
     assert pr["ds"][k] == pytest.approx(want, rel=1e-12)
     assert sc.report(x, c)["min_gap"] == pytest.approx(g, rel=1e-9)
+
+
+def test_contact_energy_is_continuous_where_the_closest_point_turns_sideways():
+    """A vertex beside a sheet's border edge (closest point on the edge, r = x_i − p with an
+    in-plane part) whose normal tilts through r ⊥ ω_i: P_s must not jump there. (A side test
+    (r·ν_T)(r·ω_i) < 0 on the pairs switched the pair off at that tilt: +30 % of P_s for a
+    10⁻⁹ change of the tilt; at level-3 (1.6, 0.9) the flow pressed into such a jump and froze.)"""
+    from scipy.optimize import brentq
+    xl, cl = grid(8, 0.1)
+    n0, tip = len(xl), np.array([0.81, 0.4, 0.004])           # 0.01 beside the edge x = 0.8
+    th = np.linspace(0, 2 * np.pi, 7)[:-1]
+    c = np.vstack([cl, np.array([[0, 1 + (k + 1) % 6, 1 + k] for k in range(6)]) + len(xl)])
+    shape = lambda k: np.vstack([xl, tip, tip + 0.05 * np.c_[np.cos(th), np.sin(th), k * np.cos(th) + 0.8]])
+    sideways = lambda k: (tip - np.array([0.8, 0.4, 0.0])) @ surface.vertex_normals(shape(k), c)[n0]
+    k0 = brentq(sideways, -0.7, 0.7, xtol=1e-14)              # r ⊥ ω_i at this tilt
+    sc = SelfContact(ON, h=0.1)
+    e = [sc.energy(shape(k0 + s), c) for s in (-1e-9, 1e-9)]
+    assert e[0] > 0 and abs(e[1] - e[0]) < 1e-6 * e[0], e
