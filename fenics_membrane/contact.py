@@ -5,20 +5,31 @@ Potential (a lumped single surface integral of the IPC barrier of the gap to the
 
   P_s = (μ d̂ / 2) Σ_i m_i β(d_i / d̂),   β(s) = −(s − 1)² ln s  (0 < s < 1),  β = 0  (s ≥ 1)
 
-  * μ = ``ContactParams.stiffness`` has the units of a pressure. Two sheets at gap d press on
-    each other with the pressure p(d) = −μ β'(d/d̂) (each sheet carries half of P_s, hence the
-    ½), so a sheet pushed with pressure p comes to rest where −β'(d/d̂) = p/μ.
+  * μ = ``ContactParams.stiffness`` has the units of a pressure. Two sheets at soft gap d_i
+    press on each other with the pressure p = −μ β'(d_i/d̂) |Σ_T w_T n_T| (each sheet carries
+    half of P_s, hence the ½; the factor is ∂d_i/∂gap, ≈ 1 with one triangle near, k^(−1/p) at a
+    k-fold tie, see the soft minimum below), so a sheet pushed with pressure p comes to rest
+    where that equals p.
   * d̂ = ``ContactParams.distance`` · h, h the mean edge length (passed in, or fixed from the
     first mesh seen). β is the IPC barrier b(d) = −(d − d̂)² ln(d/d̂) (Li et al. 2020) scaled,
     b(d) = d̂² β(d/d̂): C² at d̂, +∞ as d → 0.
-  * m_i lumped mass, d_i = −ε ln Σ_{T ∈ C(i)} exp(−d_iT/ε), a soft minimum of the distances
-    d_iT = dist(x_i, T) from vertex i to the closest points of its *candidate* triangles (facet
-    level), ε = ``ContactParams.smoothing`` · d̂. The plain minimum is only Lipschitz where two
-    triangles tie (across an edge or at a vertex of the other sheet): β(min d) is a max of
-    smooth functions, and minimisers settle on its kinks, where the normal force cannot vanish
-    (the stall of the a ≤ 1.3, v ≤ 0.7 runs). The soft minimum is C¹ (the d_iT are), lies
-    within ε ln k below the minimum for a k-fold tie, and its weights w_T = exp(−d_iT/ε)/Σ
-    enter the gradient and the Gauss–Newton matrix (``hessian``).
+  * m_i lumped mass, d_i a soft minimum of the distances d_T = dist(x_i, T) from vertex i to
+    the closest points of its *candidate* triangles T ∈ C(i) (facet level), a p-norm with the
+    tangent at d̂ taken off each term (p = ``ContactParams.soft_power``):
+
+      d_i^−p = d̂^−p + Σ_T f(d_T),   f(d) = d^−p − d̂^−p − p d̂^−p−1 (d̂ − d)  (≥ 0 on (0, d̂]),
+
+    so a triangle enters at d̂ with f = f' = 0 (C¹), d_i = d̂ with no candidate, d_i > 0 while
+    every d_T > 0, and d_i → 0 only as some d_T → 0: the barrier is infinite at true contact
+    and only there, so the step limiter's bound on true distances keeps the energy finite. (The
+    exponential soft minimum −ε ln Σ exp(−d_T/ε) used before fell below zero for positive gaps
+    ≲ ε ln k at a k-fold tie: at level 4 a stomatocyte's pressed fold, gaps 3·10⁻⁴ < ε ln 2,
+    had an infinite energy at every τ.) The plain minimum is only Lipschitz where two triangles
+    tie (across an edge or at a vertex of the other sheet): β(min d) is a max of smooth
+    functions, and minimisers settle on its kinks, where the normal force cannot vanish (the
+    stall of the a ≤ 1.3, v ≤ 0.7 runs). The soft minimum is C¹, lies within a factor k^(−1/p)
+    of the minimum for a k-fold tie well inside d̂, and its weights w_T = ∂d_i/∂d_T =
+    d_i^(p+1) (d_T^(−p−1) − d̂^(−p−1)) enter the gradient and the Gauss–Newton matrix (``hessian``).
   * C(i): triangles with no vertex in the k-ring of i (k = ``exclusion_rings``), whose normal
     faces the vertex normal (ω_i · ν_T < 0), and dist < d̂ (the gap outside the membrane, e.g.
     a neck slit, and inside it, e.g. two flattened sheets, alike). A former side test,
@@ -33,10 +44,8 @@ gap was ≥ 3·10⁻⁴, and the step limiter, which sees edge–edge pairs, fro
   P_e = (μ d̂ / 2) h² Σ_{(a,b)} β(d_ab / d_ref,ab),   d_ref = (Σ_{k ∈ ends} g_k^−p)^(−1/p),
 
 over pairs of non-neighbouring edges of facing sheets (edge normals ω_a0 + ω_a1), d_ab their
-segment distance, g_k = min(d_k, d̂) the soft gaps of the four ends, p = REF_POWER (a smooth
-minimum within 4^(−1/p) = 0.84 of the smallest, at any scale: an exponential soft minimum of
-width ε = 0.02 d̂ falls below zero when the gaps are ≪ ε, as in pressed level-4 folds, where
-the creases then went unseen). It vanishes (C²) wherever an
+segment distance, g_k = min(d_k, d̂) the soft gaps of the four ends, p = ``soft_power`` (a
+smooth minimum within 4^(−1/p) = 0.84 of the smallest, at any scale). It vanishes (C²) wherever an
 edge pair is no closer than its ends, so flat or smoothly curved contact, whose vertex gaps are
 its edge gaps, keeps the pressure balance of P_s; it grows without bound as a crease pair closes.
 
@@ -64,7 +73,6 @@ from . import surface
 from .params import ContactParams
 
 log = logging.getLogger(__name__)
-REF_POWER = 8.0     # the p-norm soft minimum of the edge–edge reference gap
 
 __all__ = ["SelfContact", "barrier", "barrier_derivative", "barrier_second_derivative",
            "closest_point_triangle", "segment_segment_distance", "ring_keys"]
@@ -291,15 +299,17 @@ class SelfContact:
         keep = (d < dhat) & (d > 0)
         i, t, d, lam, r = i[keep], t[keep], d[keep], lam[keep], r[keep]
         r = r / d[:, None]
-        # soft minimum over each vertex's candidate triangles (module docstring)
+        # soft minimum over each vertex's candidate triangles (module docstring), in units of
+        # each vertex's smallest distance (no overflow of d^−p at tiny gaps)
         vi, grp = np.unique(i, return_inverse=True)
         dmin = np.full(len(vi), np.inf)
         np.minimum.at(dmin, grp, d)
-        eps = self.params.smoothing * dhat
-        e = np.exp(-(d - dmin[grp]) / eps)
-        z = np.bincount(grp, e, minlength=len(vi))
-        out = {"i": i, "t": t, "d": d, "lam": lam, "n": r, "w": e / z[grp], "grp": grp,
-               "vi": vi, "ds": dmin - eps * np.log(z)}
+        p, rho = self.params.soft_power, dmin / dhat
+        u = dmin[grp] / d
+        S = rho ** p + np.bincount(grp, u ** p - rho[grp] ** p * (1 + p * (1 - d / dhat)), minlength=len(vi))
+        ds = dmin * S ** (-1.0 / p)
+        w = (ds / dmin)[grp] ** (p + 1) * (u ** (p + 1) - rho[grp] ** (p + 1))
+        out = {"i": i, "t": t, "d": d, "lam": lam, "n": r, "w": w, "grp": grp, "vi": vi, "ds": ds}
         out["ee"] = self._edge_pairs(x, cells, keys, om, vi, out["ds"])
         self._last = (x.copy(), sig, out)
         return out
@@ -307,7 +317,7 @@ class SelfContact:
     def _edge_pairs(self, x, cells, keys, om, vi, ds) -> dict:
         """Edge–edge pairs (a, b) of facing sheets closer than the reference gap of their four
         ends: d_ab < d_ref = (Σ_k g_k^−p)^(−1/p), g_k = min(d_k, d̂) the ends' soft gaps, p =
-        REF_POWER (module docstring). Returns a (M,2), b (M,2) edges, ends (M,4) = (a, b), d (M,),
+        ``soft_power`` (module docstring). Returns a (M,2), b (M,2) edges, ends (M,4) = (a, b), d (M,),
         n (M,3) unit c_a − c_b, s, t (M,) closest-point parameters along a and b, dref (M,),
         wref (M,4) the soft-minimum weights of the ends in d_ref."""
         n, dhat = len(x), self.dhat
@@ -324,12 +334,12 @@ class SelfContact:
         g[vi] = np.minimum(ds, dhat)
         ends = np.column_stack([a, b])
         G = np.maximum(g[ends], 1e-300)
-        Gmin = G.min(1)   # scaled by the smallest end gap: G^−p overflows for gaps ≲ 1e-39
-        dref = Gmin * np.sum((Gmin[:, None] / G) ** REF_POWER, axis=1) ** (-1.0 / REF_POWER)
+        Gmin, p = G.min(1), self.params.soft_power   # in units of the smallest end gap: no overflow
+        dref = Gmin * np.sum((Gmin[:, None] / G) ** p, axis=1) ** (-1.0 / p)
         keep = (d > 0) & (d < dref) & (_dot(r, nb) * _dot(r, na) < 0)
         return {"a": a[keep], "b": b[keep], "ends": ends[keep], "d": d[keep], "n": r[keep] / d[keep, None],
                 "s": sa[keep], "t": tb[keep], "dref": dref[keep],
-                "wref": ((dref[:, None] / G) ** (REF_POWER + 1))[keep]}
+                "wref": ((dref[:, None] / G) ** (p + 1))[keep]}
 
     def _edge_jacobian(self, ee) -> tuple[np.ndarray, np.ndarray]:
         """(nodes (M,4), vec (M,4,3)): ∂d_ab/∂x on the ends a₀, a₁, b₀, b₁ (Danskin), n times
@@ -387,14 +397,17 @@ class SelfContact:
     def hessian(self, x, cells) -> sparse.csr_matrix:
         """(3N,3N) Gauss–Newton matrix of P_s in interleaved (3k+α) numbering (PSD):
 
-          H = Σ_i [γ_i J_iᵀJ_i + (ζ_i/ε) Σ_T w_T (J_T − J_i)ᵀ(J_T − J_i)],
-          γ_i = (μ/(2d̂)) m_i β''(s_i),  ζ_i = (μ/2) m_i |β'(s_i)|,
+          H = Σ_i [γ_i J_iᵀJ_i + κ_i (Σ_T v_T J_TᵀJ_T − J_iᵀJ_i / Q_i)],
+          γ_i = (μ/(2d̂)) m_i β''(s_i),  κ_i = (p + 1)/d_i · (μ/2) m_i |β'(s_i)|,
+          v_T = (d_i/d_T)^(p+2),  Q_i = Σ_T w_T²/v_T,
 
         J_T the Jacobian of the vertex–triangle distance, δd_T = n_T·(δx_i − Σ_j λ_j δy_j), and
-        J_i = Σ_T w_T J_T that of the soft distance; the second term is the curvature of the soft
-        minimum (what smooths the kink where two triangles tie). Only the distances' own
-        curvature is dropped. Assembled as Gᵀ diag(Γ) G with rows J_i (weight γ_i − ζ_i/ε) and
-        J_T (weight ζ_i w_T/ε): Σ_T w_T J_TᵀJ_T − J_iᵀJ_i is the weighted variance form above.
+        J_i = Σ_T w_T J_T that of the soft distance. The second term is the curvature of the soft
+        minimum, ∂²d_i/∂d_T∂d_U = −(p + 1)/d_i (v_T δ_TU − w_T w_U) (what smooths the kink where
+        two triangles tie), with w wᵀ scaled by 1/Q_i: a sum of squares Σ_T v_T (J_T − a_T J_i)ᵀ(…),
+        a_T = w_T/(v_T Q_i), so PSD; Q_i = 1 − O(p (d_T/d̂)^p), exact well inside d̂. Only the
+        distances' own curvature is dropped. Assembled as Gᵀ diag(Γ) G with rows J_i (weight
+        γ_i − κ_i/Q_i) and J_T (weight κ_i v_T).
         Plus, per edge–edge pair, c₀ β''(q)/d_ref² J_abᵀJ_ab (J_ab of d_ab, d_ref held fixed)."""
         N = len(x)
         if not self.params.enabled:
@@ -406,11 +419,13 @@ class SelfContact:
         if P == 0 and not len(pr["ee"]["d"]):
             return sparse.csr_matrix((3 * N, 3 * N))
         cells = np.asarray(cells)
-        mu, dhat, eps = self.params.stiffness, self.dhat, self.params.smoothing * self.dhat
+        mu, dhat, p = self.params.stiffness, self.dhat, self.params.soft_power
         m = surface.lumped_masses(x, cells)[pr["vi"]]
         s = pr["ds"] / dhat
         gam = 0.5 * mu / dhat * m * barrier_second_derivative(s)
-        zeta = 0.5 * mu * m * np.abs(barrier_derivative(s))
+        kap = (p + 1) / pr["ds"] * 0.5 * mu * m * np.abs(barrier_derivative(s))
+        v = (pr["ds"][pr["grp"]] / pr["d"]) ** (p + 2)
+        Q = np.bincount(pr["grp"], pr["w"] ** 2 / v, minlength=len(pr["vi"]))
         nodes = np.column_stack([pr["i"], cells[pr["t"]]])                       # (P,4)
         coef = np.column_stack([np.ones(P), -pr["lam"]])                         # (P,4)
         vec = coef[:, :, None] * pr["n"][:, None, :]                             # (P,4,3): J_T
@@ -427,7 +442,7 @@ class SelfContact:
         vals = np.concatenate([vals, evec.ravel()])
         cols = np.r_[cols, cols, (3 * enodes[:, :, None] + np.arange(3)).ravel()]
         G = sparse.csr_matrix((vals, (rows, cols)), shape=(V + P + M, 3 * N))
-        Gam = np.r_[gam - zeta / eps, zeta[pr["grp"]] * pr["w"] / eps,
+        Gam = np.r_[gam - kap / Q, kap[pr["grp"]] * v,
                     self.edge_coefficient * barrier_second_derivative(ee["d"] / ee["dref"]) / ee["dref"] ** 2]
         H = (G.T @ sparse.diags(Gam) @ G).tocsr()
         self._hess = (pr, H)
@@ -452,13 +467,15 @@ class SelfContact:
 
     def report(self, x, cells) -> dict:
         """contact_area Σ m_i over vertices within d̂ of the other sheet, contact_force
-        Σ_i (μ/2) m_i |β'(s_i)| (the total normal force the sheets exchange), min_gap (the
+        Σ_i (μ/2) m_i |β'(s_i)| |Σ_T w_T n_T| (the total normal force the sheets exchange: each
+        vertex's own pull, the same again reaches the other sheet's triangles), min_gap (the
         smallest vertex–triangle distance, inf if none within d̂), n_pairs (active vertices)."""
         if not self.params.enabled:
             return {"contact_area": 0.0, "contact_force": 0.0, "min_gap": float("inf"), "n_pairs": 0}
         pr = self.pairs(x, cells)
         m = surface.lumped_masses(x, cells)[pr["vi"]]
-        f = 0.5 * self.params.stiffness * m * np.abs(barrier_derivative(pr["ds"] / self.dhat))
+        pull = np.stack([np.bincount(pr["grp"], pr["w"] * pr["n"][:, a], minlength=len(m)) for a in range(3)], 1)
+        f = 0.5 * self.params.stiffness * m * np.abs(barrier_derivative(pr["ds"] / self.dhat)) * np.linalg.norm(pull, axis=1)
         return {"contact_area": float(m.sum()), "contact_force": float(f.sum()),
                 "min_gap": float(pr["d"].min()) if len(pr["d"]) else float("inf"),
                 "n_pairs": int(len(pr["vi"]))}

@@ -7,11 +7,17 @@ Each checks itself in ``__post_init__`` and names the field, its meaning and the
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import tomllib
 from dataclasses import dataclass, field
 
 from .errors import InputError
+
+log = logging.getLogger(__name__)
+# options of earlier versions that saved runs may still carry: dropped with a warning on reading
+RETIRED = {"contact": {"smoothing": "the exponential soft minimum of the contact distance became "
+                                    "a p-norm (contact.soft_power)"}}
 
 
 def _check(cond: bool, msg: str) -> None:
@@ -101,12 +107,12 @@ class ContactParams:
     stiffness: float = 1.0         # strength of the barrier
     distance: float = 1.0          # barrier range d̂ in mean edge lengths h
     exclusion_rings: int = 2       # surface neighbours within this many rings never interact
-    smoothing: float = 0.02        # soft-minimum width ε of the distance to the other sheet, in d̂
+    soft_power: float = 8.0        # p of the p-norm soft minimum of the distance to the other sheet
 
     def __post_init__(self):
         _positive("contact.stiffness", self.stiffness, "self-contact penalty strength")
         _positive("contact.distance", self.distance, "self-contact range in mean edge lengths")
-        _positive("contact.smoothing", self.smoothing, "soft-minimum width of the contact distance in d̂")
+        _check(self.soft_power >= 1, f"contact.soft_power must be >= 1, got {self.soft_power}")
         _check(isinstance(self.exclusion_rings, int) and self.exclusion_rings >= 1,
                f"contact.exclusion_rings must be an integer >= 1, got {self.exclusion_rings}")
 
@@ -205,6 +211,9 @@ class RunParams:
             sec = d.get(name, {})
             _check(isinstance(sec, dict), f"config section [{name}] must be a table")
             known = {f.name for f in dataclasses.fields(factory())}
+            for key in set(sec) & set(RETIRED.get(name, {})):   # e.g. a checkpoint of an older run
+                log.warning("[%s] %s is no longer used: %s", name, key, RETIRED[name][key])
+                sec = {k: v for k, v in sec.items() if k != key}
             bad = set(sec) - known
             _check(not bad, f"unknown option(s) in [{name}]: {', '.join(sorted(bad))}")
             try:

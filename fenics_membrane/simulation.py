@@ -192,9 +192,9 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
     if not state.contact_h:   # the barrier range is fixed by the starting mesh, also on restart
         state.contact_h = float(surface.edge_lengths(x, cells).mean())
     contact = SelfContact(p.contact, h=state.contact_h)
-    if p.contact.enabled and not math.isfinite(contact.energy(x, cells)):
-        raise InputError("the starting shape has sheets closer than the self-contact barrier allows "
-                         f"(a soft gap <= 0 at d̂ = {contact.dhat:.3g}); start from a shape with open gaps")
+    if p.contact.enabled and (count_self_intersections(x, cells) or not math.isfinite(contact.energy(x, cells))):
+        raise InputError("the starting shape intersects itself or has touching sheets, which the "
+                         "self-contact barrier cannot separate; start from a shape with open gaps")
     penalties = [container] + ([contact] if p.contact.enabled else [])
     stepper = Stepper(model, penalties, p.target, p.stepper, LinearSolver(p.solver, comm),
                       model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))

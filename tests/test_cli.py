@@ -37,7 +37,8 @@ def bad_meshes(tmp_path_factory):
     xt, ct = _torus()
     meshio.write_points_cells(str(d / "torus.obj"), xt, [("triangle", ct)])
     (d / "garbage.stl").write_text("garbage\n")
-    xf, cf = surface.ellipsoid(3, (1.0, 1.0, 0.001))          # faces 0.002 apart: inside the barrier
+    xf, cf = surface.ellipsoid(3, (1.0, 1.0, 0.05))           # a lens whose middle is pushed through:
+    xf[np.hypot(xf[:, 0], xf[:, 1]) < 0.5, 2] *= -1            # its two faces cross
     meshio.write_points_cells(str(d / "flat.obj"), xf, [("triangle", cf)])
     return d
 
@@ -80,8 +81,7 @@ def test_bad_mesh_files(bad_meshes, name, message, tmp_path):
     if name == "flat.obj":      # a valid mesh, but not a valid start for a contact run
         code, out, err = cli("run", "--mesh", path, "--contact", "--area", "1", "--volume", "0.01", "--out", str(tmp_path))
         assert code == 2
-        assert error_line(err).startswith("fenics-membrane: error: the starting shape has sheets closer "
-                                          "than the self-contact barrier allows")
+        assert error_line(err).startswith("fenics-membrane: error: the starting shape intersects itself")
         return
     code, out, err = cli("run", "--mesh", path, "--out", str(tmp_path))
     assert code == 2

@@ -24,6 +24,21 @@ def grid(n, h):
     return x, cells
 
 
+def soft_gap(d, dhat, p=ON.soft_power):
+    """The p-norm soft minimum of the distances d (all < d̂), written out as in the module
+    docstring: (d̂^−p + Σ [d^−p − d̂^−p − p d̂^−p−1 (d̂ − d)])^(−1/p)."""
+    d = np.asarray(d, float)
+    return (dhat ** -p + np.sum(d ** -p - dhat ** -p - p * dhat ** (-p - 1) * (dhat - d))) ** (-1 / p)
+
+
+def distances_to(x, k, x_other, c_other, dhat):
+    """Distances from vertex k to every triangle of another sheet that lie below d̂."""
+    P = x_other[c_other]
+    q, _ = closest_point_triangle(np.repeat(x[[k]], len(c_other), 0), P[:, 0], P[:, 1], P[:, 2])
+    d = np.linalg.norm(x[k] - q, axis=1)
+    return d[d < dhat]
+
+
 def two_sheets(n=8, h=0.1, gap=0.15, shift=(0.0, 0.0)):
     """Two parallel patches facing each other across the gap (normals pointing into it)."""
     x, c = grid(n, h)
@@ -145,25 +160,31 @@ def test_disabled_term_is_zero():
 
 def test_soft_distance_of_a_vertex_facing_a_vertex():
     """Aligned sheets: each interior vertex faces a valence-6 vertex of the other sheet, where
-    its 6 triangles tie for the closest point; the soft minimum is then gap − ε ln 6 exactly
-    (the other triangles are ≥ 30 ε farther)."""
+    its 6 triangles tie for the closest point; its soft distance is the p-norm soft minimum
+    over all the upper sheet's triangles within d̂ (brute force), within 6^(−1/p) of the gap,
+    and always positive."""
     x, c, n = two_sheets(6, 0.1, 0.05)
     sc = SelfContact(ON, h=0.1)
     pr = sc.pairs(x, c)
     k = 3 * 7 + 3                                 # an interior vertex of the lower sheet
     ds = pr["ds"][np.searchsorted(pr["vi"], k)]
-    assert ds == pytest.approx(0.05 - ON.smoothing * sc.dhat * np.log(6), rel=1e-9)
+    d = distances_to(x, k, x, c[len(c) // 2:], sc.dhat)
+    assert np.sum(pr["i"] == k) == len(d) and np.sum(np.isclose(d, 0.05)) == 6
+    assert ds == pytest.approx(soft_gap(d, sc.dhat), rel=1e-12)
+    assert 0 < ds < 0.05
     assert sc.report(x, c)["min_gap"] == pytest.approx(0.05, rel=1e-12)
 
 
 def test_smallest_gap_and_where_the_sheets_are_closer():
-    """Aligned sheets 0.05 apart, d̂ = 0.1: the smallest soft gap is (0.05 − ε ln 6)/d̂ (a vertex
-    facing a valence-6 vertex, above); points_closer_than(s) gives, for s just above it, points
-    on both sheets (vertices and their feet on the other sheet), for s at it none."""
+    """Aligned sheets 0.05 apart, d̂ = 0.1: the smallest soft gap is that of an interior vertex
+    (facing a valence-6 vertex, above; a rim vertex has fewer triangles near); points_closer_than(s)
+    gives, for s just above it, points on both sheets (vertices and their feet on the other
+    sheet), for s at it none."""
     x, c, n = two_sheets(6, 0.1, 0.05)
     sc = SelfContact(ON, h=0.1)
     s = sc.smallest_gap(x, c)
-    assert s == pytest.approx((0.05 - ON.smoothing * 0.1 * np.log(6)) / 0.1, rel=1e-9)
+    k = 3 * 7 + 3
+    assert s == pytest.approx(soft_gap(distances_to(x, k, x, c[len(c) // 2:], 0.1), 0.1) / 0.1, rel=1e-9)
     assert len(sc.points_closer_than(x, c, s)) == 0
     P = sc.points_closer_than(x, c, s + 1e-9)
     assert len(P) >= 2 and set(np.round(P[:, 2], 12)) == {0.0, 0.05}
@@ -191,24 +212,22 @@ def test_crossed_creases_are_kept_apart_by_the_edge_edge_term():
 
 def test_gauss_newton_matrix_is_the_curvature_of_rigid_approaches():
     """Aligned sheets (every pair's normal along z, masses fixed under translation): P(δ)
-    depends only on the soft distances, so d²P/dδ² = vᵀHv exactly for (i) the lower sheet
-    translated towards the upper one and (ii) both sheets approaching each other. In (ii) the
-    couplings between a vertex and the triangle it presses on (``hessian_coupling``) carry half
-    of the curvature: the diagonal blocks alone would let the implicit step overshoot 2×."""
-    x, c, n = two_sheets(6, 0.1, 0.05)
+    depends only on the soft distances, so d²P/dδ² = vᵀHv for (i) the lower sheet translated
+    towards the upper one and (ii) both sheets approaching each other, exactly up to the
+    O(p (d/d̂)^p) part of the soft minimum's curvature that the PSD form leaves out (gap 0.1 d̂:
+    ~1e-7). In (ii) the couplings between a vertex and the triangle it presses on
+    (``hessian_coupling``) carry half of the curvature: the diagonal blocks alone would let the
+    implicit step overshoot 2×."""
+    x, c, n = two_sheets(6, 0.1, 0.01)
     sc = SelfContact(ON, h=0.1)
     cgn, om = sc.normal_stiffness(x, c)
     assert np.allclose(om[:n], [0, 0, 1])
-    k = 3 * 7 + 3
-    m = surface.lumped_masses(x, c)
-    s = sc.pairs(x, c)["ds"][np.searchsorted(sc.pairs(x, c)["vi"], k)] / sc.dhat
-    assert cgn[k] == pytest.approx(m[k] / sc.dhat * barrier_second_derivative(np.array([s]))[0], rel=1e-6)
     blocks, Hc = sc.hessian_blocks(x, c), sc.hessian_coupling(x, c)
     assert np.allclose(np.einsum("ki,kij,kj->k", om, blocks, om), cgn)
     H = sc.hessian(x, c)
     assert abs(H - H.T).max() < 1e-12 * abs(H).max()
     assert np.linalg.eigvalsh(H.toarray()).min() > -1e-9 * abs(H).max()
-    e = 1e-4
+    e = 1e-5
     for sign in (0.0, -1.0):                      # (i) lower sheet only, (ii) both towards each other
         v = np.zeros_like(x)
         v[:n, 2], v[n:, 2] = 1.0, sign
@@ -308,8 +327,9 @@ P_APPLIED = 2.0                                   # s* ≈ 0.4 for μ = 1
 
 def test_pressed_aligned_sheets_never_cross_and_rest_at_the_barrier_balance():
     """Constant pressure p on both sheets towards each other (a step of τ = 0.2 would cross
-    them at once). They never intersect and rest at the gap d* with −μ β'(d*/d̂) = p, flat,
-    exchanging the force p·A."""
+    them at once). They never intersect and rest flat where −μ β'(d_i/d̂) W = p, d_i the soft
+    gap and W = ∂d_i/∂gap (both by brute force over the other sheet's triangles), exchanging
+    the force p·A."""
     h, mu = 0.1, 1.0
     x, c, n = two_sheets(6, h, 0.15)
     sc = SelfContact(ON, h=h)
@@ -319,14 +339,16 @@ def test_pressed_aligned_sheets_never_cross_and_rest_at_the_barrier_balance():
     x, cut = _press(x, c, sc, F, np.arange(2 * n))
     assert cut > 0
     gap = x[n:, 2].mean() - x[:n, 2].mean()
-    # interior vertices (each facing a vertex: 6 tied triangles) rest where their soft
-    # distance, gap − ε ln 6, is the balance distance
+    # interior vertices (each facing a vertex: 6 tied triangles) are in balance
     pr = sc.pairs(x, c)
     inner = np.flatnonzero(np.all((x[:n, :2] > 1.5 * h) & (x[:n, :2] < 4.5 * h), axis=1))
-    ds = pr["ds"][np.searchsorted(pr["vi"], inner)]
-    assert ds / sc.dhat == pytest.approx(_balance(P_APPLIED, mu), rel=0.01)
-    assert gap / sc.dhat == pytest.approx(_balance(P_APPLIED, mu) + ON.smoothing * np.log(6), rel=0.02)
-    assert np.ptp(x[inner, 2]) < 0.01 * gap       # (the rim faces fewer tied triangles: ≤ ε ln 6 wider)
+    up, cu = x[n:], c[len(c) // 2:] - n
+    for k in inner[::4]:
+        sg = lambda dz: soft_gap(distances_to(x, k, up + [0, 0, dz], cu, sc.dhat), sc.dhat)
+        W = (sg(1e-7) - sg(-1e-7)) / 2e-7
+        assert pr["ds"][np.searchsorted(pr["vi"], k)] == pytest.approx(sg(0.0), rel=1e-12)
+        assert -mu * barrier_derivative(np.array([sg(0.0) / sc.dhat]))[0] * W == pytest.approx(P_APPLIED, rel=0.01)
+    assert np.ptp(x[inner, 2]) < 0.01 * gap       # (the rim faces fewer triangles: a wider gap)
     assert sc.report(x, c)["contact_force"] == pytest.approx(P_APPLIED * m[:n].sum(), rel=0.01)
 
 
@@ -373,8 +395,7 @@ def test_vertex_near_the_other_sheet_with_a_tilted_normal_is_seen():
     r = x[n0] - q
     d = np.linalg.norm(r, axis=1)
     d = d[d < sc.dhat]
-    eps = ON.smoothing * sc.dhat
-    want = d.min() - eps * np.log(np.sum(np.exp(-(d - d.min()) / eps)))
+    want = soft_gap(d, sc.dhat)
     k = np.searchsorted(pr["vi"], n0)
     assert pr["vi"][k] == n0 and np.sum(pr["i"] == n0) == len(d)
     assert pr["ds"][k] == pytest.approx(want, rel=1e-12)
