@@ -96,9 +96,9 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
         wx, wy = 0.35 * np.sqrt(ini.seed_aspect), 0.35 / np.sqrt(ini.seed_aspect)
         g = np.exp(-0.5 * theta**2 * (np.cos(phi)**2 / wx**2 + np.sin(phi)**2 / wy**2))
         x = x.mean(0) + c * (1 - ini.seed_depth * g)[:, None]
-    if ini.keep_size:
-        pass  # continuation: the ramp carries A and V from this shape's values to the targets
-    elif p.container.enabled and ini.shape == "sphere" and not ini.mesh:
+    if ini.keep_size:   # continuation: the ramp carries A and V from this shape's values to the targets
+        return x, cells
+    if p.container.enabled and ini.shape == "sphere" and not ini.mesh:
         scale = p.container.radius * np.sqrt(4 * np.pi / surface.surface_area(*surface.icosphere(ini.level)))
         x = x * scale  # the unit sphere: touches the container, grows by the ramp
     else:
