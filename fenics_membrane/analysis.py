@@ -311,6 +311,43 @@ def axisymmetry(x, cells, axis, height: float, center=(0.0, 0.0, 0.0), ds: float
 
 # ---------------------------------------------------------------- driver
 
+def _profiles(x, cells, axis, center, n_azimuths, kw) -> tuple[list[dict], int]:
+    """``measure_profile`` of the vertical slices at n_azimuths planes through ``axis``, and
+    how many planes were left out because they pass beside a narrow neck (module docstring)."""
+    profs = []
+    for k in range(n_azimuths):
+        loops = vertical_profile(x, cells, axis, np.pi * k / n_azimuths, center)
+        if loops:
+            profs.append((len(loops) == 1, measure_profile(loops[0], **kw)))
+    whole = [pr for one, pr in profs if one]
+    # a plane that passes beside a narrow neck (off the axis by more than its half-width)
+    # cuts the invagination off as a loop of its own: its outer loop is no profile of it
+    split = len(profs) - len(whole) if any(pr["invagination"] for pr in whole) else 0
+    return (whole if split else [pr for _, pr in profs]), split
+
+
+def _axis_through_the_neck(x, cells, axis, center, n_azimuths, kw, step_deg=3.0, max_deg=24.0,
+                           n_around=12):
+    """When no slice through the axis (contact vector or principal axis) shows an invagination:
+    the axis tilted by the least angle (rings of ``step_deg`` up to ``max_deg``, ``n_around`` directions each) whose
+    slices show one in the most planes. Both axes miss a narrow neck when the membrane has left
+    the wall unevenly (level-4 (1.6, 0.7): 34 % of it detached, the contact vector too small to
+    use, the principal axis > 5° from a neck 0.07 wide, every plane beside it). None if no
+    tilt shows one."""
+    e, u, w = slice_frame(axis)
+    best = None
+    for tilt in np.radians(np.arange(step_deg, max_deg + 1e-9, step_deg)):
+        for phi in np.linspace(0, 2 * np.pi, n_around, endpoint=False):
+            ax = np.cos(tilt) * e + np.sin(tilt) * (np.cos(phi) * u + np.sin(phi) * w)
+            profs, split = _profiles(x, cells, ax, center, n_azimuths, kw)
+            score = sum(pr["invagination"] for pr in profs)
+            if score and (best is None or score > best[0]):
+                best = (score, ax, profs, split, float(np.degrees(tilt)))
+        if best is not None and best[0] == n_azimuths:
+            break
+    return None if best is None else best[1:]
+
+
 def measure_shape(x, cells, container_radius: float = 1.0, center=(0.0, 0.0, 0.0),
                   n_azimuths: int = 4, contact_tol: float = 0.02, ds: float | None = None,
                   window: float | None = None, window_axisym: float | None = None,
@@ -344,21 +381,17 @@ def measure_shape(x, cells, container_radius: float = 1.0, center=(0.0, 0.0, 0.0
     tried = []
     for sgn in signs:
         ax = sgn * axis
-        profs = []
-        for k in range(n_azimuths):
-            loops = vertical_profile(x, cells, ax, np.pi * k / n_azimuths, center)
-            if loops:
-                profs.append((len(loops) == 1, measure_profile(loops[0], **kw)))
-        whole = [pr for one, pr in profs if one]
-        # a plane that passes beside a narrow neck (off the axis by more than its half-width)
-        # cuts the invagination off as a loop of its own: its outer loop is no profile of it
-        split = len(profs) - len(whole) if any(pr["invagination"] for pr in whole) else 0
-        profs = whole if split else [pr for _, pr in profs]
+        profs, split = _profiles(x, cells, ax, center, n_azimuths, kw)
         tried.append((ax, profs, split))
         if any(pr["invagination"] for pr in profs):
             break
     else:
         ax, profs, split = tried[0]                  # no invagination either way: keep sign +
+        for a0, _, _ in tried:                       # or an axis tilted onto a narrow neck
+            found = _axis_through_the_neck(x, cells, a0, center, n_azimuths, kw)
+            if found is not None:
+                ax, profs, split, info["tilt_to_neck_deg"] = found
+                break
     axis = ax
     inv = [pr for pr in profs if pr["invagination"]]
     meas, spread = {}, {}

@@ -206,3 +206,22 @@ def test_unit_sphere_has_no_invagination():
     res = measure_shape(x, cells)
     assert res["invagination"] is False
     assert all(v is None for v in res["measurements"].values())
+
+
+def test_an_axis_that_misses_a_narrow_neck_is_tilted_onto_it(monkeypatch):
+    """A round bud on a narrow neck (half-width 0.04) measured with an axis 8° off it (what the
+    contact vector or principal axis of an unevenly detached membrane gave at level-4
+    (1.6, 0.7)): every plane through that axis passes beside the neck, so the measurement tilts
+    the axis onto the neck and recovers the analytic measures."""
+    from fenics_membrane import analysis
+    P, exact, _ = bulb_profile((0.25, 0.75), 0.0, h=0.025)
+    x, cells = revolve_profile(P[:, 0], P[:, 1], 64)
+    off = rotation([1.0, 0.3, 0.0], np.radians(8.0)) @ np.array([0.0, 0.0, 1.0])
+    monkeypatch.setattr(analysis, "symmetry_axis", lambda *a, **k: (off, {"method": "contact_vector_area"}))
+    for k in range(4):                                          # the premise: every plane misses it
+        lp = vertical_profile(x, cells, off, np.pi * k / 4)
+        assert len(lp) == 2 or not analysis.measure_profile(lp[0])["invagination"]
+    res = measure_shape(x, cells)
+    assert res["invagination"] and 3.0 <= res["axis_info"]["tilt_to_neck_deg"] <= 12.0
+    for key, tol in dict(L1=1e-2, L3=1e-2, h3=2e-2).items():
+        assert abs(res["measurements"][key] - exact[key]) < tol, (key, res["measurements"][key], exact[key])
