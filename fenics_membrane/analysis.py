@@ -57,7 +57,8 @@ Measurements (``measure_profile``), on the longest closed polyline of the vertic
     reported value is the mean over the planes where it is defined, the spread (max − min) is
     reported alongside. A plane that passes beside a narrow neck lying off the axis by more than
     its half-width cuts the invagination off as a separate loop; such planes are left out
-    (``split_azimuths`` counts them) when the others show the invagination.
+    (``split_azimuths`` counts them) when the others show the invagination. If no plane shows
+    it, the axis is tilted onto the neck (``_axis_through_the_neck``, ``tilt_to_neck_deg``).
 
 Axisymmetry deviation (``axisymmetry``)
     Horizontal slice (plane ⊥ ê) at the height z_b of the invagination's broadest point (the
@@ -332,7 +333,7 @@ def _axis_through_the_neck(x, cells, axis, center, n_azimuths, kw, step_deg=3.0,
     the axis tilted by the least angle (rings of ``step_deg`` up to ``max_deg``, ``n_around`` directions each) whose
     slices show one in the most planes. Both axes miss a narrow neck when the membrane has left
     the wall unevenly (level-4 (1.6, 0.7): 34 % of it detached, the contact vector too small to
-    use, the principal axis > 5° from a neck 0.07 wide, every plane beside it). None if no
+    use, the principal axis 3° from a neck 0.07 wide, every plane beside it). None if no
     tilt shows one."""
     e, u, w = slice_frame(axis)
     best = None
