@@ -165,6 +165,7 @@ class Stepper:
         degraded = self.degraded(state, min_angle)
         near_floor = min_angle < p.min_angle_deg + FLOOR_BAND_DEG
         at_floor = near_floor or degraded
+        floor_budget = near_floor and not degraded     # which budget a remesh here draws on
         stalled = (state.phase == "normal" and math.isfinite(state.normal_best) and not at_floor
                    and state.step - state.normal_best_step >= NORMAL_STALL_STEPS
                    and state.stall_remeshes < STALL_REMESHES_MAX)
@@ -175,7 +176,7 @@ class Stepper:
             return x
         if degraded and state.degraded_remeshes >= DEGRADED_REMESHES_MAX:
             return x
-        if near_floor and not degraded and state.floor_remeshes >= FLOOR_REMESHES_MAX:
+        if floor_budget and state.floor_remeshes >= FLOOR_REMESHES_MAX:
             return x
         if state.target_edge <= 0:
             state.target_edge = float(np.mean(surface.edge_lengths(x, self.cells)))
@@ -190,14 +191,13 @@ class Stepper:
                                                targets=None if self.ramping(state) else self.targets(state, 1.0))
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
             if degraded:       # nothing to gain here: BGN steps, as before
-                state.phase, state.tangential_streak = "bgn", 0
-                state.bgn_best, state.bgn_best_step = math.inf, state.step
+                self._back_to_bgn(state)
             return x
         if degraded:
             state.switch_min_angle = smallest_angle_deg(xn, cn)
         state.remeshes += 1
         state.remeshes_after_ramp += int(counted)
-        state.floor_remeshes += int(near_floor and not degraded)
+        state.floor_remeshes += int(floor_budget)
         state.degraded_remeshes += int(degraded)
         log.info("step %d: remeshed%s (%d splits, %d collapses, %d flips; min angle %.1f° → %.1f°; %d → %d vertices)",
                  state.step, " (stalled normal-only phase)" if stalled else "", rep["splits"], rep["collapses"],
@@ -210,6 +210,18 @@ class Stepper:
         """Remeshing is on and the degraded-phase remesh budget not spent."""
         return (self.params.remesh_min_angle_deg > 0 and self.model_factory is not None
                 and state.degraded_remeshes < DEGRADED_REMESHES_MAX)
+
+    @staticmethod
+    def _enter_normal(state, min_angle: float, step: int, why: str) -> None:
+        """Switch to normal-only steps; ``min_angle`` is the reference of ``degraded``."""
+        state.phase, state.switch_min_angle = "normal", min_angle
+        log.info("step %d: %s; switching to normal-only steps", step, why)
+
+    @staticmethod
+    def _back_to_bgn(state) -> None:
+        """Switch to BGN steps, with a fresh stall window."""
+        state.phase, state.tangential_streak = "bgn", 0
+        state.bgn_best, state.bgn_best_step = math.inf, state.step
 
     @staticmethod
     def degraded(state, min_angle: float) -> bool:
@@ -399,20 +411,16 @@ class Stepper:
             snapped = snapped + 1 if (why.startswith("displacement") and snap_prev is not None
                                       and dmax > 0.8 * snap_prev) else 0
             snap_prev = dmax if why.startswith("displacement") else None
-            if snapped >= SNAP_REJECTS_TO_NORMAL and phase == "bgn":
+            # either way no τ makes the BGN trial acceptable: normal-only steps (displacement ∝ τ)
+            # from here. The limiter case: BGN's τ-independent tangential correction slides
+            # vertices along a sheet in near contact, which the limiter cannot tell from approach
+            blocked = ("BGN's tangential snap exceeds max_displacement at every τ"
+                       if snapped >= SNAP_REJECTS_TO_NORMAL else
+                       "BGN steps blocked by the contact limiter" if limited >= LIMITER_REJECTS_TO_NORMAL else None)
+            if blocked and phase == "bgn":
                 phase, scheme = "normal", self.schemes["normal"]
-                state.phase, state.switch_min_angle = "normal", float(surface.triangle_angles_deg(x, self.cells).min())
-                log.info("step %d: BGN's tangential snap exceeds max_displacement at every τ; switching to "
-                         "normal-only steps", state.step + 1)
+                self._enter_normal(state, smallest_angle_deg(x, self.cells), state.step + 1, blocked)
                 snapped = 0
-            if limited >= LIMITER_REJECTS_TO_NORMAL and phase == "bgn":
-                # BGN's τ-independent tangential correction slides vertices along a sheet in near
-                # contact, which the limiter cannot tell from approach: take normal-only steps
-                # (displacement ∝ τ) from here
-                phase, scheme = "normal", self.schemes["normal"]
-                state.phase, state.switch_min_angle = "normal", float(surface.triangle_angles_deg(x, self.cells).min())
-                log.info("step %d: BGN steps blocked by the contact limiter; switching to normal-only steps",
-                         state.step + 1)
             tau *= 0.5 if ramp else 0.25
             ds *= 0.5   # during the ramp, a smaller target increment is what helps
             if tau < 1e-14 or (ramp and ds < 1e-10):
@@ -441,12 +449,10 @@ class Stepper:
                 state.bgn_best, state.bgn_best_step = (math.inf if ramp else state.stationarity), state.step
             stalled = not ramp and state.step - state.bgn_best_step >= p.bgn_stall_steps
             if state.tangential_streak >= p.normal_switch_steps or stalled:
-                state.phase, state.switch_min_angle = "normal", min_angle
-                log.info("step %d: %s; switching to normal-only steps", state.step,
-                         "BGN steps stalled" if stalled else "motion is tangential")
+                self._enter_normal(state, min_angle, state.step,
+                                   "BGN steps stalled" if stalled else "motion is tangential")
         elif phase == "normal" and self.degraded(state, min_angle) and not self.can_remesh_degraded(state):
-            state.phase, state.tangential_streak = "bgn", 0
-            state.bgn_best, state.bgn_best_step = math.inf, state.step
+            self._back_to_bgn(state)
             log.info("step %d: mesh quality fell (min angle %.1f°); back to BGN steps", state.step, min_angle)
         state.tau = min(tau * p.tau_growth, p.tau_max if not self.ramping(state) else p.ramp_tau_max)
         state.history.append([state.step, tau, state.energy / (8 * math.pi), state.stationarity,
