@@ -35,7 +35,9 @@ Potential (a lumped single surface integral of the IPC barrier of the gap to the
     a neck slit, and inside it, e.g. two flattened sheets, alike). A former side test,
     (r·ν_T)(r·ω_i) < 0 for r = x_i − p_T, flipped where the closest point lies on T's boundary
     and r turns perpendicular to ω_i: a jump of P_s (+2.5e-5 of the total energy at level-3
-    (1.6, 0.9)) that the flow pressed into, stalling it at τ ~ 1e-13.
+    (1.6, 0.9)) that the flow pressed into, stalling it at τ ~ 1e-13. The edge–edge pairs had
+    the same kind of test, (r·n_b)(r·n_a) < 0, flipping where the common perpendicular r turns
+    perpendicular to an edge normal (the top edge of a wall under a crease); removed too.
 
 Edge–edge term: two creases can touch with every vertex still far from the other sheet
 (crossed ridge edges; at level 4 a stomatocyte's crease pair sat at 5·10⁻⁹ while every vertex
@@ -323,11 +325,10 @@ class SelfContact:
         n, dhat = len(x), self.dhat
         a, b, lb = _edge_edge_candidates(x, cells, dhat)
         keep = lb < dhat
-        na, nb = om[a].sum(1), om[b].sum(1)
-        keep &= _dot(na, nb) < 0                                        # sheets face each other
-        a, b, na, nb = a[keep], b[keep], na[keep], nb[keep]
+        keep &= _dot(om[a].sum(1), om[b].sum(1)) < 0                    # sheets face each other
+        a, b = a[keep], b[keep]
         keep = ~(self.excluded(a[:, 0], b, n, keys) | self.excluded(a[:, 1], b, n, keys))
-        a, b, na, nb = a[keep], b[keep], na[keep], nb[keep]
+        a, b = a[keep], b[keep]
         r, sa, tb = segment_segment_closest(x[a[:, 0]], x[a[:, 1]], x[b[:, 0]], x[b[:, 1]])
         d = np.linalg.norm(r, axis=1)
         g = np.full(n, dhat)
@@ -336,7 +337,7 @@ class SelfContact:
         G = np.maximum(g[ends], 1e-300)
         Gmin, p = G.min(1), self.params.soft_power   # in units of the smallest end gap: no overflow
         dref = Gmin * np.sum((Gmin[:, None] / G) ** p, axis=1) ** (-1.0 / p)
-        keep = (d > 0) & (d < dref) & (_dot(r, nb) * _dot(r, na) < 0)
+        keep = (d > 0) & (d < dref)
         return {"a": a[keep], "b": b[keep], "ends": ends[keep], "d": d[keep], "n": r[keep] / d[keep, None],
                 "s": sa[keep], "t": tb[keep], "dref": dref[keep],
                 "wref": ((dref[:, None] / G) ** (p + 1))[keep]}

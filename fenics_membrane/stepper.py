@@ -188,7 +188,7 @@ class Stepper:
             clear_normal_progress(state)
         xn, cn, rep = self.remesh_keeping_gaps(x, state.target_edge, min_angle_deg=p.remesh_min_angle_deg + 5,
                                                max_passes=3, regular_valence=stalled,
-                                               targets=None if self.ramping(state) else self.targets(state, 1.0))
+                                               targets=self.targets(state, state.ramp_s if self.ramping(state) else 1.0))
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
             if degraded:       # nothing to gain here: BGN steps, as before
                 self._back_to_bgn(state)
@@ -234,7 +234,9 @@ class Stepper:
         by ~1e-4 relative, and the next step's Newton restored them in one move that does not
         shrink with τ: at level-4 (1.7, 0.9), after a stall remesh, that move raised the energy
         by 1.2e-2 at every τ, 10× the energy slack, against a residual of 237, and the run
-        stopped). With s = d/d̂ the soft gaps of the penalties that have them
+        stopped; during the growth ramp the targets are the ramp's current ones: a level-4
+        continuation remeshed at step 0 stayed 1.3e-3 off V and the step limiter cut every
+        trial's restoring move). With s = d/d̂ the soft gaps of the penalties that have them
         (``smallest_gap``, self-contact), the new surface must keep s ≥ REMESH_GAP_KEEP ·
         min(s_min(old), 1): a split midpoint or a smoothed vertex at a fold can land next to the
         opposite sheet; at s ≤ 0 the barrier is infinite and its gradient NaN. Where a gap closed

@@ -418,3 +418,31 @@ def test_contact_energy_is_continuous_where_the_closest_point_turns_sideways():
     sc = SelfContact(ON, h=0.1)
     e = [sc.energy(shape(k0 + s), c) for s in (-1e-9, 1e-9)]
     assert e[0] > 0 and abs(e[1] - e[0]) < 1e-6 * e[0], e
+
+
+def _wall_under_a_crease(tilt):
+    """The top edge a of a small wall (along y, through the origin, the wall hanging below it)
+    0.01 under the crease edge b of a sheet, crossing at 45° in plan; the wall is tilted about a
+    by ``tilt``. Both closest points are interior, so r = c_a − c_b is vertical, and the wall's
+    edge normal is horizontal at tilt 0: r ⊥ n_a there, with the sheets still facing."""
+    wall = np.array([[0, -0.1, 0], [0, 0.1, 0], [0, -0.1, -0.1], [0, 0.1, -0.1]], float)
+    R = np.array([[np.cos(tilt), 0, np.sin(tilt)], [0, 1, 0], [-np.sin(tilt), 0, np.cos(tilt)]])
+    t, s = np.array([1, 1, 0]) / np.sqrt(2), np.array([-1, 1, 0]) / np.sqrt(2)
+    z = np.array([0, 0, 0.01])
+    sheet = np.array([z - 0.1 * t, z + 0.1 * t, z + 0.06 * s + [0, 0, 0.07], z - 0.06 * s + [0, 0, 0.04]])
+    return np.vstack([wall @ R.T, sheet]), np.array([[0, 2, 1], [1, 2, 3], [6, 5, 4], [7, 4, 5]])
+
+
+def test_edge_edge_term_is_continuous_where_the_gap_turns_perpendicular_to_an_edge_normal():
+    """The edge–edge term must not jump where r ⊥ n_a (a side test (r·n_b)(r·n_a) < 0 on the
+    pairs switched the only pair off there: P from 3.4e-7 to 0 across a 1e-9 change of tilt,
+    the jump already removed from the vertex–triangle pairs)."""
+    edge_normal = lambda tilt: surface.vertex_normals(*_wall_under_a_crease(tilt))[[0, 1]].sum(0)
+    tilt0 = brentq(lambda tilt: edge_normal(tilt)[2], -0.5, 0.5, xtol=1e-15)
+    sc = SelfContact(ON, h=0.02)
+    e = []
+    for tilt in (tilt0 - 1e-9, tilt0 + 1e-9):
+        x, c = _wall_under_a_crease(tilt)
+        assert count_self_intersections(x, c) == 0 and sc.pairs(x, c)["ee"]["d"].min() == pytest.approx(0.01)
+        e.append(sc.energy(x, c))
+    assert e[0] > 0 and abs(e[1] - e[0]) < 1e-6 * e[0], e

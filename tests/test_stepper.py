@@ -293,6 +293,32 @@ def test_a_remesh_after_the_ramp_lands_on_the_constraints():
     assert surface.enclosed_volume(y, st.cells) == pytest.approx(V, rel=1e-12)
 
 
+def test_a_remesh_during_the_ramp_lands_on_the_ramps_current_targets():
+    """A remesh while the growth ramp runs (here a 9° sliver, threshold 12°, at ramp progress
+    0.3) is projected onto the ramp's targets at that progress, A(s) = A₀ + s (A* − A₀) and the
+    same for V. (It was not projected: a level-4 continuation, remeshed at step 0, sat 1.3e-3
+    off V, every trial carried a τ-independent restoring move, the step limiter cut it, and the
+    run stopped at step 14.) Checked: off the targets by > 1e-6 without the projection."""
+    x, c = _sliver_sphere(9.0)
+    A, V = surface.surface_area(x, c), surface.enclosed_volume(x, c)
+    target = TargetParams(a=1.2 * A / (4 * math.pi), v=0.9 * V / (4 * math.pi / 3))
+    st = Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], target,
+                 StepperParams(ramp_steps=10, remesh_min_angle_deg=12.0), LinearSolver(SolverParams()),
+                 model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+    x0 = st.model.mesh.x0
+    # the ramp started at (A₀, V₀) and has reached this surface's A, V at s = 0.3
+    state = StepState(area0=(A - 0.3 * st.target.area) / 0.7, volume0=(V - 0.3 * st.target.volume) / 0.7,
+                      energy=1.0, ramp_s=0.3, step=5)
+    assert st.ramping(state) and st.targets(state, 0.3) == pytest.approx((A, V), rel=1e-14)
+    raw, raw_cells, _ = st.remesh_keeping_gaps(x0, surface.edge_lengths(x0, st.cells).mean(), min_angle_deg=17.0,
+                                               max_passes=3)
+    assert abs(surface.enclosed_volume(raw, raw_cells) / V - 1) > 1e-6
+    y = st.maybe_remesh(x0, state)
+    assert y is not x0 and state.remeshes == 1 and state.remeshes_after_ramp == 0
+    assert surface.surface_area(y, st.cells) == pytest.approx(A, rel=1e-12)
+    assert surface.enclosed_volume(y, st.cells) == pytest.approx(V, rel=1e-12)
+
+
 def test_a_degraded_normal_phase_is_remeshed_not_sent_back_to_bgn():
     """A normal-only phase whose smallest angle fell below 0.6× its value at the switch (9° <
     0.6·30°, above the floor band, post-ramp and floor budgets spent) is remeshed from its own
