@@ -10,9 +10,9 @@ import pytest
 from scipy.spatial import cKDTree
 
 from fenics_membrane.surface import icosphere, ellipsoid
-from validation.loop import (LoopSurface, box_spline_basis, geodesic_sphere, limit_chi, limit_matrix,
-                             loop_beta, loop_subdivide, regular_net, spheroid_energy, torus_energy,
-                             torus_grid, triangle_rule, vertex_valence, _HalfEdges)
+from validation.loop import (LoopSurface, box_spline_basis, limit_chi, limit_matrix, loop_beta,
+                             loop_subdivide, regular_net, triangle_rule, vertex_valence, _HalfEdges)
+from validation.reference_shapes import geodesic_sphere, spheroid_energy, torus_energy, torus_grid
 
 # lattice coordinates (i, j) of box-spline nodes 1..12 (see regular_net)
 LATTICE = np.array([(0, -1), (-1, 0), (1, -1), (0, 0), (-1, 1), (2, -1), (1, 0), (0, 1), (-1, 2),
