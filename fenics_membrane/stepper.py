@@ -186,15 +186,19 @@ class Stepper:
         if stalled:   # counted whether or not the mesh changes: the next try is a full stall away
             state.stall_remeshes += 1
             clear_normal_progress(state)
+        ramp = self.ramping(state)
         xn, cn, rep = self.remesh_keeping_gaps(x, state.target_edge, min_angle_deg=p.remesh_min_angle_deg + 5,
                                                max_passes=3, regular_valence=stalled,
-                                               targets=self.targets(state, state.ramp_s if self.ramping(state) else 1.0))
+                                               targets=self.targets(state, state.ramp_s if ramp else 1.0),
+                                               unprojected_ok=ramp)
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
             if degraded:       # nothing to gain here: BGN steps, as before
                 self._back_to_bgn(state)
             return x
         if degraded:
             state.switch_min_angle = smallest_angle_deg(xn, cn)
+        if ramp and not rep["projected"]:
+            self._reanchor_ramp(state, xn, cn)
         state.remeshes += 1
         state.remeshes_after_ramp += int(counted)
         state.floor_remeshes += int(floor_budget)
@@ -205,6 +209,19 @@ class Stepper:
                  rep["n_vertices_after"])
         self._use(self.model_factory(xn, cn))
         return self.model.mesh.x0.copy()
+
+    def _reanchor_ramp(self, state, x, cells) -> None:
+        """Move the ramp's start (A₀, V₀) so that its targets at the current progress s are the
+        remeshed surface's A, V: A₀ = (A − s A*)/(1 − s), the same for V. For a ramp remesh whose
+        projection onto the targets would make sheets cross (level-3 (1.7 → 1.6, 0.9)
+        continuation, sheets ~5e-4 apart: the old surface was kept, the mesh degraded and the run
+        stopped at step 85)."""
+        s, A, V = state.ramp_s, surface.surface_area(x, cells), surface.enclosed_volume(x, cells)
+        state.area0 = (A - s * self.target.area) / (1.0 - s)
+        if self.target.volume is not None:
+            state.volume0 = (V - s * self.target.volume) / (1.0 - s)
+        log.info("step %d: remesh not projected onto A, V (the projection crosses sheets); the ramp is "
+                 "re-anchored at the remeshed surface", state.step)
 
     def can_remesh_degraded(self, state) -> bool:
         """Remeshing is on and the degraded-phase remesh budget not spent."""
@@ -228,7 +245,7 @@ class Stepper:
         """A normal-only phase whose smallest angle fell below 0.6× its value at the switch."""
         return state.phase == "normal" and min_angle < 0.6 * state.switch_min_angle
 
-    def remesh_keeping_gaps(self, x, target_edge: float, targets=None, **kw):
+    def remesh_keeping_gaps(self, x, target_edge: float, targets=None, unprojected_ok: bool = False, **kw):
         """``improve_mesh`` that closes no gap between sheets, then (``targets`` = (A, V)) the
         projection back onto the constraints (``project_constraints``; a remesh moves A and V
         by ~1e-4 relative, and the next step's Newton restored them in one move that does not
@@ -242,16 +259,21 @@ class Stepper:
         opposite sheet; at s ≤ 0 the barrier is infinite and its gradient NaN. Where a gap closed
         (``points_closer_than``, both sheets), the surface within 2 target edges is frozen and
         the remesh redone, at most REMESH_GAP_TRIES times; if that does not help, or the
-        projection makes the surface intersect itself, it is returned unchanged."""
+        projection makes the surface intersect itself, it is returned unchanged — unless
+        ``unprojected_ok``: then the remeshed surface is returned unprojected. ``rep["projected"]``
+        says whether it was projected."""
         gapped = [t for t in self.penalties if hasattr(t, "smallest_gap")]
         floor = REMESH_GAP_KEEP * min([t.smallest_gap(x, self.cells) for t in gapped] + [1.0])
         keep = np.zeros((0, 3))
         for attempt in range(REMESH_GAP_TRIES + 1):
             xn, cn, rep = improve_mesh(x, self.cells, target_edge=target_edge,
                                        keep_near=(keep, 2.0 * target_edge) if len(keep) else None, **kw)
+            rep["projected"] = False
             if targets is not None:
-                xn = project_constraints(xn, cn, *targets)
-                if count_self_intersections(xn, cn):
+                xp = project_constraints(xn, cn, *targets)
+                if not count_self_intersections(xp, cn):
+                    xn, rep["projected"] = xp, True
+                elif not unprojected_ok:
                     log.warning("remesh kept the old surface: its projection onto A, V intersects itself")
                     break
             closed = [t.points_closer_than(xn, cn, floor) for t in gapped]
@@ -263,7 +285,7 @@ class Stepper:
             keep = np.vstack([keep, closed])
         else:
             log.warning("remesh kept the old surface: it closes a gap between sheets wherever it is frozen")
-        rep = dict(rep, splits=0, collapses=0, flips=0, min_angle_after=rep["min_angle_before"])
+        rep = dict(rep, splits=0, collapses=0, flips=0, min_angle_after=rep["min_angle_before"], projected=False)
         return x, self.cells, rep
 
     # ------------------------------------------------------------------ pieces

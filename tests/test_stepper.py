@@ -319,6 +319,40 @@ def test_a_remesh_during_the_ramp_lands_on_the_ramps_current_targets():
     assert surface.enclosed_volume(y, st.cells) == pytest.approx(V, rel=1e-12)
 
 
+def test_a_ramp_remesh_whose_projection_crosses_sheets_re_anchors_the_ramp(monkeypatch):
+    """Where the projection onto the ramp's targets would make sheets cross (stood in for here by
+    an oracle that reports a crossing), the remeshed surface is kept unprojected and the ramp's
+    start (A₀, V₀) is moved so that its targets at the current progress are that surface's A, V;
+    the final targets stay. (Keeping the old surface instead let the mesh degrade: a level-3
+    continuation at (1.6, 0.9) stopped at step 85.) After the ramp the old surface is kept, as
+    before: there is no ramp to re-anchor."""
+    import fenics_membrane.stepper as stepper_mod
+    x, c = _sliver_sphere(9.0)
+    A, V = surface.surface_area(x, c), surface.enclosed_volume(x, c)
+    target = TargetParams(a=1.2 * A / (4 * math.pi), v=0.9 * V / (4 * math.pi / 3))
+    make = lambda: Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], target,
+                           StepperParams(ramp_steps=10, remesh_min_angle_deg=12.0), LinearSolver(SolverParams()),
+                           model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+    st = make()
+    x0 = st.model.mesh.x0
+    raw, raw_cells, _ = st.remesh_keeping_gaps(x0, surface.edge_lengths(x0, st.cells).mean(), min_angle_deg=17.0,
+                                               max_passes=3)
+    monkeypatch.setattr(stepper_mod, "count_self_intersections", lambda xs, cs: 1)
+    state = StepState(area0=(A - 0.3 * st.target.area) / 0.7, volume0=(V - 0.3 * st.target.volume) / 0.7,
+                      energy=1.0, ramp_s=0.3, step=5)
+    y = st.maybe_remesh(x0, state)
+    assert y is not x0 and state.remeshes == 1
+    assert len(y) == len(raw)                                   # the raw remesh (reordered by dolfinx), unprojected:
+    assert surface.enclosed_volume(y, st.cells) == pytest.approx(surface.enclosed_volume(raw, raw_cells), rel=1e-12)
+    A_t, V_t = st.targets(state, 0.3)
+    assert A_t == pytest.approx(surface.surface_area(y, st.cells), rel=1e-12)
+    assert V_t == pytest.approx(surface.enclosed_volume(y, st.cells), rel=1e-12)
+    assert abs(V_t / V - 1) > 1e-6 and st.targets(state, 1.0) == (st.target.area, st.target.volume)
+    st = make()
+    done = StepState(area0=A, volume0=V, energy=1.0, ramp_s=1.0, step=50)
+    assert st.maybe_remesh(st.model.mesh.x0, done) is st.model.mesh.x0 and done.area0 == A
+
+
 def test_a_degraded_normal_phase_is_remeshed_not_sent_back_to_bgn():
     """A normal-only phase whose smallest angle fell below 0.6× its value at the switch (9° <
     0.6·30°, above the floor band, post-ramp and floor budgets spent) is remeshed from its own
