@@ -213,9 +213,10 @@ class Stepper:
     def _reanchor_ramp(self, state, x, cells) -> None:
         """Move the ramp's start (A₀, V₀) so that its targets at the current progress s are the
         remeshed surface's A, V: A₀ = (A − s A*)/(1 − s), the same for V. For a ramp remesh whose
-        projection onto the targets would make sheets cross (level-3 (1.7 → 1.6, 0.9)
-        continuation, sheets ~5e-4 apart: the old surface was kept, the mesh degraded and the run
-        stopped at step 85)."""
+        projection onto the targets would make sheets cross. (At the level-3 (1.7 → 1.6, 0.9)
+        continuation the old surface was kept instead, 12 times, the mesh degraded and the run
+        stopped at step 85. With the fallback, the unprojected try closed a gap, the retry frozen
+        there projected cleanly, and the run went on; this re-anchoring was not needed there.)"""
         s, A, V = state.ramp_s, surface.surface_area(x, cells), surface.enclosed_volume(x, cells)
         state.area0 = (A - s * self.target.area) / (1.0 - s)
         if self.target.volume is not None:
