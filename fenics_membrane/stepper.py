@@ -214,7 +214,7 @@ class Stepper:
         """Move the ramp's start (A₀, V₀) so that its targets at the current progress s are the
         remeshed surface's A, V: A₀ = (A − s A*)/(1 − s), the same for V. For a ramp remesh whose
         projection onto the targets would make sheets cross. (At the level-3 (1.7 → 1.6, 0.9)
-        continuation the old surface was kept instead, 12 times, the mesh degraded and the run
+        continuation the old surface was kept instead, 17 times, the mesh degraded and the run
         stopped at step 85. With the fallback, the unprojected try closed a gap, the retry frozen
         there projected cleanly, and the run went on; this re-anchoring was not needed there.)"""
         s, A, V = state.ramp_s, surface.surface_area(x, cells), surface.enclosed_volume(x, cells)
