@@ -196,14 +196,15 @@ PHASE_STYLE = {"axisymmetric": "black", "ellipsoid-like": "0.4", "stomatocyte-li
 
 
 def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.65, 0.59)) -> str:
-    """Fig. 2: each state's vertical slice at its (a, v), ``scale`` per unit length, coloured by
+    """Fig. 2: each state's vertical slice (every loop) at its (a, v), ``scale`` per unit length, coloured by
     its class (black axisymmetric, dark grey ellipsoid-like, light grey stomatocyte-like); the
     slice of a non-axisymmetric state lies in the plane through the axis perpendicular to the
     slit-like neck. Dotted: a point where the paper saw a metastable ellipsoid-like state;
     red dashed with a cross: invalid state (not converged or self-intersecting; its measured
     class in the label). Grey lines: v = 1 − ν(a − 1)^{3/2} for ``nus``."""
     import numpy as np
-    from .figures import _plt, load_run, slice_with_data
+    from .analysis import vertical_profile
+    from .figures import _plt, load_run
     plt = _plt()
     fig, ax = plt.subplots(figsize=(9.6, 6.2))
     a_all = [r["a"] for r in rows] or [1.0, 1.7]
@@ -218,16 +219,20 @@ def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.6
         colour = PHASE_STYLE.get(cls, "tab:blue")
         try:
             run = load_run(r["run_dir"])
-            rz, _ = slice_with_data(run, names=(), azimuth=slit_azimuth(run)
-                                    if r.get("measured_class") in ("ellipsoid-like", "stomatocyte-like") else 0.0)
-        except Exception:   # no shape.vtu (failed run), or a slice that misses the surface
+            axis = (run["summary"].get("shape_analysis") or {}).get("axis") or [0.0, 0.0, 1.0]
+            loops = vertical_profile(run["x"], run["cells"], axis, slit_azimuth(run)
+                                     if r.get("measured_class") in ("ellipsoid-like", "stomatocyte-like") else 0.0)
+        except Exception:   # no shape.vtu (failed run)
+            loops = []
+        if not loops:       # nothing to draw: a failed run, or a slice that misses the surface
             ax.plot(r["a"], r["v"], "x", color="red", ms=6)
             continue
-        P = np.vstack([rz, rz[:1]])
         lab = cls if cls != "invalid" else "invalid (not a result)"
         ls = ":" if r.get("metastable_paper") and cls != "invalid" else ("--" if cls == "invalid" else "-")
-        ax.plot(r["a"] + scale * P[:, 0], r["v"] + scale * P[:, 1], color=colour, lw=1.0 if cls != "invalid" else 0.6,
-                ls=ls, label=None if lab in seen else lab)
+        for k, rz in enumerate(loops):   # every loop: a fold's sheets off the plane's neck are separate loops
+            P = np.vstack([rz, rz[:1]])
+            ax.plot(r["a"] + scale * P[:, 0], r["v"] + scale * P[:, 1], color=colour,
+                    lw=1.0 if cls != "invalid" else 0.6, ls=ls, label=None if (lab in seen or k) else lab)
         seen.add(lab)
         if cls == "invalid":
             ax.plot(r["a"], r["v"], "x", color="red", ms=4)

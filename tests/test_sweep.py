@@ -288,3 +288,25 @@ def test_capped_point_continues_and_a_rerun_source_is_continued_again(tmp_path):
     os.utime(src / "checkpoint.npz", (4e9, 4e9))                              # source rerun since
     assert not sweep._continued_after(str(cont), str(src))
     assert sweep._continued_after(str(cont), None)
+
+
+def test_phase_figure_draws_every_loop_of_the_slice(tmp_path, monkeypatch):
+    """A state whose vertical slice is several loops (a fold's sheets cut apart, e.g. the
+    ellipsoid-like (1.6, 0.9) of v16, whose tilted invagination was left out: only the longest
+    loop was drawn) has every loop drawn. A torus about z: its axial slice is two circles."""
+    import json
+    import meshio
+    import matplotlib.axes
+    from validation.reference_shapes import torus_grid
+    x, c = torus_grid(16, 32, R=0.6, r=0.25)
+    d = tmp_path / "torus"
+    d.mkdir()
+    meshio.write(str(d / "shape.vtu"), meshio.Mesh(x, [("triangle", c)]))
+    (d / "summary.json").write_text(json.dumps({"shape_analysis": {"axis": [0.0, 0.0, 1.0]}}))
+    drawn = []
+    plot = matplotlib.axes.Axes.plot
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot",
+                        lambda self, *a, **k: (drawn.append(k.get("color")), plot(self, *a, **k))[1])
+    phase_diagram.phase_figure([{"a": 1.2, "v": 0.8, "shape_class": "axisymmetric", "measured_class": "axisymmetric",
+                                 "run_dir": str(d)}], str(tmp_path / "pd.png"))
+    assert drawn.count("black") == 2 and _is_png(tmp_path / "pd.png")
