@@ -170,7 +170,8 @@ def _cmd_run(args) -> int:
     if _is_root():
         print(f"{'converged' if s['converged'] else 'NOT converged'} ({s['status']}) after {s['n_steps']} steps, "
               f"{s['wall_s']:.1f} s: e_b = {s['e_b']:.6f}, a = {s['a']:.6f}, v = {s['v']:.6f}, "
-              f"stationarity = {s['stationarity']:.2e}, self-intersections = {s['self_intersections']}")
+              f"stationarity = {s['stationarity']:.2e} (last step {s['step_stationarity']:.2e}, tol {s['tol']:.0e}), "
+              f"self-intersections = {s['self_intersections']}")
         print(f"summary: {os.path.join(out, 'summary.json')}  picture: {os.path.join(out, 'shape.png')}")
     if s["status"] == "interrupted":
         if _is_root():

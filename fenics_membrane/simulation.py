@@ -242,7 +242,9 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         "n_vertices": len(x), "n_steps": state.step, "n_rejected": state.rejected,
         "wall_s": time.perf_counter() - t_start, "setup_s": t_setup, "stepping_s": t_run,
         "converged": bool(state.converged and status == "finished"),
-        "stationarity": stationarity, "tol": p.stepper.tol,
+        # stationarity: recomputed at the final shape (BGN measure, least-squares multipliers),
+        # comparable across runs; step_stationarity: the last step's, the one `converged` tests
+        "stationarity": stationarity, "step_stationarity": state.stationarity, "tol": p.stepper.tol,
         "tension": state.tension, "pressure": state.pressure,
         "min_angle_deg": float(angles.min()), "max_angle_deg": float(angles.max()),
         "scheme": p.stepper.scheme, "phase": state.phase,

@@ -116,6 +116,7 @@ def test_run_writes_summary_shape_trajectory_checkpoint(tmp_path):
                 "max_radius", "self_intersections"]:
         assert key in s
     assert s["converged"] and s["stationarity"] < 1e-6 and s["n_vertices"] == 162
+    assert s["step_stationarity"] < s["tol"] == 1e-6          # what `converged` was judged on
     assert abs(s["a"] - 1) < 1e-10 and abs(s["v"] - 0.9) < 1e-10
     for f in ["shape.vtu", "checkpoint.npz", "trajectory.pvd"]:
         assert (tmp_path / f).exists()
