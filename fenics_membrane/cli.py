@@ -102,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="under mpirun -n N: N/K groups of K ranks, one point per group at a time")
     d.add_argument("--max-steps", type=_number(int), help="step limit per point")
     d.add_argument("--continue-factor", type=_number(float), default=None, metavar="F",
-                   help="points at the step limit continue to F × the limit (default 2.5; 1: no continuation)")
+                   help="points at the step limit continue to F × the limit (default 5; 1: no continuation)")
     d.add_argument("--stiffness", type=_number(float), help="container penalty μ_c")
     d.add_argument("--contact", help="self-contact: on, off, or a0 (points with a ≥ a0; default 1.4)")
     d.add_argument("--remesh", type=_number(float), metavar="DEG", help="remesh below DEG degrees")

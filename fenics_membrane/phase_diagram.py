@@ -54,9 +54,9 @@ RETRIES = [
 # Last pass: a point that reached its step cap without converging continues from its
 # checkpoint, with the parameters it ran with, up to CONTINUE_FACTOR × the cap, in
 # OUT/continued/ (level-3 diagram v10: four of the 35 points converge only here, at steps
-# 1097–1557; docs/phase_diagram.md).
+# 1097–1557; v16: (1.7, 0.8) only at step 2917, past the former 2.5 × the cap; docs/phase_diagram.md).
 CONTINUE_DIR = "continued"
-CONTINUE_FACTOR = 2.5
+CONTINUE_FACTOR = 5.0
 
 
 def needs_continue(s: dict, p) -> bool:

@@ -208,7 +208,7 @@ def test_phase_diagram_command_tiny(tmp_path, capsys):
     points stop at the cap, so both continue from their checkpoints to 2.5 × 6 = 15 steps in
     OUT/continued/; a second call runs nothing (resumable)."""
     args = types.SimpleNamespace(a="1.2,1.5", v="0.8", level=2, workers=2, max_steps=6, contact=None,
-                                 out=str(tmp_path))
+                                 continue_factor=2.5, out=str(tmp_path))
     rc = phase_diagram.phase_diagram_command(args)
     assert rc == 1                                   # 6 steps: not converged → invalid
     with open(tmp_path / "phase_diagram.csv") as f:
@@ -274,7 +274,7 @@ def test_capped_point_continues_and_a_rerun_source_is_continued_again(tmp_path):
     assert not phase_diagram.needs_continue(dict(capped, converged=True), p)
     assert not phase_diagram.needs_continue(dict(capped, n_steps=12), p)     # stopped early: not the cap
     assert not phase_diagram.needs_continue(dict(capped, status="diverged: x"), p)
-    assert phase_diagram.continued_params(p).stepper.max_steps == 100
+    assert phase_diagram.continued_params(p).stepper.max_steps == round(phase_diagram.CONTINUE_FACTOR * 40) == 200
     bad = types.SimpleNamespace(a="1.2", v="0.8", continue_factor=0.5, out=str(tmp_path / "x"))
     with pytest.raises(InputError, match="--continue-factor 0.5 must be >= 1"):
         phase_diagram.phase_diagram_command(bad)
