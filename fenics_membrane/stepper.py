@@ -171,7 +171,8 @@ class Stepper:
                    and state.stall_remeshes < STALL_REMESHES_MAX)
         if state.phase == "normal" and not (at_floor or stalled):
             return x
-        counted = state.step > 0 and not self.ramping(state) and not (at_floor or stalled)   # the budget of 2
+        ramp = self.ramping(state)
+        counted = state.step > 0 and not ramp and not (at_floor or stalled)   # the budget of 2
         if counted and state.remeshes_after_ramp >= 2:
             return x
         if degraded and state.degraded_remeshes >= DEGRADED_REMESHES_MAX:
@@ -186,7 +187,6 @@ class Stepper:
         if stalled:   # counted whether or not the mesh changes: the next try is a full stall away
             state.stall_remeshes += 1
             clear_normal_progress(state)
-        ramp = self.ramping(state)
         xn, cn, rep = self.remesh_keeping_gaps(x, state.target_edge, min_angle_deg=p.remesh_min_angle_deg + 5,
                                                max_passes=3, regular_valence=stalled,
                                                targets=self.targets(state, state.ramp_s if ramp else 1.0),
@@ -513,8 +513,9 @@ class Stepper:
         if state.step == 0:        # a start mesh below the remesh threshold is remeshed first
             x_start, x = x, self.maybe_remesh(x, state)
             if x is not x_start:
-                # the remesh moved A and V off the start's values (curved midpoints, collapses):
-                # the ramp, if any, restores them gradually instead of in the first step's Newton
+                # the ramp starts at the remeshed surface: maybe_remesh projected it onto the
+                # ramp's start or re-anchored the ramp at it (the same to rounding); without a
+                # ramp, targets(·, 1) ignores area0, volume0
                 state.area0 = surface.surface_area(x, self.cells)
                 state.volume0 = surface.enclosed_volume(x, self.cells)
                 if on_step is not None:

@@ -131,10 +131,30 @@ def _sliver_sphere(min_angle):
     return y, c
 
 
-def _remeshing_stepper(x, c, **params):
-    return Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], TargetParams(a=surface.surface_area(x, c) / (4 * math.pi)),
-                   StepperParams(ramp_steps=0, remesh_min_angle_deg=12.0, **params), LinearSolver(SolverParams()),
-                   model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+def _remeshing_stepper(x, c, target=None, **params):
+    """Free stepper remeshing below 12° (no ramp unless ``ramp_steps`` is given); target: the
+    mesh's own area unless given."""
+    target = target or TargetParams(a=surface.surface_area(x, c) / (4 * math.pi))
+    return Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], target,
+                   StepperParams(**{"ramp_steps": 0, "remesh_min_angle_deg": 12.0, **params}),
+                   LinearSolver(SolverParams()), model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+
+
+def _sliver_mid_ramp():
+    """A 9° sliver sphere (remesh threshold 12°) growing towards 1.2 A, 0.9 V over a 10-step ramp:
+    (stepper factory, state at ramp progress 0.3 whose targets there are the sphere's own A, V,
+    A, V, and the sphere's raw remesh (unprojected), with its cells)."""
+    x, c = _sliver_sphere(9.0)
+    A, V = surface.surface_area(x, c), surface.enclosed_volume(x, c)
+    target = TargetParams(a=1.2 * A / (4 * math.pi), v=0.9 * V / (4 * math.pi / 3))
+    make = lambda: _remeshing_stepper(x, c, target=target, ramp_steps=10)
+    st = make()
+    state = StepState(area0=(A - 0.3 * st.target.area) / 0.7, volume0=(V - 0.3 * st.target.volume) / 0.7,
+                      energy=1.0, ramp_s=0.3, step=5)
+    x0 = st.model.mesh.x0
+    raw, raw_cells, _ = st.remesh_keeping_gaps(x0, surface.edge_lengths(x0, st.cells).mean(), min_angle_deg=17.0,
+                                               max_passes=3)
+    return make, state, A, V, raw, raw_cells
 
 
 def test_normal_steps_remesh_only_at_the_angle_floor():
@@ -277,10 +297,7 @@ def test_a_remesh_after_the_ramp_lands_on_the_constraints():
     from fenics_membrane.stepper import FLOOR_BAND_DEG
     x, c = _sliver_sphere(5.0 + 0.5 * FLOOR_BAND_DEG)
     A, V = surface.surface_area(x, c), surface.enclosed_volume(x, c)
-    target = TargetParams(a=A / (4 * math.pi), v=V / (4 * math.pi / 3))
-    st = Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], target,
-                 StepperParams(ramp_steps=0, remesh_min_angle_deg=12.0), LinearSolver(SolverParams()),
-                 model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+    st = _remeshing_stepper(x, c, target=TargetParams(a=A / (4 * math.pi), v=V / (4 * math.pi / 3)))
     state = _state_at(st, st.model.mesh.x0)
     state.phase, state.step, state.remeshes_after_ramp = "normal", 100, 2
     x0 = st.model.mesh.x0
@@ -299,19 +316,11 @@ def test_a_remesh_during_the_ramp_lands_on_the_ramps_current_targets():
     same for V. (It was not projected: a level-4 continuation, remeshed at step 0, sat 1.3e-3
     off V, every trial carried a τ-independent restoring move, the step limiter cut it, and the
     run stopped at step 14.) Checked: off the targets by > 1e-6 without the projection."""
-    x, c = _sliver_sphere(9.0)
-    A, V = surface.surface_area(x, c), surface.enclosed_volume(x, c)
-    target = TargetParams(a=1.2 * A / (4 * math.pi), v=0.9 * V / (4 * math.pi / 3))
-    st = Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], target,
-                 StepperParams(ramp_steps=10, remesh_min_angle_deg=12.0), LinearSolver(SolverParams()),
-                 model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+    make, state, A, V, raw, raw_cells = _sliver_mid_ramp()
+    st = make()
     x0 = st.model.mesh.x0
     # the ramp started at (A₀, V₀) and has reached this surface's A, V at s = 0.3
-    state = StepState(area0=(A - 0.3 * st.target.area) / 0.7, volume0=(V - 0.3 * st.target.volume) / 0.7,
-                      energy=1.0, ramp_s=0.3, step=5)
     assert st.ramping(state) and st.targets(state, 0.3) == pytest.approx((A, V), rel=1e-14)
-    raw, raw_cells, _ = st.remesh_keeping_gaps(x0, surface.edge_lengths(x0, st.cells).mean(), min_angle_deg=17.0,
-                                               max_passes=3)
     assert abs(surface.enclosed_volume(raw, raw_cells) / V - 1) > 1e-6
     y = st.maybe_remesh(x0, state)
     assert y is not x0 and state.remeshes == 1 and state.remeshes_after_ramp == 0
@@ -327,19 +336,10 @@ def test_a_ramp_remesh_whose_projection_crosses_sheets_re_anchors_the_ramp(monke
     continuation at (1.6, 0.9) stopped at step 85.) After the ramp the old surface is kept, as
     before: there is no ramp to re-anchor."""
     import fenics_membrane.stepper as stepper_mod
-    x, c = _sliver_sphere(9.0)
-    A, V = surface.surface_area(x, c), surface.enclosed_volume(x, c)
-    target = TargetParams(a=1.2 * A / (4 * math.pi), v=0.9 * V / (4 * math.pi / 3))
-    make = lambda: Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], target,
-                           StepperParams(ramp_steps=10, remesh_min_angle_deg=12.0), LinearSolver(SolverParams()),
-                           model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+    make, state, A, V, raw, raw_cells = _sliver_mid_ramp()
     st = make()
     x0 = st.model.mesh.x0
-    raw, raw_cells, _ = st.remesh_keeping_gaps(x0, surface.edge_lengths(x0, st.cells).mean(), min_angle_deg=17.0,
-                                               max_passes=3)
     monkeypatch.setattr(stepper_mod, "count_self_intersections", lambda xs, cs: 1)
-    state = StepState(area0=(A - 0.3 * st.target.area) / 0.7, volume0=(V - 0.3 * st.target.volume) / 0.7,
-                      energy=1.0, ramp_s=0.3, step=5)
     y = st.maybe_remesh(x0, state)
     assert y is not x0 and state.remeshes == 1
     assert len(y) == len(raw)                                   # the raw remesh (reordered by dolfinx), unprojected:
