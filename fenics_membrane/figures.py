@@ -26,6 +26,7 @@ import numpy as np
 from .analysis import slice_frame, symmetry_axis
 from .curvature import signed_area
 from .errors import InputError
+from .io import read_mesh
 from .slice import slice_plane
 
 __all__ = ["load_run", "slice_with_data", "slice_energy_figure", "slice_curvature_figure"]
@@ -40,11 +41,10 @@ def _plt():
 
 def load_run(run_dir: str) -> dict:
     """{"x", "cells", "point_data", "summary"} of a run directory."""
-    import meshio
     vtu = os.path.join(run_dir, "shape.vtu")
     if not os.path.exists(vtu):
         raise InputError(f"no shape.vtu in {run_dir}")
-    m = meshio.read(vtu)
+    m = read_mesh(vtu)
     cells = np.concatenate([c.data for c in m.cells if c.type == "triangle"]).astype(np.int64)
     summary = {}
     sp = os.path.join(run_dir, "summary.json")

@@ -16,16 +16,23 @@ from . import surface
 from .errors import InputError
 
 
-def read_surface(path: str, require_sphere: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """Read a triangle surface (merging duplicate points); by default check it is a closed,
-    oriented, manifold sphere (and orient it outward)."""
+def read_mesh(path: str):
+    """``meshio.read``, failing with one ``InputError`` line: meshio raises many types, and for a
+    file no reader can parse (e.g. a truncated ``.vtu``) it prints and calls ``sys.exit(1)``."""
     import meshio
     if not os.path.exists(path):
         raise InputError(f"mesh file not found: {path}")
     try:
-        m = meshio.read(path)
-    except Exception as e:  # meshio raises many types; report one line
-        raise InputError(f"cannot read mesh {path}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+        return meshio.read(path)
+    except (Exception, SystemExit) as e:
+        why = str(e).splitlines()[0] if isinstance(e, Exception) and str(e) else "no reader could parse it"
+        raise InputError(f"cannot read mesh {path}: {why}") from None
+
+
+def read_surface(path: str, require_sphere: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Read a triangle surface (merging duplicate points); by default check it is a closed,
+    oriented, manifold sphere (and orient it outward)."""
+    m = read_mesh(path)
     tris = [c.data for c in m.cells if c.type == "triangle"]
     if not tris:
         raise InputError(f"mesh {path} has no triangles")

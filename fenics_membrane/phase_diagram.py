@@ -217,13 +217,16 @@ def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.6
     for r in rows:
         cls = r.get("shape_class") or "unknown"
         colour = PHASE_STYLE.get(cls, "tab:blue")
-        try:
-            run = load_run(r["run_dir"])
-            axis = (run["summary"].get("shape_analysis") or {}).get("axis") or [0.0, 0.0, 1.0]
-            loops = vertical_profile(run["x"], run["cells"], axis, slit_azimuth(run)
-                                     if r.get("measured_class") in ("ellipsoid-like", "stomatocyte-like") else 0.0)
-        except Exception:   # no shape.vtu (failed run)
-            loops = []
+        loops = []
+        if os.path.exists(os.path.join(r["run_dir"], "shape.vtu")):   # a failed run has none
+            try:
+                run = load_run(r["run_dir"])
+            except InputError as e:   # an unreadable shape: say so, and draw the cross
+                log.warning("%s: slice not drawn: %s", r["run_dir"], e)
+            else:
+                axis = (run["summary"].get("shape_analysis") or {}).get("axis") or [0.0, 0.0, 1.0]
+                loops = vertical_profile(run["x"], run["cells"], axis, slit_azimuth(run)
+                                         if r.get("measured_class") in ("ellipsoid-like", "stomatocyte-like") else 0.0)
         if not loops:       # nothing to draw: a failed run, or a slice that misses the surface
             ax.plot(r["a"], r["v"], "x", color="red", ms=6)
             continue

@@ -37,6 +37,7 @@ def bad_meshes(tmp_path_factory):
     xt, ct = _torus()
     meshio.write_points_cells(str(d / "torus.obj"), xt, [("triangle", ct)])
     (d / "garbage.stl").write_text("garbage\n")
+    (d / "truncated.vtu").write_text("<VTKFile truncated")     # meshio prints and calls sys.exit for this one
     xf, cf = surface.ellipsoid(3, (1.0, 1.0, 0.05))           # a lens whose middle is pushed through:
     xf[np.hypot(xf[:, 0], xf[:, 1]) < 0.5, 2] *= -1            # its two faces cross
     meshio.write_points_cells(str(d / "flat.obj"), xf, [("triangle", cf)])
@@ -74,6 +75,7 @@ def test_bad_input_gives_one_line_and_status_2(args, message, tmp_path):
     ("open.obj", "is not closed (4 boundary edges)"),
     ("torus.obj", "has the wrong topology (Euler characteristic 0, a sphere has 2)"),
     ("garbage.stl", None),
+    ("truncated.vtu", None),
     ("flat.obj", None),
 ])
 def test_bad_mesh_files(bad_meshes, name, message, tmp_path):

@@ -310,3 +310,25 @@ def test_phase_figure_draws_every_loop_of_the_slice(tmp_path, monkeypatch):
     phase_diagram.phase_figure([{"a": 1.2, "v": 0.8, "shape_class": "axisymmetric", "measured_class": "axisymmetric",
                                  "run_dir": str(d)}], str(tmp_path / "pd.png"))
     assert drawn.count("black") == 2 and _is_png(tmp_path / "pd.png")
+
+
+def test_phase_figure_marks_runs_it_cannot_draw_and_says_why(tmp_path, monkeypatch, caplog):
+    """A failed run (no shape.vtu) is a red cross; so is a run whose shape.vtu cannot be read,
+    but that one is also named in a warning, so that a broken file is not mistaken for a failed run."""
+    import logging
+    import matplotlib.axes
+    failed, broken = tmp_path / "failed", tmp_path / "broken"
+    failed.mkdir()
+    broken.mkdir()
+    (broken / "shape.vtu").write_text("<VTKFile truncated")
+    drawn = []
+    plot = matplotlib.axes.Axes.plot
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot",
+                        lambda self, *a, **k: (drawn.append(k.get("color")), plot(self, *a, **k))[1])
+    rows = [{"a": 1.2, "v": 0.8, "shape_class": "invalid", "run_dir": str(failed)},
+            {"a": 1.3, "v": 0.8, "shape_class": "axisymmetric", "run_dir": str(broken)}]
+    with caplog.at_level(logging.WARNING, logger="fenics_membrane.phase_diagram"):
+        phase_diagram.phase_figure(rows, str(tmp_path / "pd.png"))
+    assert drawn.count("red") == 2 and _is_png(tmp_path / "pd.png")
+    warned = [r.getMessage() for r in caplog.records]
+    assert len(warned) == 1 and str(broken) in warned[0]
