@@ -432,14 +432,15 @@ class Stepper:
             log.debug("step %d rejected (%s), tau %.2e", state.step + 1, why, tau)
             limited = limited + 1 if why.startswith("step would carry") else 0
             # a displacement that does not shrink with τ is BGN's τ-independent tangential snap:
-            # no τ makes it acceptable (a refined level-4 start, step 1: 5e-2 > 0.5 h at every τ)
-            snapped = snapped + 1 if (why.startswith("displacement") and snap_prev is not None
-                                      and dmax > 0.8 * snap_prev) else 0
-            snap_prev = dmax if why.startswith("displacement") else None
+            # no τ makes it acceptable (a refined level-4 start, step 1: 5e-2 > 0.5 h at every τ;
+            # another, (1.7, 0.8): a snap of 4e-2 < 0.5 h that inverts a triangle at every τ)
+            snap_like = why.startswith(("displacement", "inverted"))
+            snapped = snapped + 1 if (snap_like and snap_prev is not None and dmax > 0.8 * snap_prev) else 0
+            snap_prev = dmax if snap_like else None
             # either way no τ makes the BGN trial acceptable: normal-only steps (displacement ∝ τ)
             # from here. The limiter case: BGN's τ-independent tangential correction slides
             # vertices along a sheet in near contact, which the limiter cannot tell from approach
-            blocked = ("BGN's tangential snap exceeds max_displacement at every τ"
+            blocked = ("BGN's tangential snap is too large or inverts a triangle at every τ"
                        if snapped >= SNAP_REJECTS_TO_NORMAL else
                        "BGN steps blocked by the contact limiter" if limited >= LIMITER_REJECTS_TO_NORMAL else None)
             if blocked and phase == "bgn":

@@ -372,6 +372,35 @@ def test_a_degraded_normal_phase_is_remeshed_not_sent_back_to_bgn():
     assert not st.degraded(state, surface.triangle_angles_deg(y, st.cells).min())
 
 
+def test_a_bgn_snap_that_inverts_a_triangle_at_every_tau_switches_to_normal_steps():
+    """A BGN trial that inverts a triangle whatever τ, with a displacement within max_displacement
+    (its τ-independent snap), is treated like a too-large snap: retried SNAP_REJECTS_TO_NORMAL + 1
+    times, then taken normal-only (before: τ fell to 1e-12 and the run stopped at step 1; the
+    level-3 (1.7, 0.8) ellipsoid-like state refined to level 4)."""
+    from fenics_membrane.stepper import SNAP_REJECTS_TO_NORMAL
+    x, c = surface.icosphere(2)
+    st = Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], TargetParams(a=surface.surface_area(x, c) / (4 * math.pi)),
+                 StepperParams(ramp_steps=0, max_displacement=5.0), LinearSolver(SolverParams()))
+    x0 = st.model.mesh.x0
+    i, j = st.cells[0][:2]                             # two corners of one triangle
+    calls = []
+    real = st._trial
+
+    def trial(geo, scheme, tau, F0, A_t, V_t, lam0=None):
+        calls.append(scheme.name)
+        xn, lam, F = real(geo, scheme, tau, F0, A_t, V_t, lam0)
+        if scheme.name == "bgn":                       # the corners swapped: that triangle inverted, whatever τ
+            xn = xn.copy()
+            xn[[i, j]] = xn[[j, i]]
+        return xn, lam, F
+    st._trial = trial
+    state = _state_at(st, x0)
+    state.tau = 1e-3
+    st.step(x0, state)
+    assert calls[:SNAP_REJECTS_TO_NORMAL + 1] == ["bgn"] * (SNAP_REJECTS_TO_NORMAL + 1)
+    assert calls[SNAP_REJECTS_TO_NORMAL + 1] == "normal" and state.phase == "normal" and state.step == 1
+
+
 def test_a_bgn_snap_too_large_at_every_tau_switches_to_normal_steps():
     """A BGN trial whose displacement exceeds max_displacement and does not shrink with τ (its
     tangential snap) is retried SNAP_REJECTS_TO_NORMAL + 1 times, then the step is taken
