@@ -2,7 +2,9 @@
 
 ``slice_plane`` intersects every triangle with a plane and chains the segments into closed
 polylines; ``revolve_profile`` builds the triangle mesh of a surface of revolution from a
-generating curve, the analytic test shapes of the shape analysis.
+generating curve, the analytic test shapes of the shape analysis; ``revolve_profile_even``
+builds one with edges of about one length everywhere, a start for the solver (a 3D state on the
+axisymmetric reference's branch).
 """
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ import numpy as np
 from .errors import InputError
 from .surface import orient_outward
 
-__all__ = ["slice_plane", "revolve_profile"]
+__all__ = ["slice_plane", "revolve_profile", "revolve_profile_even"]
 
 
 def slice_plane(x: np.ndarray, cells: np.ndarray, origin, normal) -> list[np.ndarray]:
@@ -104,5 +106,59 @@ def revolve_profile(r, z, n_phi: int) -> tuple[np.ndarray, np.ndarray]:
         tris += [t1, t2]
     last = len(x) - 1
     tris.append(np.stack([np.full(n_phi, last), vid[-1, k], vid[-1, k1]], 1))
+    cells = np.concatenate(tris).astype(np.int64)
+    return x, orient_outward(x, cells)
+
+
+def revolve_profile_even(s, r, z, h: float, min_ring: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle mesh of the surface of revolution of the curve (r(s), z(s)) about the z axis,
+    with edges of about ``h`` everywhere (``revolve_profile`` has n_phi points on every ring:
+    slivers at the poles and at a narrow neck).
+
+    The curve, given densely by arclength s (s[0] = 0 and r = 0 at both ends, the poles), is
+    resampled at n = round(s_end/h) equal arclength steps; ring i gets m_i = max(min_ring,
+    round(2π r_i/h)) points at φ = 2π(j + ½(i mod 2))/m_i, and consecutive rings are zipped
+    together by angle (each triangle joins the next point of one ring to the current point of
+    the other). Returns (x, cells) oriented outward."""
+    s, r, z = (np.asarray(t, float) for t in (s, r, z))
+    if s.ndim != 1 or not (s.shape == r.shape == z.shape) or len(s) < 3 or np.any(np.diff(s) <= 0):
+        raise InputError("revolve_profile_even: s, r, z must be 1D arrays of equal length ≥ 3, s increasing")
+    if abs(r[0]) > 1e-9 * s[-1] or abs(r[-1]) > 1e-9 * s[-1]:
+        raise InputError("revolve_profile_even: need r = 0 at both ends (the poles)")
+    if not h > 0:
+        raise InputError(f"revolve_profile_even: h must be > 0, got {h}")
+    n = max(int(round(s[-1] / h)), 4)
+    si = np.linspace(0.0, s[-1], n + 1)[1:-1]
+    ri, zi = np.interp(si, s, r), np.interp(si, s, z)
+    if np.any(ri <= 0):
+        raise InputError("revolve_profile_even: need r > 0 between the poles")
+    pts, rings = [np.array([[0.0, 0.0, z[0]]])], []
+    start = 1
+    for i, (rr, zz) in enumerate(zip(ri, zi)):
+        m = max(min_ring, int(round(2 * np.pi * rr / h)))
+        phi = 2 * np.pi * (np.arange(m) + 0.5 * (i % 2)) / m      # ascending in [0, 2π)
+        rings.append((start, phi))
+        pts.append(np.stack([rr * np.cos(phi), rr * np.sin(phi), np.full(m, zz)], 1))
+        start += m
+    pts.append(np.array([[0.0, 0.0, z[-1]]]))
+    x = np.vstack(pts)
+    o, phi = rings[0]
+    j = np.arange(len(phi))
+    tris = [np.stack([np.zeros_like(j), o + (j + 1) % len(phi), o + j], 1)]
+    for (oa, pa), (ob, pb) in zip(rings[:-1], rings[1:]):
+        na, nb, i, k, zipped = len(pa), len(pb), 0, 0, []
+        while i < na or k < nb:       # advance on the ring whose next point comes first in φ
+            ta = pa[i + 1] if i + 1 < na else 2 * np.pi + pa[0]
+            tb = pb[k + 1] if k + 1 < nb else 2 * np.pi + pb[0]
+            if k >= nb or (i < na and ta <= tb):
+                zipped.append([oa + i, oa + (i + 1) % na, ob + k % nb])
+                i += 1
+            else:
+                zipped.append([oa + i % na, ob + (k + 1) % nb, ob + k])
+                k += 1
+        tris.append(np.array(zipped, np.int64))
+    o, phi = rings[-1]
+    j = np.arange(len(phi))
+    tris.append(np.stack([np.full_like(j, len(x) - 1), o + j, o + (j + 1) % len(phi)], 1))
     cells = np.concatenate(tris).astype(np.int64)
     return x, orient_outward(x, cells)

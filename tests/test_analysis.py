@@ -129,6 +129,30 @@ def test_revolve_profile_sphere_and_bulb_are_closed_spheres():
     assert enclosed_volume(xb, cb) > 0
 
 
+def test_evenly_revolved_profiles_have_edges_of_about_h_and_no_slivers():
+    """revolve_profile_even: a unit sphere and the bulb (an invagination with a neck of radius
+    ~0.03) come out as closed spheres with every edge within [h/3, 2h] and no angle below 15°
+    (revolve_profile, with n_phi points on every ring, has slivers at the poles and the neck);
+    the sphere's area and volume are within O(h²) of 4π and 4π/3."""
+    from fenics_membrane.slice import revolve_profile_even
+    from fenics_membrane.surface import edge_lengths, surface_area, triangle_angles_deg
+    h = 0.08
+    t = np.linspace(-np.pi / 2, np.pi / 2, 2001)
+    x, cells = revolve_profile_even(t + np.pi / 2, np.cos(t), np.sin(t), h)
+    check_closed_sphere(x, cells)
+    assert abs(surface_area(x, cells) / (4 * np.pi) - 1) < h ** 2
+    assert abs(enclosed_volume(x, cells) / (4 * np.pi / 3) - 1) < h ** 2
+    P, _, _ = bulb_profile(h=0.03)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    for xs, cs in ((x, cells), revolve_profile_even(s, P[:, 0], P[:, 1], h)):
+        check_closed_sphere(xs, cs)
+        L = edge_lengths(xs, cs)
+        assert L.min() > h / 3 and L.max() < 2 * h
+        assert triangle_angles_deg(xs, cs).min() > 15.0
+    xb, cb = revolve_profile(P[:, 0], P[:, 1], 48)
+    assert triangle_angles_deg(xb, cb).min() < 10.0         # what the even version avoids (7.4°)
+
+
 def test_vertical_profile_of_revolved_ellipse_and_its_curvature():
     a, c = 0.7, 0.95
     t = np.linspace(-np.pi / 2, np.pi / 2, 401)
