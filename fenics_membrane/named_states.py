@@ -61,7 +61,7 @@ GROWTH_RAMP_STEPS = 100                    # stage 1 ramp (the phase-diagram pro
 # stage 2 ramp: the curved midpoints of the subdivision move A and V by O(h²); restored in one
 # step, the jump raised the energy by 7 whatever τ (level-4 (1.7, 0.9): the run stopped at step 1)
 REFINED_RAMP_STEPS = 10
-NAMED_COLUMNS = (["a", "v", "seed", "shape_class", "e_b", "converged", "self_intersections", "valid",
+NAMED_COLUMNS = (["a", "v", "seed", "shape_class", "e_b", "e_total", "converged", "self_intersections", "valid",
                   "paper_state", "n_vertices", "n_steps", "stationarity", "sheets",
                   "axisymmetry_deviation", "neck_aspect", "contact_area", "min_gap", "remeshes"]
                  + list(MEASURES) + ["wall_s", "stage1_wall_s", "reason", "run_dir"])
@@ -125,7 +125,8 @@ def named_rows(summaries: dict, run_dirs: dict, stage1: dict) -> list[dict]:
         w1, w2 = _num(s1.get("wall_s")), _num(s.get("wall_s"))
         row = {"a": a, "v": v, "seed": seed, "paper_state": NAMED_STATES.get((a, v), ""),
                "shape_class": (s.get("shape_class") or "unknown") if reason is None else "invalid",
-               "e_b": _num(s.get("e_b")), "converged": bool(s.get("converged", False)),
+               "e_b": _num(s.get("e_b")), "e_total": _num(s.get("e_total")),
+               "converged": bool(s.get("converged", False)),
                "self_intersections": s.get("self_intersections"), "valid": reason is None,
                "reason": reason, "n_vertices": s.get("n_vertices"), "n_steps": s.get("n_steps"),
                "stationarity": _num(s.get("stationarity")), "sheets": cl.get("sheets"),

@@ -22,7 +22,7 @@ __all__ = ["PHASE_COLUMNS", "PHASE_PROTOCOL", "PAPER_METASTABLE", "parse_range",
            "phase_diagram_command", "write_phase_csv", "phase_params", "phase_rows",
            "phase_figure", "two_sphere_nu"]
 
-PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "converged", "self_intersections", "wall_s",
+PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "e_total", "converged", "self_intersections", "wall_s",
                  "valid", "measured_class", "nu_two_sphere", "reduced_volume", "n_steps",
                  "n_vertices", "stationarity", "sheets", "axisymmetry_deviation", "neck_aspect",
                  "contact_area", "min_gap", "remeshes", "metastable_paper", "status", "reason",
@@ -149,7 +149,8 @@ def phase_rows(summaries: dict, metastable=PAPER_METASTABLE, run_dirs: dict | No
         measured, note = s.get("shape_class") or "unknown", cl.get("reason")
         rows.append({"a": a, "v": v, "shape_class": measured if reason is None else "invalid",
                      "measured_class": measured,
-                     "e_b": _num(s.get("e_b")), "converged": bool(s.get("converged", False)),
+                     "e_b": _num(s.get("e_b")), "e_total": _num(s.get("e_total")),
+                     "converged": bool(s.get("converged", False)),
                      "self_intersections": s.get("self_intersections"), "wall_s": _num(s.get("wall_s")),
                      "valid": reason is None, "reason": reason, "status": s.get("status"),
                      "nu_two_sphere": two_sphere_nu(a, v), "reduced_volume": _num(s.get("reduced_volume")),

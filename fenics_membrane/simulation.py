@@ -239,6 +239,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         "reduced_volume": surface.reduced_volume(x, cells),
         "e_b": model.energy(x, kappa) / (8 * math.pi),
         "container_energy": container.energy(x, cells),
+        "contact_energy": contact.energy(x, cells) if p.contact.enabled else 0.0,
         "n_vertices": len(x), "n_steps": state.step, "n_rejected": state.rejected,
         "wall_s": time.perf_counter() - t_start, "setup_s": t_setup, "stepping_s": t_run,
         "converged": bool(state.converged and status == "finished"),
@@ -253,6 +254,9 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         **{k: v for k, v in contact.report(x, cells).items()},
         "remeshes": state.remeshes,
     }
+    # the energy the run minimises, in the units of e_b: branches at one (a, v) are compared by
+    # it (a state pressed into the soft wall pays there what a folded one pays in bending)
+    summary["e_total"] = summary["e_b"] + (summary["container_energy"] + summary["contact_energy"]) / (8 * math.pi)
     summary["n_ranks"] = comm.size
     if not root:  # the analysis is deterministic numpy on replicated data: done once, shared
         return comm.bcast(None, root=0)

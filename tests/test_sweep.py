@@ -5,6 +5,8 @@ import json
 import os
 import types
 
+import numpy as np
+
 import pytest
 
 from fenics_membrane import phase_diagram, sweep
@@ -124,6 +126,24 @@ def test_figures_on_small_run(small_run, tmp_path):
     for name in ("e.png", "h.png", "pd.png"):
         assert _is_png(tmp_path / name), name
     assert _is_png(d / "shape.png")   # the run's own 3D picture (container wireframe)
+
+
+def test_summary_total_energy_is_bending_plus_wall_plus_contact(small_run):
+    """e_total, the energy a run minimises (in units of 8π), is e_b plus the wall and contact
+    penalties; the wall's part recomputed from shape.vtu by the container term itself (the
+    confined run pushes into the wall, so it is not zero), and the phase-diagram row carries it."""
+    import math
+    import meshio
+    from fenics_membrane.container import Container
+    from fenics_membrane.params import ContainerParams
+    out, s = small_run
+    m = meshio.read(str(out / "a1.2_v0.8" / "shape.vtu"))
+    wall = Container(ContainerParams()).energy(np.asarray(m.points, float), m.cells[0].data.astype(np.int64))
+    assert s["contact_energy"] == 0.0 and wall > 1e-3
+    assert s["container_energy"] == pytest.approx(wall, rel=1e-6)
+    assert s["e_total"] == pytest.approx(s["e_b"] + wall / (8 * math.pi), rel=1e-6)
+    row = phase_diagram.phase_rows({(1.2, 0.8): s})[0]
+    assert row["e_total"] == s["e_total"] and "e_total" in phase_diagram.PHASE_COLUMNS
 
 
 def test_slice_data_interpolation(small_run):
