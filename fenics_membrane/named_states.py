@@ -206,14 +206,18 @@ def write_named_md(rows: list[dict], path: str, level: int, wall: float) -> None
                  f"{_fmt(r['min_gap'], '.3f')} | " + " | ".join(_fmt(r[m], '.3f') for m in MEASURES)
                  + f" | {r['paper_state']} |")
     L += ["", "Invalid runs (not converged, or intersecting) have no e_b here: they are not results.",
-          "", "## Branches", "", "| (a, v) | paper | branch (seed → class) | e_b | lower |", "|---|---|---|---|---|"]
+          "", "## Branches", "",
+          "Ranked by e_total = e_b + (wall + contact)/8π, the energy the runs minimise: a state pressed "
+          "into the soft wall pays there what a folded one pays in bending (at (1.6, 0.9) the order by "
+          "e_b alone is the reverse).", "",
+          "| (a, v) | paper | branch (seed → class) | e_b | e_total | lowest e_total |", "|---|---|---|---|---|---|"]
     for pt, label in NAMED_STATES.items():
         pr = [r for r in rows if (r["a"], r["v"]) == pt]
-        ok = [r for r in pr if r["valid"]]
-        low = min(ok, key=lambda r: r["e_b"]) if ok else None
+        ok = [r for r in pr if r["valid"] and r.get("e_total") is not None]
+        low = min(ok, key=lambda r: r["e_total"]) if ok else None
         for r in pr:
             L.append(f"| ({pt[0]:g}, {pt[1]:g}) | {label} | {r['seed']} → {r['shape_class']} | "
-                     f"{_fmt(r['e_b'] if r['valid'] else None)} | "
+                     f"{_fmt(r['e_b'] if r['valid'] else None)} | {_fmt(r.get('e_total') if r['valid'] else None)} | "
                      f"{'◀' if r is low else ''} |")
     L += [""]
     for r in rows:

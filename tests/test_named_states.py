@@ -73,6 +73,23 @@ def test_fig3_two_stages_tiny(tmp_path, monkeypatch, capsys):
     assert f"0/{len(named_states.BRANCHES)} runs valid" in capsys.readouterr().out
 
 
+def test_branches_are_ranked_by_total_energy_not_bending_alone(tmp_path):
+    """The Branches section marks the valid branch of lowest e_total (bending + wall + contact),
+    not of lowest e_b: the eighth session's (1.6, 0.9) numbers, where the two orders disagree."""
+    base = {"a": 1.6, "v": 0.9, "paper_state": "x", "valid": True, "reason": None, "n_vertices": 1, "n_steps": 1,
+            "stationarity": 1e-7, "sheets": 6, "axisymmetry_deviation": 0.5, "neck_aspect": 2.0,
+            "contact_area": 1.0, "min_gap": 0.01, "run_dir": None, **{m: None for m in named_states.MEASURES}}
+    rows = [dict(base, seed="dimple", shape_class="ellipsoid-like", e_b=2.2446, e_total=3.2296),
+            dict(base, seed="trough", shape_class="stomatocyte-like", e_b=3.0188, e_total=3.0329),
+            dict(base, seed="slit", shape_class="invalid", e_b=1.0, e_total=1.0, valid=False, reason="not converged")]
+    path = tmp_path / "named_states.md"
+    named_states.write_named_md(rows, str(path), 4, 1.0)
+    label = named_states.NAMED_STATES[(1.6, 0.9)]
+    branch = [line for line in path.read_text().splitlines() if line.startswith(f"| (1.6, 0.9) | {label} |")]
+    assert len(branch) == 3
+    assert branch[1].endswith("| ◀ |") and not any(b.endswith("| ◀ |") for b in (branch[0], branch[2]))
+
+
 def test_slit_start_squeezes_the_neck(tmp_path):
     """A round neck (circle of radius 0.1 at z_neck = 0.8) becomes an ellipse with semi-axes
     0.1(1 ± ε) at the neck height; far from the neck nothing moves."""
