@@ -219,7 +219,7 @@ def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.6
         cls = r.get("shape_class") or "unknown"
         colour = PHASE_STYLE.get(cls, "tab:blue")
         loops = []
-        if os.path.exists(os.path.join(r["run_dir"], "shape.vtu")):   # a failed run has none
+        if r.get("run_dir") and os.path.exists(os.path.join(r["run_dir"], "shape.vtu")):   # a failed run has none
             try:
                 run = load_run(r["run_dir"])
             except InputError as e:   # an unreadable shape: say so, and draw the cross
