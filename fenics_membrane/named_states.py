@@ -61,10 +61,10 @@ GROWTH_RAMP_STEPS = 100                    # stage 1 ramp (the phase-diagram pro
 # stage 2 ramp: the curved midpoints of the subdivision move A and V by O(h²); restored in one
 # step, the jump raised the energy by 7 whatever τ (level-4 (1.7, 0.9): the run stopped at step 1)
 REFINED_RAMP_STEPS = 10
-NAMED_COLUMNS = (["a", "v", "seed", "shape_class", "e_b", "e_total", "converged", "self_intersections", "valid",
+NAMED_COLUMNS = (["a", "v", "seed", "shape_class", "e_b", "converged", "self_intersections", "valid",
                   "paper_state", "n_vertices", "n_steps", "stationarity", "sheets",
                   "axisymmetry_deviation", "neck_aspect", "contact_area", "min_gap", "remeshes"]
-                 + list(MEASURES) + ["wall_s", "stage1_wall_s", "reason", "run_dir"])
+                 + list(MEASURES) + ["wall_s", "stage1_wall_s", "reason", "run_dir", "e_total"])
 
 
 def stage_dir(out: str, seed: str, level: int) -> str:

@@ -22,11 +22,12 @@ __all__ = ["PHASE_COLUMNS", "PHASE_PROTOCOL", "PAPER_METASTABLE", "parse_range",
            "phase_diagram_command", "write_phase_csv", "phase_params", "phase_rows",
            "phase_figure", "two_sphere_nu"]
 
-PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "e_total", "converged", "self_intersections", "wall_s",
+# the issue spelled out the first seven, in this order: new columns are appended at the end
+PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "converged", "self_intersections", "wall_s",
                  "valid", "measured_class", "nu_two_sphere", "reduced_volume", "n_steps",
                  "n_vertices", "stationarity", "sheets", "axisymmetry_deviation", "neck_aspect",
                  "contact_area", "min_gap", "remeshes", "metastable_paper", "status", "reason",
-                 "classify_note", "contact_enabled", "tol", "run_dir", "slice_spread"]
+                 "classify_note", "contact_enabled", "tol", "run_dir", "slice_spread", "e_total"]
 # Phase-diagram protocol: the Table 1 growth protocol (seed 0.2, ramp 100) plus, for a ≥ 1.4
 # only (``HIGH_GROWTH_FROM``), the self-contact barrier and remeshing below 12°: at a = 1.6 the
 # ramp stalls on collapsing triangles without remeshing, while at a ≤ 1.2 remeshing keeps the
