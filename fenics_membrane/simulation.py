@@ -239,7 +239,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         "reduced_volume": surface.reduced_volume(x, cells),
         "e_b": model.energy(x, kappa) / (8 * math.pi),
         "container_energy": container.energy(x, cells),
-        "contact_energy": contact.energy(x, cells) if p.contact.enabled else 0.0,
+        "contact_energy": contact.energy(x, cells),          # 0 when the barrier is off
         "n_vertices": len(x), "n_steps": state.step, "n_rejected": state.rejected,
         "wall_s": time.perf_counter() - t_start, "setup_s": t_setup, "stepping_s": t_run,
         "converged": bool(state.converged and status == "finished"),

@@ -372,31 +372,40 @@ def test_a_degraded_normal_phase_is_remeshed_not_sent_back_to_bgn():
     assert not st.degraded(state, surface.triangle_angles_deg(y, st.cells).min())
 
 
-def test_a_bgn_snap_that_inverts_a_triangle_at_every_tau_switches_to_normal_steps():
-    """A BGN trial that inverts a triangle whatever τ, with a displacement within max_displacement
-    (its τ-independent snap), is treated like a too-large snap: retried SNAP_REJECTS_TO_NORMAL + 1
-    times, then taken normal-only (before: τ fell to 1e-12 and the run stopped at step 1; the
-    level-3 (1.7, 0.8) ellipsoid-like state refined to level 4)."""
-    from fenics_membrane.stepper import SNAP_REJECTS_TO_NORMAL
+def _one_step_with_a_bgn_snap(snap, **params):
+    """One step of a free level-2 sphere whose BGN trials get ``snap(xn, x0, cells)`` added
+    whatever τ (a τ-independent snap); returns (the schemes tried, in order, and the state)."""
     x, c = surface.icosphere(2)
     st = Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], TargetParams(a=surface.surface_area(x, c) / (4 * math.pi)),
-                 StepperParams(ramp_steps=0, max_displacement=5.0), LinearSolver(SolverParams()))
+                 StepperParams(ramp_steps=0, **params), LinearSolver(SolverParams()))
     x0 = st.model.mesh.x0
-    i, j = st.cells[0][:2]                             # two corners of one triangle
     calls = []
     real = st._trial
 
     def trial(geo, scheme, tau, F0, A_t, V_t, lam0=None):
         calls.append(scheme.name)
         xn, lam, F = real(geo, scheme, tau, F0, A_t, V_t, lam0)
-        if scheme.name == "bgn":                       # the corners swapped: that triangle inverted, whatever τ
-            xn = xn.copy()
-            xn[[i, j]] = xn[[j, i]]
-        return xn, lam, F
+        return (snap(xn, x0, st.cells) if scheme.name == "bgn" else xn), lam, F
     st._trial = trial
     state = _state_at(st, x0)
     state.tau = 1e-3
     st.step(x0, state)
+    return calls, state
+
+
+def test_a_bgn_snap_that_inverts_a_triangle_at_every_tau_switches_to_normal_steps():
+    """A BGN trial that inverts a triangle whatever τ, with a displacement within max_displacement
+    (its τ-independent snap), is treated like a too-large snap: retried SNAP_REJECTS_TO_NORMAL + 1
+    times, then taken normal-only (before: τ fell to 1e-12 and the run stopped at step 1; the
+    level-3 (1.7, 0.8) ellipsoid-like state refined to level 4)."""
+    from fenics_membrane.stepper import SNAP_REJECTS_TO_NORMAL
+
+    def swap_two_corners(xn, x0, cells):          # the corners swapped: that triangle inverted
+        i, j = cells[0][:2]
+        xn = xn.copy()
+        xn[[i, j]] = xn[[j, i]]
+        return xn
+    calls, state = _one_step_with_a_bgn_snap(swap_two_corners, max_displacement=5.0)
     assert calls[:SNAP_REJECTS_TO_NORMAL + 1] == ["bgn"] * (SNAP_REJECTS_TO_NORMAL + 1)
     assert calls[SNAP_REJECTS_TO_NORMAL + 1] == "normal" and state.phase == "normal" and state.step == 1
 
@@ -406,23 +415,10 @@ def test_a_bgn_snap_too_large_at_every_tau_switches_to_normal_steps():
     tangential snap) is retried SNAP_REJECTS_TO_NORMAL + 1 times, then the step is taken
     normal-only (before: τ shrank to 1e-14 and the run stopped; a refined level-4 start)."""
     from fenics_membrane.stepper import SNAP_REJECTS_TO_NORMAL
-    x, c = surface.icosphere(2)
-    st = Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE], TargetParams(a=surface.surface_area(x, c) / (4 * math.pi)),
-                 StepperParams(ramp_steps=0), LinearSolver(SolverParams()))
-    x0 = st.model.mesh.x0
-    h = surface.edge_lengths(x0, st.cells).mean()
-    calls = []
-    real = st._trial
 
-    def trial(geo, scheme, tau, F0, A_t, V_t, lam0=None):
-        calls.append(scheme.name)
-        xn, lam, F = real(geo, scheme, tau, F0, A_t, V_t, lam0)
-        if scheme.name == "bgn":                       # a snap of 0.8 h, whatever τ
-            xn = xn + 0.8 * h * surface.vertex_normals(x0, st.cells) * np.sign(x0[:, :1])
-        return xn, lam, F
-    st._trial = trial
-    state = _state_at(st, x0)
-    state.tau = 1e-3
-    st.step(x0, state)
+    def push_by_0_8_h(xn, x0, cells):               # a snap of 0.8 h
+        h = surface.edge_lengths(x0, cells).mean()
+        return xn + 0.8 * h * surface.vertex_normals(x0, cells) * np.sign(x0[:, :1])
+    calls, state = _one_step_with_a_bgn_snap(push_by_0_8_h)
     assert calls[:SNAP_REJECTS_TO_NORMAL + 1] == ["bgn"] * (SNAP_REJECTS_TO_NORMAL + 1)
     assert calls[SNAP_REJECTS_TO_NORMAL + 1] == "normal" and state.phase == "normal" and state.step == 1

@@ -310,23 +310,29 @@ def test_capped_point_continues_and_a_rerun_source_is_continued_again(tmp_path):
     assert sweep._continued_after(str(cont), None)
 
 
+def _record_plot_colours(monkeypatch) -> list:
+    """The colour of every Axes.plot call from now on (the plot still happens)."""
+    import matplotlib.axes
+    drawn = []
+    plot = matplotlib.axes.Axes.plot
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot",
+                        lambda self, *a, **k: (drawn.append(k.get("color")), plot(self, *a, **k))[1])
+    return drawn
+
+
 def test_phase_figure_draws_every_loop_of_the_slice(tmp_path, monkeypatch):
     """A state whose vertical slice is several loops (a fold's sheets cut apart, e.g. the
     ellipsoid-like (1.6, 0.9) of v16, whose tilted invagination was left out: only the longest
     loop was drawn) has every loop drawn. A torus about z: its axial slice is two circles."""
     import json
     import meshio
-    import matplotlib.axes
     from validation.reference_shapes import torus_grid
     x, c = torus_grid(16, 32, R=0.6, r=0.25)
     d = tmp_path / "torus"
     d.mkdir()
     meshio.write(str(d / "shape.vtu"), meshio.Mesh(x, [("triangle", c)]))
     (d / "summary.json").write_text(json.dumps({"shape_analysis": {"axis": [0.0, 0.0, 1.0]}}))
-    drawn = []
-    plot = matplotlib.axes.Axes.plot
-    monkeypatch.setattr(matplotlib.axes.Axes, "plot",
-                        lambda self, *a, **k: (drawn.append(k.get("color")), plot(self, *a, **k))[1])
+    drawn = _record_plot_colours(monkeypatch)
     phase_diagram.phase_figure([{"a": 1.2, "v": 0.8, "shape_class": "axisymmetric", "measured_class": "axisymmetric",
                                  "run_dir": str(d)}], str(tmp_path / "pd.png"))
     assert drawn.count("black") == 2 and _is_png(tmp_path / "pd.png")
@@ -336,15 +342,11 @@ def test_phase_figure_marks_runs_it_cannot_draw_and_says_why(tmp_path, monkeypat
     """A failed run (no shape.vtu) is a red cross; so is a run whose shape.vtu cannot be read,
     but that one is also named in a warning, so that a broken file is not mistaken for a failed run."""
     import logging
-    import matplotlib.axes
     failed, broken = tmp_path / "failed", tmp_path / "broken"
     failed.mkdir()
     broken.mkdir()
     (broken / "shape.vtu").write_text("<VTKFile truncated")
-    drawn = []
-    plot = matplotlib.axes.Axes.plot
-    monkeypatch.setattr(matplotlib.axes.Axes, "plot",
-                        lambda self, *a, **k: (drawn.append(k.get("color")), plot(self, *a, **k))[1])
+    drawn = _record_plot_colours(monkeypatch)
     rows = [{"a": 1.2, "v": 0.8, "shape_class": "invalid", "run_dir": str(failed)},
             {"a": 1.3, "v": 0.8, "shape_class": "axisymmetric", "run_dir": str(broken)}]
     with caplog.at_level(logging.WARNING, logger="fenics_membrane.phase_diagram"):
