@@ -111,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--level", type=_number(int), default=4, help="final icosphere level (default 4; growth on level - 1)")
     f.add_argument("--workers", type=_number(int), default=1, help="parallel worker processes")
     f.add_argument("--max-steps", type=_number(int), help="step limit per stage")
+    f.add_argument("--stiffness", type=_number(float), help="container penalty μ_c (default 1e3)")
     f.add_argument("--out", default="results/fig3", help="output directory")
     return p
 

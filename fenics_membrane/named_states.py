@@ -71,11 +71,13 @@ def stage_dir(out: str, seed: str, level: int) -> str:
     return os.path.join(out, f"{seed}_L{level}")
 
 
-def stage_params(seed: str, level: int, out: str, max_steps: int | None = None):
+def stage_params(seed: str, level: int, out: str, max_steps: int | None = None,
+                 stiffness: float | None = None):
     """(make_stage1, make_stage2): make_params for run_grid (see the module docstring); for
-    'slit' only stage 2 (from DIR/slit_L<L>/a…_v…/start.vtu, written by ``slit_start``)."""
+    'slit' only stage 2 (from DIR/slit_L<L>/a…_v…/start.vtu, written by ``slit_start``).
+    ``stiffness``: the container's μ_c in both stages (None: the default 10³)."""
     steps = max_steps or STAGE_MAX_STEPS
-    grow = phase_params(level - 1, max_steps=steps, contact=True, remesh_deg=12.0)
+    grow = phase_params(level - 1, stiffness=stiffness, max_steps=steps, contact=True, remesh_deg=12.0)
 
     def stage1(pt):
         return grow(pt).replace("initial", seed_aspect=SEEDS[seed]).replace("stepper", ramp_steps=GROWTH_RAMP_STEPS)
@@ -245,7 +247,8 @@ def fig3_command(args) -> int:
     out, workers = args.out, getattr(args, "workers", 1) or 1
     points = list(NAMED_STATES)
     stage1, summaries, run_dirs = {}, {}, {}
-    makers = {seed: stage_params(seed, level, out, getattr(args, "max_steps", None)) for seed in BRANCHES}
+    makers = {seed: stage_params(seed, level, out, getattr(args, "max_steps", None), getattr(args, "stiffness", None))
+              for seed in BRANCHES}
 
     def usable(s):   # a start for the next stage: ended normally on its targets, no self-intersections
         s = s or {}

@@ -155,3 +155,14 @@ def test_refined_start_is_flat_only_where_sheets_are_close():
     assert count_self_intersections(y, d) == 0
     y_off, _ = refined_start(x, c, 1, ContactParams(enabled=False))   # no barrier: curved everywhere
     assert not np.any(np.all(np.isclose(y_off[len(x):], 0.5 * (x[e[:, 0]] + x[e[:, 1]]), rtol=0, atol=1e-14), axis=1))
+
+
+@pytest.mark.parametrize("stiffness,expected", [(None, RunParams().container.stiffness), (3e3, 3e3)])
+def test_fig3_stiffness_reaches_every_stage(tmp_path, stiffness, expected):
+    """``fig3 --stiffness`` sets the container's μ_c of the growth stage and of the refined (and
+    slit) relaxations alike; without it both use the default."""
+    pt = (1.6, 0.7)
+    for seed in named_states.BRANCHES:
+        stage1, stage2 = named_states.stage_params(seed, 4, str(tmp_path), stiffness=stiffness)
+        for make in ([stage1] if stage1 else []) + [stage2]:
+            assert make(pt).container.stiffness == expected
