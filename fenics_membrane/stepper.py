@@ -486,7 +486,8 @@ class Stepper:
         return xn
 
     def _accelerate(self, x_prev, x_step, state):
-        """Anderson-mixed point if it is valid and not worse than the plain step."""
+        """Anderson-mixed point if it is valid and its energy is not above the plain step's
+        (strictly: the plain steps' energy slack, granted to the mixed point too, let it wander)."""
         xa = self.mixer.mix(x_prev, x_step)
         if xa is None:
             return x_step
@@ -497,7 +498,7 @@ class Stepper:
                                    surface.face_area_vectors(x_step, self.cells)) > 0)
               and self._step_fraction(x_step, xa - x_step) >= 1.0   # the jump obeys the contact limiter too
               and surface.triangle_angles_deg(xa, self.cells).min() >= self.params.min_angle_deg   # ... and the angle floor
-              and self.total_energy(xa) <= state.energy + self.params.energy_slack_normal * abs(state.energy) * 0.1)
+              and self.total_energy(xa) <= state.energy)
         if not ok:
             self.mixer.reset()
             return x_step

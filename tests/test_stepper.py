@@ -109,6 +109,24 @@ def test_anderson_point_must_keep_the_angle_floor():
     assert st._accelerate(x, x, state) is not x
 
 
+def test_anderson_point_must_not_raise_the_energy_above_the_plain_step():
+    """The mixed point is kept only if its energy is no higher than the plain step's. A tolerance
+    of 10⁻⁶ relative (0.1 × energy_slack_normal, until the tenth session) let accepted mixed
+    points raise the energy by ~10⁻⁶ every few steps at level-4 (1.7, 0.7): the run wandered at a
+    residual of 2–8·10⁻² for 3000 steps with its energy flat; without the tolerance its energy
+    falls at every step (docs/symmetry_breaking.md, "Tenth session")."""
+    mesh = MembraneMesh(*surface.icosphere(2))
+    st = Stepper(DiscreteModel(mesh), [FREE], TargetParams(a=1.0, v=None), StepperParams(ramp_steps=0),
+                 LinearSolver(SolverParams()))
+    x = mesh.x0
+    state = _state_at(st, x)
+    st.mixer.mix = lambda x_prev, x_step: x * 1.0
+    st.total_energy = lambda y, geo=None: state.energy * (1 + 1e-9)      # slightly uphill
+    assert st._accelerate(x, x, state) is x
+    st.total_energy = lambda y, geo=None: state.energy * (1 - 1e-9)      # slightly downhill
+    assert st._accelerate(x, x, state) is not x
+
+
 def _state_at(st, x):
     return StepState(area0=surface.surface_area(x, st.cells), volume0=surface.enclosed_volume(x, st.cells),
                      energy=1.0, ramp_s=1.0)
