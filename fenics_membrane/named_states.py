@@ -1,5 +1,5 @@
 """The paper's symmetry-broken states (its Fig. 3) and both branches at its metastable points:
-``fenics-membrane fig3 --out DIR [--level 4] [--workers N]``.
+``fenics-membrane fig3 --out DIR [--level 4] [--workers N] [--stiffness μ_c]``.
 
 Every named (a, v) is grown from two seeds (``SEEDS``): the round dimple of the growth protocol
 (the axisymmetric branch) and a trough elongated along x (``initial.seed_aspect`` 3: the seed of

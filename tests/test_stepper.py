@@ -93,11 +93,7 @@ def test_anderson_point_must_keep_the_angle_floor():
     """The Anderson-mixed point replaces a step only if it passes the step's own checks: one
     that squashes a triangle below min_angle_deg (even with a lower energy) is refused —
     otherwise every later trial, however small, fails the angle test (a stalled run)."""
-    mesh = MembraneMesh(*surface.icosphere(2))
-    st = Stepper(DiscreteModel(mesh), [FREE], TargetParams(a=1.0, v=None), StepperParams(ramp_steps=0),
-                 LinearSolver(SolverParams()))
-    x = mesh.x0
-    state = _state_at(st, x)
+    st, x, state = _free_sphere_stepper()
     k = st.cells[0]
     squashed = x.copy()
     squashed[k[0]] = 0.98 * x[k[1]] + 0.02 * x[k[0]]           # corner k0 onto the edge's end: a sliver
@@ -115,16 +111,20 @@ def test_anderson_point_must_not_raise_the_energy_above_the_plain_step():
     points raise the energy by ~10⁻⁶ every few steps at level-4 (1.7, 0.7): the run wandered at a
     residual of 2–8·10⁻² for 3000 steps with its energy flat; without the tolerance its energy
     falls at every step (docs/symmetry_breaking.md, "Tenth session")."""
-    mesh = MembraneMesh(*surface.icosphere(2))
-    st = Stepper(DiscreteModel(mesh), [FREE], TargetParams(a=1.0, v=None), StepperParams(ramp_steps=0),
-                 LinearSolver(SolverParams()))
-    x = mesh.x0
-    state = _state_at(st, x)
+    st, x, state = _free_sphere_stepper()
     st.mixer.mix = lambda x_prev, x_step: x * 1.0
     st.total_energy = lambda y, geo=None: state.energy * (1 + 1e-9)      # slightly uphill
     assert st._accelerate(x, x, state) is x
     st.total_energy = lambda y, geo=None: state.energy * (1 - 1e-9)      # slightly downhill
     assert st._accelerate(x, x, state) is not x
+
+
+def _free_sphere_stepper():
+    """A stepper on the level-2 icosphere (area only, no penalties), its positions and a state."""
+    mesh = MembraneMesh(*surface.icosphere(2))
+    st = Stepper(DiscreteModel(mesh), [FREE], TargetParams(a=1.0, v=None), StepperParams(ramp_steps=0),
+                 LinearSolver(SolverParams()))
+    return st, mesh.x0, _state_at(st, mesh.x0)
 
 
 def _state_at(st, x):
