@@ -110,7 +110,8 @@ def test_anderson_point_must_not_raise_the_energy_above_the_plain_step():
     of 10⁻⁶ relative (0.1 × energy_slack_normal, until the tenth session) let accepted mixed
     points raise the energy by ~10⁻⁶ every few steps at level-4 (1.7, 0.7): the run wandered at a
     residual of 2–8·10⁻² for 3000 steps with its energy flat; without the tolerance its energy
-    falls at every step (docs/symmetry_breaking.md, "Tenth session")."""
+    rose at 14 of the next 319 steps instead of 151 of 400, and it converged
+    (docs/symmetry_breaking.md, "Tenth session")."""
     st, x, state = _free_sphere_stepper()
     st.mixer.mix = lambda x_prev, x_step: x * 1.0
     st.total_energy = lambda y, geo=None: state.energy * (1 + 1e-9)      # slightly uphill
