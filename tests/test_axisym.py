@@ -202,3 +202,14 @@ def test_study_cases_option(capsys):
     with pytest.raises(SystemExit) as e:
         axisym_study.main(["--no-free", "--cases", "1.6"])
     assert e.value.code == 2 and "--cases takes points a,v" in capsys.readouterr().err
+
+
+def test_revolved_start_rejects_a_bad_edge_length_before_solving(tmp_path, capsys):
+    """``python -m validation.revolved_start --h -1`` ends with one usage error (exit 2), not a
+    traceback after the reference has been solved."""
+    from validation import revolved_start
+    with pytest.raises(SystemExit) as e:
+        revolved_start.main(["--area", "1.6", "--volume", "0.9", "--h", "-1", "--out", str(tmp_path / "s.vtu")])
+    assert e.value.code == 2
+    assert "error: --h must be > 0, got -1.0" in capsys.readouterr().err
+    assert not (tmp_path / "s.vtu").exists()

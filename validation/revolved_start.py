@@ -16,6 +16,7 @@ import json
 import math
 
 from fenics_membrane import surface
+from fenics_membrane.errors import InputError
 from fenics_membrane.io import write_vtu
 from fenics_membrane.slice import revolve_profile_even
 
@@ -40,7 +41,12 @@ def main(argv=None) -> int:
     p.add_argument("--h", type=float, default=0.078, help="edge length of the mesh (0.078: ≈ 3500 vertices at a = 1.7)")
     p.add_argument("--out", required=True, help=".vtu file to write")
     args = p.parse_args(argv)
-    x, cells, rec = revolved_start(args.area, args.volume, args.modes, args.h)
+    if not args.h > 0:     # checked before the reference is solved
+        p.error(f"--h must be > 0, got {args.h}")
+    try:
+        x, cells, rec = revolved_start(args.area, args.volume, args.modes, args.h)
+    except InputError as e:
+        p.error(str(e))
     write_vtu(args.out, x, cells)
     print(json.dumps({"out": args.out, "n_vertices": len(x),
                       "a": surface.surface_area(x, cells) / (4 * math.pi),
