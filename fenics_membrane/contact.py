@@ -61,7 +61,7 @@ C(i) is piecewise constant in x: the facing filter switching on inside d̂ is a 
 set of measure zero); a triangle entering at d̂ changes d_i by at most ε e^{−(d̂ − min d)/ε}.
 
 Step limiting (``max_step_fraction``): a conservative continuous collision check, the one that
-guarantees no step carries one sheet through another.
+guarantees no step carries one sheet through another, nor a fold through itself.
 """
 from __future__ import annotations
 
@@ -75,6 +75,7 @@ from . import surface
 from .params import ContactParams
 
 log = logging.getLogger(__name__)
+LOCAL_ETA = 0.1   # the fraction of its distance a k-ring pair keeps in one step (``max_step_fraction``)
 
 __all__ = ["SelfContact", "barrier", "barrier_derivative", "barrier_second_derivative",
            "closest_point_triangle", "segment_segment_distance", "ring_keys"]
@@ -521,8 +522,11 @@ class SelfContact:
         3·10⁻⁴ apart sliding by more). Pairs are searched within
         ρ = min(2 max|dx| / (1 − η), reach) (reach default 2·max(h, d̂)); pairs farther than ρ are
         covered by α ≤ (1 − η) ρ / (2 max|dx|). Independent of the facing filter (a sheet
-        passing through another has flipped facing); k-ring pairs are excluded. A disabled term
-        does not limit (returns 1).
+        passing through another has flipped facing). k-ring pairs, which the barrier ignores,
+        keep ``LOCAL_ETA`` of their distance (only pairs sharing a vertex are left out): a fold
+        whose sides are within k rings can close but not pass through itself (it did once, at
+        level-3 (1.6, 0.9), μ_c = 3·10³, when these pairs were skipped). A disabled term does not
+        limit (returns 1).
 
         Args:
             x, dx: (N,3) positions and the full step. cells: (T,3).
@@ -556,8 +560,8 @@ class SelfContact:
             d0, u = _approach(x[i] - q, dx[i][:, None], dx[cells[t]])
             keep = (1 - eta) * d0 < alpha * u
             i, t, d0, u = i[keep], t[keep], d0[keep], u[keep]
-            keep = ~self.excluded(i, cells[t], n, keys)
-            alpha = min(alpha, _pair_alpha(d0[keep], u[keep], eta))
+            local = self.excluded(i, cells[t], n, keys)
+            alpha = min(alpha, _pair_alpha(d0[~local], u[~local], eta), _pair_alpha(d0[local], u[local], LOCAL_ETA))
         # edge–edge pairs, same filters
         ea, eb, lb = _edge_edge_candidates(x, cells, rho)
         keep = (1 - eta) * lb < alpha * (sp[ea].max(1) + sp[eb].max(1))
@@ -567,8 +571,8 @@ class SelfContact:
                               dx[ea], dx[eb])
             keep = (1 - eta) * d0 < alpha * u
             ea, eb, d0, u = ea[keep], eb[keep], d0[keep], u[keep]
-            keep = ~(self.excluded(ea[:, 0], eb, n, keys) | self.excluded(ea[:, 1], eb, n, keys))
-            alpha = min(alpha, _pair_alpha(d0[keep], u[keep], eta))
+            local = self.excluded(ea[:, 0], eb, n, keys) | self.excluded(ea[:, 1], eb, n, keys)
+            alpha = min(alpha, _pair_alpha(d0[~local], u[~local], eta), _pair_alpha(d0[local], u[local], LOCAL_ETA))
         return float(alpha)
 
 

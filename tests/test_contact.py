@@ -6,7 +6,7 @@ import pytest
 from scipy.optimize import brentq
 
 from fenics_membrane import surface
-from fenics_membrane.contact import (SelfContact, barrier, barrier_derivative,
+from fenics_membrane.contact import (LOCAL_ETA, SelfContact, barrier, barrier_derivative,
                                      barrier_second_derivative, closest_point_triangle,
                                      segment_segment_distance)
 from fenics_membrane.intersection import count_self_intersections
@@ -294,6 +294,45 @@ def test_step_limiter_counts_only_the_approach_along_the_gap():
         for f in np.linspace(0, a, 5):
             assert np.all(cross_distances(x + f * dx) >= 0.5 * d_start - 1e-12)
 
+
+def hairpin(n_arm=1, width=4, h=0.1, gap=0.02):
+    """A strip folded shut: two arms of n_arm segments at z = ±gap/2 along +x, joined by a row of
+    bend vertices at x = −h/2. With one segment per arm every pair of the two arms is within 2
+    rings (the default exclusion) while the arms face each other at the gap. Returns (x, cells,
+    the number of vertices of the upper arm, which come first)."""
+    s = np.r_[np.arange(n_arm, 0, -1), 0, np.arange(1, n_arm + 1)]            # along the strip
+    px = np.where(s == 0, -0.5 * h, s * h)
+    pz = np.where(np.arange(len(s)) < n_arm, 0.5 * gap, np.where(s == 0, 0.0, -0.5 * gap))
+    i, j = np.meshgrid(np.arange(len(s)), np.arange(width + 1), indexing="ij")
+    x = np.c_[px[i.ravel()], j.ravel() * h, pz[i.ravel()]]
+    v = (i * (width + 1) + j)[:-1, :-1].ravel()
+    cells = np.concatenate([np.stack([v, v + width + 1, v + width + 2], 1),
+                            np.stack([v, v + width + 2, v + 1], 1)])
+    return x, cells, (width + 1) * n_arm
+
+
+def test_step_limiter_keeps_a_hairpin_fold_from_closing_through_itself():
+    """The arms of a hairpin fold lie within the exclusion rings of each other, so the barrier
+    ignores them; the limiter still must not let the fold close through itself (a level-3
+    (1.6, 0.9) run at μ_c = 3·10³ did, without a remesh, at k-ring pairs facing at 2·10⁻³ =
+    0.013 d̂; the limiter skipped k-ring pairs then, and this test failed: fraction 1). The
+    full step here ends in a flipped fold the oracle does not see; half of it makes the arms
+    coincide. A k-ring pair keeps ≥ LOCAL_ETA of its distance along the allowed fraction."""
+    x, c, n_upper = hairpin()
+    assert count_self_intersections(x, c) == 0
+    sc = SelfContact(ON, h=0.1)
+    assert sc.report(x, c)["n_pairs"] == 0                            # the barrier does not see the fold
+    dx = np.zeros_like(x)
+    dx[:n_upper, 2] = -0.04                                          # the upper arm through the lower
+    assert count_self_intersections(x + 0.5 * dx, c) > 0
+    a = sc.max_step_fraction(x, dx, c)
+    assert 0 < a <= (1 - LOCAL_ETA) * 0.02 / 0.04 + 1e-12
+    for f in np.linspace(0, a, 6):
+        assert count_self_intersections(x + f * dx, c) == 0
+    y = x.copy()                                                      # full allowed steps, repeated:
+    for _ in range(10):                                               # closer every time, never through
+        y = y + sc.max_step_fraction(y, dx, c) * dx
+        assert count_self_intersections(y, c) == 0 and y[0, 2] > -0.01
 
 def _press(x, c, sc, F, mobile, steps=80, tau=0.2):
     """Explicit mass-scaled gradient steps on P_s − F·x (z components of the mobile vertices),
