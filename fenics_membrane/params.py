@@ -102,11 +102,14 @@ class ContainerParams:
 class ContactParams:
     """Self-contact penalty between sheets that are close in space but not on the surface
     (method note §2.2): active below the distance ``distance`` (in units of the mean edge
-    length h), neighbours within ``exclusion_rings`` rings excluded."""
+    length h), neighbours within ``exclusion_rings`` rings excluded. One ring: pairs two rings
+    apart face each other only across a fold (a smooth surface turns < 90° over two edges), and
+    a 2-ring default let such a fold close unseen (level-3 (1.6, 0.9), μ_c = 3·10³: facing pairs
+    at 0.013 d̂, then a crossing)."""
     enabled: bool = False          # self-contact penalty on/off
     stiffness: float = 1.0         # strength of the barrier
     distance: float = 1.0          # barrier range d̂ in mean edge lengths h
-    exclusion_rings: int = 2       # surface neighbours within this many rings never interact
+    exclusion_rings: int = 1       # surface neighbours within this many rings never interact
     soft_power: float = 8.0        # p of the p-norm soft minimum of the distance to the other sheet
 
     def __post_init__(self):

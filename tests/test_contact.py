@@ -334,6 +334,24 @@ def test_step_limiter_keeps_a_hairpin_fold_from_closing_through_itself():
         y = y + sc.max_step_fraction(y, dx, c) * dx
         assert count_self_intersections(y, c) == 0 and y[0, 2] > -0.01
 
+
+def test_default_barrier_sees_a_fold_two_rings_across():
+    """Across a hairpin's bend the arms' first rows are 2 rings apart and 0.4 d̂ from each other
+    (d̂ = h/2: only the pairs straight across): the default (1 exclusion ring) barrier acts on
+    them, a 2-ring exclusion does not, and neither sees anything on a smooth closed surface
+    (test_single_smooth_surface_has_no_contact for 2 rings)."""
+    x, c, n_upper = hairpin(n_arm=2)
+    width = n_upper // 2 - 1
+    first_row = np.arange(n_upper - width - 1, n_upper)               # the upper arm's row at the bend
+    default = SelfContact(ContactParams(enabled=True, distance=0.5), h=0.1)
+    assert default.params.exclusion_rings == 1
+    assert set(first_row) <= set(default.pairs(x, c)["vi"])
+    two_rings = SelfContact(ContactParams(enabled=True, distance=0.5, exclusion_rings=2), h=0.1)
+    assert not set(first_row) & set(two_rings.pairs(x, c)["vi"])
+    for lev in (3, 4):
+        y, cy = surface.ellipsoid(lev, (1.0, 0.7, 1.3))
+        assert SelfContact(ContactParams(enabled=True)).report(y, cy)["n_pairs"] == 0
+
 def _press(x, c, sc, F, mobile, steps=80, tau=0.2):
     """Explicit mass-scaled gradient steps on P_s − F·x (z components of the mobile vertices),
     cut by max_step_fraction and then by Armijo backtracking (trial fraction at most twice the

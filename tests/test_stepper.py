@@ -287,7 +287,7 @@ def test_a_remesh_closes_no_gap_between_sheets(monkeypatch, respect_frozen):
     from fenics_membrane.stepper import REMESH_GAP_KEEP
     x, c = surface.ellipsoid(3, (1.0, 1.0, 0.1))
     h = surface.edge_lengths(x, c).mean()
-    contact = SelfContact(ContactParams(enabled=True), h=h)
+    contact = SelfContact(ContactParams(enabled=True, exclusion_rings=2), h=h)   # 1 ring: the rim's sheets at 0.19 d̂
     st = Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE, contact],
                  TargetParams(a=surface.surface_area(x, c) / (4 * math.pi)),
                  StepperParams(ramp_steps=0, remesh_min_angle_deg=12.0), LinearSolver(SolverParams()),
