@@ -297,8 +297,8 @@ def test_step_limiter_counts_only_the_approach_along_the_gap():
 
 def hairpin(n_arm=1, width=4, h=0.1, gap=0.02):
     """A strip folded shut: two arms of n_arm segments at z = ±gap/2 along +x, joined by a row of
-    bend vertices at x = −h/2. With one segment per arm every pair of the two arms is within 2
-    rings (the default exclusion) while the arms face each other at the gap. Returns (x, cells,
+    bend vertices at x = −h/2. With one segment per arm every vertex–triangle pair of the two arms
+    is within 2 rings while the arms face each other at the gap. Returns (x, cells,
     the number of vertices of the upper arm, which come first)."""
     s = np.r_[np.arange(n_arm, 0, -1), 0, np.arange(1, n_arm + 1)]            # along the strip
     px = np.where(s == 0, -0.5 * h, s * h)
@@ -312,7 +312,7 @@ def hairpin(n_arm=1, width=4, h=0.1, gap=0.02):
 
 
 def test_step_limiter_keeps_a_hairpin_fold_from_closing_through_itself():
-    """The arms of a hairpin fold lie within the exclusion rings of each other, so the barrier
+    """The arms of a hairpin fold lie within 2 exclusion rings of each other, so that barrier
     ignores them; the limiter still must not let the fold close through itself (a level-3
     (1.6, 0.9) run at μ_c = 3·10³ did, without a remesh, at k-ring pairs facing at 2·10⁻³ =
     0.013 d̂; the limiter skipped k-ring pairs then, and this test failed: fraction 1). The
@@ -320,7 +320,7 @@ def test_step_limiter_keeps_a_hairpin_fold_from_closing_through_itself():
     coincide. A k-ring pair keeps ≥ LOCAL_ETA of its distance along the allowed fraction."""
     x, c, n_upper = hairpin()
     assert count_self_intersections(x, c) == 0
-    sc = SelfContact(ON, h=0.1)
+    sc = SelfContact(ON, h=0.1)                                       # 2 exclusion rings
     assert sc.report(x, c)["n_pairs"] == 0                            # the barrier does not see the fold
     dx = np.zeros_like(x)
     dx[:n_upper, 2] = -0.04                                          # the upper arm through the lower
@@ -351,6 +351,7 @@ def test_default_barrier_sees_a_fold_two_rings_across():
     for lev in (3, 4):
         y, cy = surface.ellipsoid(lev, (1.0, 0.7, 1.3))
         assert SelfContact(ContactParams(enabled=True)).report(y, cy)["n_pairs"] == 0
+
 
 def _press(x, c, sc, F, mobile, steps=80, tau=0.2):
     """Explicit mass-scaled gradient steps on P_s − F·x (z components of the mobile vertices),
