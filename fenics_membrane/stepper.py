@@ -497,12 +497,12 @@ class Stepper:
               and np.all(np.einsum("ij,ij->i", surface.face_area_vectors(xa, self.cells),
                                    surface.face_area_vectors(x_step, self.cells)) > 0)
               and self._step_fraction(x_step, xa - x_step) >= 1.0   # the jump obeys the contact limiter too
-              and surface.triangle_angles_deg(xa, self.cells).min() >= self.params.min_angle_deg   # ... and the angle floor
-              and self.total_energy(xa) <= state.energy)
-        if not ok:
+              and surface.triangle_angles_deg(xa, self.cells).min() >= self.params.min_angle_deg)   # ... and the angle floor
+        energy = self.total_energy(xa) if ok else math.nan
+        if not energy <= state.energy:
             self.mixer.reset()
             return x_step
-        state.energy = self.total_energy(xa)
+        state.energy = energy
         return xa
 
     # ------------------------------------------------------------------ loop
