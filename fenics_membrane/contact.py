@@ -561,7 +561,7 @@ class SelfContact:
             keep = (1 - eta) * d0 < alpha * u
             i, t, d0, u = i[keep], t[keep], d0[keep], u[keep]
             local = self.excluded(i, cells[t], n, keys)
-            alpha = min(alpha, _pair_alpha(d0[~local], u[~local], eta), _pair_alpha(d0[local], u[local], LOCAL_ETA))
+            alpha = min(alpha, _pair_alpha(d0, u, np.where(local, LOCAL_ETA, eta)))
         # edge–edge pairs, same filters
         ea, eb, lb = _edge_edge_candidates(x, cells, rho)
         keep = (1 - eta) * lb < alpha * (sp[ea].max(1) + sp[eb].max(1))
@@ -572,7 +572,7 @@ class SelfContact:
             keep = (1 - eta) * d0 < alpha * u
             ea, eb, d0, u = ea[keep], eb[keep], d0[keep], u[keep]
             local = self.excluded(ea[:, 0], eb, n, keys) | self.excluded(ea[:, 1], eb, n, keys)
-            alpha = min(alpha, _pair_alpha(d0[~local], u[~local], eta), _pair_alpha(d0[local], u[local], LOCAL_ETA))
+            alpha = min(alpha, _pair_alpha(d0, u, np.where(local, LOCAL_ETA, eta)))
         return float(alpha)
 
 
@@ -592,7 +592,7 @@ def _approach(r, d1, d2):
 
 
 def _pair_alpha(d0, u, eta):
-    """min over pairs of (1 − η) d₀ / u (1 where u = 0)."""
+    """min over pairs of (1 − η) d₀ / u (1 where u = 0); η a scalar or one kept fraction per pair."""
     with np.errstate(divide="ignore"):
         a = np.where(u > 0, (1.0 - eta) * d0 / u, np.inf)
     return float(min(1.0, a.min())) if len(a) else 1.0
