@@ -30,9 +30,11 @@ Potential (a lumped single surface integral of the IPC barrier of the gap to the
     stall of the a ≤ 1.3, v ≤ 0.7 runs). The soft minimum is C¹, lies within a factor k^(−1/p)
     of the minimum for a k-fold tie well inside d̂, and its weights w_T = ∂d_i/∂d_T =
     d_i^(p+1) (d_T^(−p−1) − d̂^(−p−1)) enter the gradient and the Gauss–Newton matrix (``hessian``).
-  * C(i): triangles with no vertex in the k-ring of i (k = ``exclusion_rings``), whose normal
-    faces the vertex normal (ω_i · ν_T < 0), and dist < d̂ (the gap outside the membrane, e.g.
-    a neck slit, and inside it, e.g. two flattened sheets, alike). A former side test,
+  * C(i): triangles with no vertex in the k-ring of i (k = ``exclusion_rings``) that face i —
+    some triangle f of i's fan has ν_f · ν_T < 0 (the vertex normal alone, ω_i · ν_T < 0, missed
+    the tip of a sharp fold, whose ω_i lies along the other sheet: at level-3 (1.5, 0.9),
+    μ_c = 3·10³, such a tip walked onto it unseen, to 10⁻¹¹ h) — and dist < d̂ (the gap
+    outside the membrane, e.g. a neck slit, and inside it, e.g. two flattened sheets, alike). A former side test,
     (r·ν_T)(r·ω_i) < 0 for r = x_i − p_T, flipped where the closest point lies on T's boundary
     and r turns perpendicular to ω_i: a jump of P_s (+2.5e-5 of the total energy at level-3
     (1.6, 0.9)) that the flow pressed into, stalling it at τ ~ 1e-13. The edge–edge pairs had
@@ -240,7 +242,7 @@ class SelfContact:
     def __init__(self, params: ContactParams, h: float | None = None):
         self.params = params
         self.h = h
-        self._rings = None        # (cells signature, keys)
+        self._rings = None        # (cells signature, k-ring keys, the triangles at each vertex (CSR))
         self._last = None         # (x copy, cells signature, evaluation)
         self._hess = None         # (the pairs() result it was built from, Gauss–Newton matrix)
 
@@ -259,8 +261,21 @@ class SelfContact:
             self.h = float(surface.edge_lengths(x, cells).mean())
         sig = (cells.shape, hash(cells.tobytes()), len(x))
         if self._rings is None or self._rings[0] != sig:
-            self._rings = (sig, ring_keys(cells, len(x), self.params.exclusion_rings))
+            self._rings = (sig, ring_keys(cells, len(x), self.params.exclusion_rings),
+                           surface.vertex_faces(cells, len(x)))
         return sig, self._rings[1]
+
+    def _fan_min_dot(self, nu, i, normals):
+        """(M,) min over the triangles f at vertex i[m] of ν_f · normals[m]: vertex i faces a
+        triangle T when some triangle of its fan does (ν_f · ν_T < 0)."""
+        ptr, faces = self._rings[2]
+        cnt = ptr[i + 1] - ptr[i]
+        pair = np.repeat(np.arange(len(i)), cnt)
+        start = np.repeat(ptr[i] - (np.cumsum(cnt) - cnt), cnt)
+        d = _dot(nu[faces[start + np.arange(len(pair))]], normals[pair])
+        out = np.full(len(i), np.inf)
+        np.minimum.at(out, pair, d)
+        return out
 
     def excluded(self, i, verts, n, keys):
         """(M,) True where some vertex of verts (M,k) is in the k-ring of vertex i (M,)."""
@@ -289,7 +304,7 @@ class SelfContact:
         fa = surface.face_area_vectors(x, cells)
         nu = fa / np.linalg.norm(fa, axis=1)[:, None]
         om = surface.vertex_normals(x, cells)
-        keep = _dot(om[i], nu[t]) < 0                                   # sheets face each other
+        keep = self._fan_min_dot(nu, i, nu[t]) < 0                       # sheets face each other
         i, t = i[keep], t[keep]
         # plane distance |r·ν_T| ≤ dist (the same for any foot point): a cheap prefilter
         keep = np.abs(_dot(x[i] - P[t, 0], nu[t])) < dhat

@@ -66,14 +66,6 @@ def edge_topology(cells: np.ndarray, n: int) -> dict:
             "d": opp[tw], "keys": skey, "valence": np.bincount(a, minlength=n)}
 
 
-def _vertex_faces(cells, n):
-    """CSR (ptr, faces) of the triangles at each vertex."""
-    v = cells.ravel()
-    order = np.argsort(v, kind="stable")
-    ptr = np.r_[0, np.cumsum(np.bincount(v, minlength=n))]
-    return ptr, order // 3
-
-
 def _angles(p0, p1, p2):
     """(M,3) interior angles (radians) of triangles (p0, p1, p2)."""
     out = []
@@ -252,7 +244,7 @@ def collapse_edges(x, cells, target: float, factor: float = 0.8, split_factor: f
     if not len(cand) or n <= 4:
         return x, cells, 0
     cand = cand[np.argsort(L[cand])]
-    ptr, vf = _vertex_faces(cells, n)
+    ptr, vf = surface.vertex_faces(cells, n)
     om = surface.vertex_normals(x, cells)
     val = top["valence"]
     cmin = np.cos(np.radians(max_normal_turn_deg))

@@ -146,6 +146,13 @@ def vertex_normals(x, cells) -> np.ndarray:
     return w / np.linalg.norm(w, axis=1)[:, None]
 
 
+def vertex_faces(cells, n) -> tuple[np.ndarray, np.ndarray]:
+    """CSR (ptr (n+1,), faces) of the triangles at each vertex: those at k are faces[ptr[k]:ptr[k+1]]."""
+    v = np.asarray(cells).ravel()
+    order = np.argsort(v, kind="stable")
+    return np.r_[0, np.cumsum(np.bincount(v, minlength=n))], order // 3
+
+
 def volume_gradient(x, cells) -> np.ndarray:
     """(N,3) ∂V^h/∂x_k = Σ_{T∋k} |T|ν_T / 3 (exact for P1)."""
     return scatter_to_vertices(cells, face_area_vectors(x, cells) / 3.0, x.shape[0])

@@ -460,6 +460,34 @@ def test_vertex_near_the_other_sheet_with_a_tilted_normal_is_seen():
     assert sc.report(x, c)["min_gap"] == pytest.approx(g, rel=1e-9)
 
 
+def test_vertex_at_a_sharp_fold_is_seen_though_its_normal_points_away():
+    """The tip p of a hairpin fold (valence 4, half-planes 30° apart) 0.2 d̂ above the edge of
+    a flat patch: the fold's lower half faces the patch, but the fan's mean normal ω_p is
+    nearly parallel to it and tilted away (ω_p · ν = +0.1). A vertex faces a triangle when some
+    triangle of its fan does, so p is seen; with ω_p alone it was not, and at level-3
+    (1.5, 0.9), μ_c = 3·10³ such a tip walked onto the other sheet, to 10⁻¹¹ h."""
+    h, g, beta, gamma = 0.1, 0.02, np.radians(15), -np.arcsin(0.1)
+    xs, cs = grid(8, h)
+    xs -= np.array([0.4, 0.8, 0.0])                                 # x ∈ [−0.4, 0.4], y ∈ [−0.8, 0]
+    rot = np.array([[1, 0, 0], [0, np.cos(gamma), -np.sin(gamma)], [0, np.sin(gamma), np.cos(gamma)]])
+    u_low, u_up = np.array([0, np.cos(beta), -np.sin(beta)]), np.array([0, np.cos(beta), np.sin(beta)])
+    tip = np.array([0.0, 0.0, g])
+    fold = tip + h * np.array([[0, 0, 0], [1, 0, 0], [-1, 0, 0], u_low, u_up]) @ rot.T
+    n0 = len(xs)
+    fan = n0 + np.array([[0, 3, 1], [0, 2, 3], [0, 4, 2], [0, 1, 4]])
+    x, c = np.vstack([xs, fold]), np.vstack([cs, fan])
+    assert count_self_intersections(x, c) == 0
+    nu = surface.face_area_vectors(x, fan)
+    assert np.all(nu[:2, 2] < 0) and np.all(nu[2:, 2] > 0)          # lower half faces the patch
+    assert surface.vertex_normals(x, c)[n0] @ [0, 0, 1] == pytest.approx(0.1)
+    sc = SelfContact(ON, h=h)
+    pr = sc.pairs(x, c)
+    assert n0 in pr["vi"]
+    d = distances_to(x, n0, xs, cs, sc.dhat)
+    assert d.min() == pytest.approx(g) and len(d) == np.sum(pr["i"] == n0)
+    assert pr["ds"][np.searchsorted(pr["vi"], n0)] == pytest.approx(soft_gap(d, sc.dhat), rel=1e-12)
+
+
 def test_contact_energy_is_continuous_where_the_closest_point_turns_sideways():
     """A vertex beside a sheet's border edge (closest point on the edge, r = x_i − p with an
     in-plane part) whose normal tilts through r ⊥ ω_i: P_s must not jump there. (A side test
