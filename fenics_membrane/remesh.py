@@ -10,7 +10,8 @@ new self-intersections:
 * ``flip_valence``: flip edge ab to cd when that brings the four valences closer to 6 (valence
   ≤ 4 ruled out) and the pair's smallest angle stays ≥ min(old, 20°).
 * ``split_edges``: split edges longer than ``factor``·target at the curved midpoint
-  m = (a+b)/2 − ((b−a)·(ω_a−ω_b))/8 · ω̄ (exact to O(h⁴) on a sphere; ω BGN vertex normals).
+  m = (a+b)/2 − ((b−a)·(ω_a−ω_b))/8 · ω̄ (exact to O(h⁴) on a sphere; ω BGN vertex normals),
+  unless the four new triangles' smallest angle is below min(the old pair's, 20°).
 * ``collapse_edges``: collapse edges shorter than ``factor``·target to the curved midpoint, if
   the link condition holds (a and b share exactly the two opposite vertices), the merged vertex
   has valence ≤ ``max_valence`` (if given), no triangle of
@@ -206,7 +207,10 @@ def flip_valence(x, cells, max_dihedral_deg: float = 15.0, min_angle_deg: float 
 
 
 def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0, frozen=None):
-    """Split edges longer than factor·target at the curved midpoint (one batch, longest first).
+    """Split edges longer than factor·target at the curved midpoint (one batch, longest first),
+    skipping a split that would lower the pair's smallest angle below min(its old value, 20°):
+    the midpoint's lift off a sharply curved pair can make thin triangles (at level-3 (1.7, 0.8),
+    μ_c = 3·10³, a remesh's splits took the smallest angle 5.1° → 2.2°, below the steps' floor).
 
     Returns (x, cells, number of splits)."""
     top = edge_topology(cells, len(x))
@@ -221,10 +225,15 @@ def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0, frozen=None)
     chosen = _greedy(cand, lambda k: quad[k])
     if not chosen:
         return x, cells, 0
+    chosen = np.array(chosen)
     mid = _curved_midpoint(x, surface.vertex_normals(x, cells), a[chosen], b[chosen])
+    ca, cb, cc, cd = (x[v[chosen]] for v in (a, b, c, d))
+    amin_old = np.minimum(_angles(ca, cb, cc).min(1), _angles(cb, ca, cd).min(1))
+    amin_new = np.min([_angles(*q).min(1) for q in ((ca, mid, cc), (mid, cb, cc), (cb, mid, cd), (mid, ca, cd))], 0)
+    good = amin_new >= np.minimum(amin_old, np.radians(20.0))       # a split never lowers the quality
     ops = [{"remove": [top["f1"][k], top["f2"][k]], "new": mid[s],
             "add": [[a[k], -1, c[k]], [-1, b[k], c[k]], [b[k], -1, d[k]], [-1, a[k], d[k]]]}
-           for s, k in enumerate(chosen)]
+           for s, k in enumerate(chosen) if good[s]]
     return _apply(x, cells, ops)
 
 

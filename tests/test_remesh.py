@@ -106,6 +106,23 @@ def test_valence_flips_remove_the_valence_4_vertices_of_edge_splits():
     assert np.bincount(d2.ravel()).min() >= 5
 
 
+def test_a_split_never_lowers_the_smallest_angle():
+    """A rough sphere (radii jittered by 0.5 h): split at the curved midpoint, an edge between
+    vertices whose normals differ strongly gets lifted far off its triangles' plane, and the
+    new triangles can be thinner than the old ones (on this mesh 22.8° → 17.8°). Such splits
+    are skipped: no split takes the smallest angle below min(the old one, 20°). (At level-3
+    (1.7, 0.8), μ_c = 3·10³, the splits of a remesh took it 5.1° → 2.2°, below the steps'
+    angle floor, and the run stopped.)"""
+    x, c = surface.icosphere(3)
+    h = surface.edge_lengths(x, c).mean()
+    x = x * (1 + 0.5 * h * np.random.default_rng(5).normal(size=len(x)))[:, None]
+    assert_valid(x, c)
+    y, d, k = remesh.split_edges(x, c, target=0.6 * h)
+    assert_valid(y, d)
+    assert k > 100
+    assert remesh.smallest_angle_deg(y, d) >= min(remesh.smallest_angle_deg(x, c), 20.0) - 1e-9
+
+
 def test_improve_mesh_raises_the_smallest_angle(bad):
     x, c, h = bad
     assert remesh.needs_remesh(x, c, min_angle_deg=15)
