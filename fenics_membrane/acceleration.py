@@ -38,14 +38,18 @@ class AndersonMixer:
         return (self._x[-1] + self._f[-1] - (dX + dF) @ gamma).reshape(x.shape)
 
 
-def project_constraints(x, cells, area: float, volume: float | None, iterations: int = 8):
-    """Move x along the area/volume gradients until A(x) = area (and V(x) = volume)."""
+def project_constraints(x, cells, area: float, volume: float | None, iterations: int = 30, mobile=None):
+    """Move x along the area/volume gradients until A(x) = area (and V(x) = volume):
+    x += Σ_j μ_j G_j, G = (∇A, ∇V) restricted to the ``mobile`` vertices ((N,) bool; None or
+    none mobile: all), μ from the Gauss–Newton system (G_i · G_j) μ = −(A − area, V − volume)."""
     for _ in range(iterations):
         G = [surface.area_gradient(x, cells)]
         res = [surface.surface_area(x, cells) - area]
         if volume is not None:
             G.append(surface.volume_gradient(x, cells))
             res.append(surface.enclosed_volume(x, cells) - volume)
+        if mobile is not None and mobile.any():
+            G = [g * mobile[:, None] for g in G]
         res = np.array(res)
         if np.all(np.abs(res) <= 1e-13 * np.abs([area] + ([volume] if volume is not None else []))):
             break

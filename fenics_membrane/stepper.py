@@ -35,7 +35,7 @@ import numpy as np
 from . import surface
 from .acceleration import AndersonMixer, project_constraints
 from .intersection import count_self_intersections
-from .remesh import improve_mesh, smallest_angle_deg
+from .remesh import frozen_mask, improve_mesh, smallest_angle_deg
 from .errors import DivergenceError, SolverError
 from .model import DiscreteModel
 from .params import StepperParams, TargetParams
@@ -254,7 +254,11 @@ class Stepper:
         by 1.2e-2 at every τ, 10× the energy slack, against a residual of 237, and the run
         stopped; during the growth ramp the targets are the ramp's current ones: a level-4
         continuation remeshed at step 0 stayed 1.3e-3 off V and the step limiter cut every
-        trial's restoring move). With s = d/d̂ the soft gaps of the penalties that have them
+        trial's restoring move). The projection moves only the surface farther than one target
+        edge from where two sheets are within d̂ (``points_closer_than``): a global normal move of
+        ~1e-4 crossed sheets pressed closer than that, and at level-3 (1.5, 0.9), μ_c = 3·10³,
+        every floor remesh was thrown away for it until the run stopped at the angle floor.
+        With s = d/d̂ the soft gaps of the penalties that have them
         (``smallest_gap``, self-contact), the new surface must keep s ≥ REMESH_GAP_KEEP ·
         min(s_min(old), 1): a split midpoint or a smoothed vertex at a fold can land next to the
         opposite sheet; at s ≤ 0 the barrier is infinite and its gradient NaN. Where a gap closed
@@ -270,8 +274,10 @@ class Stepper:
             xn, cn, rep = improve_mesh(x, self.cells, target_edge=target_edge,
                                        keep_near=(keep, 2.0 * target_edge) if len(keep) else None, **kw)
             rep["projected"] = False
-            if targets is not None:
-                xp = project_constraints(xn, cn, *targets)
+            if targets is not None:   # moving only the surface away from contact: the sheets' gaps stay
+                near = [t.points_closer_than(xn, cn, 1.0) for t in gapped]
+                still = frozen_mask(xn, (np.vstack(near), target_edge)) if near else None
+                xp = project_constraints(xn, cn, *targets, mobile=None if still is None else ~still)
                 if not count_self_intersections(xp, cn):
                     xn, rep["projected"] = xp, True
                 elif not unprojected_ok:

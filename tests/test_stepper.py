@@ -307,6 +307,47 @@ def test_a_remesh_closes_no_gap_between_sheets(monkeypatch, respect_frozen):
         assert rep["splits"] == rep["collapses"] == rep["flips"] == 0
 
 
+def test_projection_onto_the_constraints_moves_only_the_mobile_vertices():
+    """project_constraints with a mobile mask (the upper half of an ellipsoid) reaches A and V
+    off by 1e-4 (a remesh moves them by about that) to 1e-12 and leaves the other vertices
+    exactly where they were."""
+    from fenics_membrane.acceleration import project_constraints
+    x, c = surface.ellipsoid(3, (1.0, 0.8, 1.2))
+    A, V = (1 + 1e-4) * surface.surface_area(x, c), (1 - 1e-4) * surface.enclosed_volume(x, c)
+    up = x[:, 2] > 0
+    y = project_constraints(x, c, A, V, mobile=up)
+    assert surface.surface_area(y, c) == pytest.approx(A, rel=1e-12)
+    assert surface.enclosed_volume(y, c) == pytest.approx(V, rel=1e-12)
+    assert np.array_equal(y[~up], x[~up]) and np.abs(y[up] - x[up]).max() > 1e-5
+
+
+def test_a_remeshs_projection_leaves_the_surface_in_contact_where_it_is():
+    """The projection of a remeshed pancake onto (A, V) moves only the surface farther than one
+    edge from where its sheets are within d̂ (its rim): a global normal move of ~1e-4 closed the
+    gap of sheets pressed 1e-5 apart, and at level-3 (1.5, 0.9), μ_c = 3·10³, every floor remesh
+    was thrown away for it ("its projection onto A, V intersects itself") until the run stopped."""
+    from fenics_membrane.contact import SelfContact
+    from fenics_membrane.params import ContactParams
+    from fenics_membrane.remesh import frozen_mask, improve_mesh
+    x, c = surface.ellipsoid(3, (1.0, 1.0, 0.1))
+    h = surface.edge_lengths(x, c).mean()
+    contact = SelfContact(ContactParams(enabled=True, exclusion_rings=2), h=h)
+    A, V = surface.surface_area(x, c), surface.enclosed_volume(x, c)
+    st = Stepper(DiscreteModel(MembraneMesh(x, c)), [FREE, contact],
+                 TargetParams(a=A / (4 * math.pi), v=V / (4 * math.pi / 3)),
+                 StepperParams(ramp_steps=0, remesh_min_angle_deg=12.0), LinearSolver(SolverParams()),
+                 model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+    x0 = st.model.mesh.x0
+    raw, raw_cells, _ = improve_mesh(x0, st.cells, target_edge=h, min_angle_deg=17.0, max_passes=1)
+    y, cells, rep = st.remesh_keeping_gaps(x0, h, targets=((1 + 1e-4) * A, (1 - 1e-4) * V), min_angle_deg=17.0, max_passes=1)
+    assert rep["projected"] and np.array_equal(cells, raw_cells)
+    assert surface.surface_area(y, cells) == pytest.approx((1 + 1e-4) * A, rel=1e-12)
+    assert surface.enclosed_volume(y, cells) == pytest.approx((1 - 1e-4) * V, rel=1e-12)
+    still = frozen_mask(raw, (contact.points_closer_than(raw, raw_cells, 1.0), h))
+    assert 0 < still.sum() < len(raw)
+    assert np.array_equal(y[still], raw[still]) and np.abs(y[~still] - raw[~still]).max() > 1e-6
+
+
 def test_a_remesh_after_the_ramp_lands_on_the_constraints():
     """A floor remesh in the normal-only phase (targets fixed) moves A and V by the splits and
     collapses; the remeshed surface is projected back onto them, so the next step needs no
