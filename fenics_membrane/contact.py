@@ -34,9 +34,9 @@ Potential (a lumped single surface integral of the IPC barrier of the gap to the
     some triangle f of i's fan has ν_f · ν_T < 0 (the vertex normal alone, ω_i · ν_T < 0, missed
     the tip of a sharp fold, whose ω_i lies along the other sheet: at level-3 (1.5, 0.9),
     μ_c = 3·10³, such a tip walked onto it unseen, to 10⁻¹¹ h) — and dist < d̂ (the gap
-    outside the membrane, e.g. a neck slit, and inside it, e.g. two flattened sheets, alike). A former side test,
-    (r·ν_T)(r·ω_i) < 0 for r = x_i − p_T, flipped where the closest point lies on T's boundary
-    and r turns perpendicular to ω_i: a jump of P_s (+2.5e-5 of the total energy at level-3
+    outside the membrane, e.g. a neck slit, and inside it, e.g. two flattened sheets, alike).
+    A former side test, (r·ν_T)(r·ω_i) < 0 for r = x_i − p_T, flipped where the closest point
+    lies on T's boundary and r turns perpendicular to ω_i: a jump of P_s (+2.5e-5 of the total energy at level-3
     (1.6, 0.9)) that the flow pressed into, stalling it at τ ~ 1e-13. The edge–edge pairs had
     the same kind of test, (r·n_b)(r·n_a) < 0, flipping where the common perpendicular r turns
     perpendicular to an edge normal (the top edge of a wall under a crease); removed too.
