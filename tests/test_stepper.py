@@ -323,9 +323,10 @@ def test_projection_onto_the_constraints_moves_only_the_mobile_vertices():
 
 def test_a_remeshs_projection_leaves_the_surface_in_contact_where_it_is():
     """The projection of a remeshed pancake onto (A, V) moves only the surface farther than one
-    edge from where its sheets are within d̂ (its rim): a global normal move of ~1e-4 closed the
-    gap of sheets pressed 1e-5 apart, and at level-3 (1.5, 0.9), μ_c = 3·10³, every floor remesh
-    was thrown away for it ("its projection onto A, V intersects itself") until the run stopped."""
+    edge from where its sheets are within d̂ (its rim), and still lands on the targets. A global
+    normal move of ~1e-4 carries sheets pressed closer than that through each other: at level-3
+    (1.5, 0.9), μ_c = 3·10³, 26 floor remeshes were thrown away for it ("its projection onto A, V
+    intersects itself") before the run stopped at the angle floor."""
     from fenics_membrane.contact import SelfContact
     from fenics_membrane.params import ContactParams
     from fenics_membrane.remesh import frozen_mask, improve_mesh
@@ -339,7 +340,8 @@ def test_a_remeshs_projection_leaves_the_surface_in_contact_where_it_is():
                  model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
     x0 = st.model.mesh.x0
     raw, raw_cells, _ = improve_mesh(x0, st.cells, target_edge=h, min_angle_deg=17.0, max_passes=1)
-    y, cells, rep = st.remesh_keeping_gaps(x0, h, targets=((1 + 1e-4) * A, (1 - 1e-4) * V), min_angle_deg=17.0, max_passes=1)
+    y, cells, rep = st.remesh_keeping_gaps(x0, h, targets=((1 + 1e-4) * A, (1 - 1e-4) * V),
+                                           min_angle_deg=17.0, max_passes=1)
     assert rep["projected"] and np.array_equal(cells, raw_cells)
     assert surface.surface_area(y, cells) == pytest.approx((1 + 1e-4) * A, rel=1e-12)
     assert surface.enclosed_volume(y, cells) == pytest.approx((1 - 1e-4) * V, rel=1e-12)
