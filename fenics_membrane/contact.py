@@ -36,10 +36,11 @@ Potential (a lumped single surface integral of the IPC barrier of the gap to the
     μ_c = 3·10³, such a tip walked onto it unseen, to 10⁻¹¹ h) — and dist < d̂ (the gap
     outside the membrane, e.g. a neck slit, and inside it, e.g. two flattened sheets, alike).
     A former side test, (r·ν_T)(r·ω_i) < 0 for r = x_i − p_T, flipped where the closest point
-    lies on T's boundary and r turns perpendicular to ω_i: a jump of P_s (+2.5e-5 of the total energy at level-3
-    (1.6, 0.9)) that the flow pressed into, stalling it at τ ~ 1e-13. The edge–edge pairs had
-    the same kind of test, (r·n_b)(r·n_a) < 0, flipping where the common perpendicular r turns
-    perpendicular to an edge normal (the top edge of a wall under a crease); removed too.
+    lies on T's boundary and r turns perpendicular to ω_i: a jump of P_s (+2.5e-5 of the total
+    energy at level-3 (1.6, 0.9)) that the flow pressed into, stalling it at τ ~ 1e-13. The
+    edge–edge pairs had the same kind of test, (r·n_b)(r·n_a) < 0, flipping where the common
+    perpendicular r turns perpendicular to an edge normal (the top edge of a wall under a
+    crease); removed too.
 
 Edge–edge term: two creases can touch with every vertex still far from the other sheet
 (crossed ridge edges; at level 4 a stomatocyte's crease pair sat at 5·10⁻⁹ while every vertex
@@ -242,7 +243,7 @@ class SelfContact:
     def __init__(self, params: ContactParams, h: float | None = None):
         self.params = params
         self.h = h
-        self._rings = None        # (cells signature, k-ring keys, the triangles at each vertex (CSR))
+        self._topology = None     # (cells signature, k-ring keys, the triangles at each vertex (CSR))
         self._last = None         # (x copy, cells signature, evaluation)
         self._hess = None         # (the pairs() result it was built from, Gauss–Newton matrix)
 
@@ -260,15 +261,15 @@ class SelfContact:
         if self.h is None:
             self.h = float(surface.edge_lengths(x, cells).mean())
         sig = (cells.shape, hash(cells.tobytes()), len(x))
-        if self._rings is None or self._rings[0] != sig:
-            self._rings = (sig, ring_keys(cells, len(x), self.params.exclusion_rings),
-                           surface.vertex_faces(cells, len(x)))
-        return sig, self._rings[1]
+        if self._topology is None or self._topology[0] != sig:
+            self._topology = (sig, ring_keys(cells, len(x), self.params.exclusion_rings),
+                              surface.vertex_faces(cells, len(x)))
+        return sig, self._topology[1]
 
     def _fan_min_dot(self, nu, i, normals):
         """(M,) min over the triangles f at vertex i[m] of ν_f · normals[m]: vertex i faces a
         triangle T when some triangle of its fan does (ν_f · ν_T < 0)."""
-        ptr, faces = self._rings[2]
+        ptr, faces = self._topology[2]
         cnt = ptr[i + 1] - ptr[i]
         pair = np.repeat(np.arange(len(i)), cnt)
         start = np.repeat(ptr[i] - (np.cumsum(cnt) - cnt), cnt)
