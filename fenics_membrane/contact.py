@@ -72,16 +72,16 @@ import logging
 
 import numpy as np
 from scipy import sparse
-from scipy.spatial import cKDTree
 
 from . import surface
 from .params import ContactParams
+from .proximity import (closest_point_triangle, dot, edge_edge_candidates, member, ring_keys,
+                        segment_segment_closest, segment_segment_offset, vertex_triangle_candidates)
 
 log = logging.getLogger(__name__)
 LOCAL_ETA = 0.1   # the fraction of its distance a k-ring pair keeps in one step (``max_step_fraction``)
 
-__all__ = ["SelfContact", "barrier", "barrier_derivative", "barrier_second_derivative",
-           "closest_point_triangle", "segment_segment_distance", "ring_keys"]
+__all__ = ["SelfContact", "barrier", "barrier_derivative", "barrier_second_derivative"]
 
 
 # ---------------------------------------------------------------- barrier β(s), s = d/d̂
@@ -113,121 +113,6 @@ def barrier_second_derivative(s):
     a = s < 1
     out[a] = -2 * np.log(s[a]) - 3 + 2 / s[a] + 1 / s[a] ** 2
     return out
-
-
-# ---------------------------------------------------------------- primitives
-
-def _dot(a, b):
-    return np.einsum("ij,ij->i", a, b)
-
-
-def closest_point_triangle(p, a, b, c):
-    """Closest points of triangles (a, b, c) to points p, all (M,3) (Ericson, RTCD §5.1.5).
-
-    Returns (q (M,3), lam (M,3)) with q = Σ lam_j (a, b, c)_j, lam ≥ 0, Σ lam = 1.
-    """
-    ab, ac = b - a, c - a
-    ap, bp, cp = p - a, p - b, p - c
-    d1, d2 = _dot(ab, ap), _dot(ac, ap)
-    d3, d4 = _dot(ab, bp), _dot(ac, bp)
-    d5, d6 = _dot(ab, cp), _dot(ac, cp)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    M = len(p)
-    lam = np.empty((M, 3))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        den = va + vb + vc
-        v, w = vb / den, vc / den
-        lam[:] = np.stack([1 - v - w, v, w], 1)                       # interior
-        # Voronoi regions, applied in reverse of Ericson's order so the first test wins
-        m = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)                 # edge BC
-        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        lam[m] = np.stack([np.zeros(m.sum()), 1 - t[m], t[m]], 1)
-        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)                            # edge AC
-        t = d2 / (d2 - d6)
-        lam[m] = np.stack([1 - t[m], np.zeros(m.sum()), t[m]], 1)
-        lam[(d6 >= 0) & (d5 <= d6)] = (0, 0, 1)                          # vertex C
-        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)                            # edge AB
-        t = d1 / (d1 - d3)
-        lam[m] = np.stack([1 - t[m], t[m], np.zeros(m.sum())], 1)
-        lam[(d3 >= 0) & (d4 <= d3)] = (0, 1, 0)                          # vertex B
-        lam[(d1 <= 0) & (d2 <= 0)] = (1, 0, 0)                           # vertex A
-    q = lam[:, :1] * a + lam[:, 1:2] * b + lam[:, 2:] * c
-    return q, lam
-
-
-def segment_segment_distance(p1, q1, p2, q2):
-    """(M,) distances between segments p1q1 and p2q2 (M,3) (Ericson, RTCD §5.1.9)."""
-    return np.linalg.norm(segment_segment_offset(p1, q1, p2, q2), axis=1)
-
-
-def segment_segment_offset(p1, q1, p2, q2):
-    """(M,3) c₁ − c₂ for the closest points c₁ ∈ p1q1, c₂ ∈ p2q2 (Ericson, RTCD §5.1.9)."""
-    return segment_segment_closest(p1, q1, p2, q2)[0]
-
-
-def segment_segment_closest(p1, q1, p2, q2):
-    """(r, s, t): r = c₁ − c₂ (M,3) for the closest points c₁ = p1 + s(q1 − p1),
-    c₂ = p2 + t(q2 − p2), s, t ∈ [0, 1] (M,) (Ericson, RTCD §5.1.9)."""
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a, e, f = _dot(d1, d1), _dot(d2, d2), _dot(d2, r)
-    c, b = _dot(d1, r), _dot(d1, d2)
-    den = a * e - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(den > 1e-14 * a * e, np.clip((b * f - c * e) / den, 0, 1), 0.0)
-        t = (b * s + f) / e
-        lo, hi = t < 0, t > 1
-        s = np.where(lo, np.clip(-c / a, 0, 1), np.where(hi, np.clip((b - c) / a, 0, 1), s))
-        t = np.clip(t, 0, 1)
-    return p1 + s[:, None] * d1 - p2 - t[:, None] * d2, s, t
-
-
-def ring_keys(cells: np.ndarray, n: int, k: int) -> np.ndarray:
-    """Sorted int64 keys i·n + j of all vertex pairs at graph distance ≤ k (i = j included)."""
-    e = surface.unique_edges(cells)
-    A = sparse.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
-                          shape=(n, n)).tocsr() + sparse.identity(n, format="csr")
-    R = A.copy()
-    for _ in range(k - 1):
-        R = R @ A
-        R.data[:] = 1.0
-    R = R.tocoo()
-    return np.sort(R.row.astype(np.int64) * n + R.col)
-
-
-def _member(keys, q):
-    """Boolean: q (int64) in the sorted array keys (needles sorted first: cache-friendly)."""
-    if not len(q):
-        return np.zeros(0, bool)
-    o = np.argsort(q)
-    pos = np.minimum(np.searchsorted(keys, q[o]), len(keys) - 1)
-    out = np.empty(len(q), bool)
-    out[o] = keys[pos] == q[o]
-    return out
-
-
-def _vertex_triangle_candidates(x, P, radius):
-    """Pairs (i, t) (int64 arrays) of vertices x (N,3) and triangles P (T,3,3) whose bounding
-    spheres (centroid, largest centroid–corner distance) come within ``radius``, i ∉ t not yet
-    excluded."""
-    cen = P.mean(1)
-    rad = np.linalg.norm(P - cen[:, None], axis=2).max(1)
-    sd = cKDTree(x).sparse_distance_matrix(cKDTree(cen), radius + rad.max(), output_type="ndarray")
-    keep = sd["v"] <= radius + rad[sd["j"]]
-    return sd["i"][keep].astype(np.int64), sd["j"][keep].astype(np.int64)
-
-
-def _edge_edge_candidates(x, cells, radius):
-    """Pairs of edges sharing no vertex whose midpoints lie within radius + 2 max half-length:
-    (ea (M,2), eb (M,2), lb (M,)) with lb = |m_a − m_b| − ½|a| − ½|b| ≤ their distance."""
-    e = surface.unique_edges(cells)
-    mid = 0.5 * (x[e[:, 0]] + x[e[:, 1]])
-    half = 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
-    pp = cKDTree(mid).query_pairs(radius + 2 * half.max(), output_type="ndarray").astype(np.int64)
-    a, b = pp[:, 0], pp[:, 1]
-    ea, eb = e[a], e[b]
-    keep = ((ea[:, :1] != eb) & (ea[:, 1:] != eb)).all(1)
-    lb = np.linalg.norm(mid[a] - mid[b], axis=1) - half[a] - half[b]
-    return ea[keep], eb[keep], lb[keep]
 
 
 # ---------------------------------------------------------------- the term
@@ -273,7 +158,7 @@ class SelfContact:
         cnt = ptr[i + 1] - ptr[i]
         pair = np.repeat(np.arange(len(i)), cnt)
         start = np.repeat(ptr[i] - (np.cumsum(cnt) - cnt), cnt)
-        d = _dot(nu[faces[start + np.arange(len(pair))]], normals[pair])
+        d = dot(nu[faces[start + np.arange(len(pair))]], normals[pair])
         out = np.full(len(i), np.inf)
         np.minimum.at(out, pair, d)
         return out
@@ -282,7 +167,7 @@ class SelfContact:
         """(M,) True where some vertex of verts (M,k) is in the k-ring of vertex i (M,)."""
         out = np.zeros(len(i), bool)
         for j in range(verts.shape[1]):
-            out |= _member(keys, i * n + verts[:, j])
+            out |= member(keys, i * n + verts[:, j])
         return out
 
     def pairs(self, x, cells) -> dict:
@@ -301,14 +186,14 @@ class SelfContact:
             return self._last[2]
         dhat, n = self.dhat, len(x)
         P = x[cells]
-        i, t = _vertex_triangle_candidates(x, P, dhat)
+        i, t = vertex_triangle_candidates(x, P, dhat)
         fa = surface.face_area_vectors(x, cells)
         nu = fa / np.linalg.norm(fa, axis=1)[:, None]
         om = surface.vertex_normals(x, cells)
         keep = self._fan_min_dot(nu, i, nu[t]) < 0                       # sheets face each other
         i, t = i[keep], t[keep]
         # plane distance |r·ν_T| ≤ dist (the same for any foot point): a cheap prefilter
-        keep = np.abs(_dot(x[i] - P[t, 0], nu[t])) < dhat
+        keep = np.abs(dot(x[i] - P[t, 0], nu[t])) < dhat
         i, t = i[keep], t[keep]
         keep = ~self.excluded(i, cells[t], n, keys)                     # not a k-ring neighbour
         i, t = i[keep], t[keep]
@@ -340,9 +225,9 @@ class SelfContact:
         n (M,3) unit c_a − c_b, s, t (M,) closest-point parameters along a and b, dref (M,),
         wref (M,4) the soft-minimum weights of the ends in d_ref."""
         n, dhat = len(x), self.dhat
-        a, b, lb = _edge_edge_candidates(x, cells, dhat)
+        a, b, lb = edge_edge_candidates(x, cells, dhat)
         keep = lb < dhat
-        keep &= _dot(om[a].sum(1), om[b].sum(1)) < 0                    # sheets face each other
+        keep &= dot(om[a].sum(1), om[b].sum(1)) < 0                    # sheets face each other
         a, b = a[keep], b[keep]
         keep = ~(self.excluded(a[:, 0], b, n, keys) | self.excluded(a[:, 1], b, n, keys))
         a, b = a[keep], b[keep]
@@ -564,7 +449,7 @@ class SelfContact:
         P = x[cells]
         sp = np.linalg.norm(dx, axis=1)
         # vertex–triangle pairs: cheap bound d₀ ≥ |x_i − c_T| − r_T, u ≤ |dx_i| + max_T |dx|
-        i, t = _vertex_triangle_candidates(x, P, rho)
+        i, t = vertex_triangle_candidates(x, P, rho)
         keep = np.all(cells[t] != i[:, None], axis=1)
         i, t = i[keep], t[keep]
         cen = P[t].mean(1)
@@ -579,7 +464,7 @@ class SelfContact:
             local = self.excluded(i, cells[t], n, keys)
             alpha = min(alpha, _pair_alpha(d0, u, np.where(local, LOCAL_ETA, eta)))
         # edge–edge pairs, same filters
-        ea, eb, lb = _edge_edge_candidates(x, cells, rho)
+        ea, eb, lb = edge_edge_candidates(x, cells, rho)
         keep = (1 - eta) * lb < alpha * (sp[ea].max(1) + sp[eb].max(1))
         ea, eb = ea[keep], eb[keep]
         if len(ea):

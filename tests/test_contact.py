@@ -7,10 +7,10 @@ from scipy.optimize import brentq
 
 from fenics_membrane import surface
 from fenics_membrane.contact import (LOCAL_ETA, SelfContact, barrier, barrier_derivative,
-                                     barrier_second_derivative, closest_point_triangle,
-                                     segment_segment_distance)
+                                     barrier_second_derivative)
 from fenics_membrane.intersection import count_self_intersections
 from fenics_membrane.params import ContactParams
+from fenics_membrane.proximity import closest_point_triangle, segment_segment_distance
 
 ON = ContactParams(enabled=True, stiffness=1.0, distance=1.0, exclusion_rings=2)
 

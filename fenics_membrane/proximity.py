@@ -1,0 +1,133 @@
+"""Distance queries between pieces of a triangulated surface, for the self-contact barrier and
+its step limiter (``contact``): closest points of point–triangle and segment–segment pairs
+(Ericson, *Real-Time Collision Detection*, §5.1.5, §5.1.9), the k-ring neighbourhood keys that
+exclude pairs near on the surface, and the bounding-sphere candidate searches (k-d trees).
+
+The self-intersection oracle (``intersection``) keeps its own tests on purpose: it certifies the
+results of the code that uses these.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+from . import surface
+
+__all__ = ["dot", "closest_point_triangle", "segment_segment_distance", "segment_segment_offset",
+           "segment_segment_closest", "ring_keys", "member", "vertex_triangle_candidates",
+           "edge_edge_candidates"]
+
+
+def dot(a, b):
+    """Row-wise dot products of (M,3) arrays."""
+    return np.einsum("ij,ij->i", a, b)
+
+
+def closest_point_triangle(p, a, b, c):
+    """Closest points of triangles (a, b, c) to points p, all (M,3) (Ericson, RTCD §5.1.5).
+
+    Returns (q (M,3), lam (M,3)) with q = Σ lam_j (a, b, c)_j, lam ≥ 0, Σ lam = 1.
+    """
+    ab, ac = b - a, c - a
+    ap, bp, cp = p - a, p - b, p - c
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    M = len(p)
+    lam = np.empty((M, 3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = va + vb + vc
+        v, w = vb / den, vc / den
+        lam[:] = np.stack([1 - v - w, v, w], 1)                       # interior
+        # Voronoi regions, applied in reverse of Ericson's order so the first test wins
+        m = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)                 # edge BC
+        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        lam[m] = np.stack([np.zeros(m.sum()), 1 - t[m], t[m]], 1)
+        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)                            # edge AC
+        t = d2 / (d2 - d6)
+        lam[m] = np.stack([1 - t[m], np.zeros(m.sum()), t[m]], 1)
+        lam[(d6 >= 0) & (d5 <= d6)] = (0, 0, 1)                          # vertex C
+        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)                            # edge AB
+        t = d1 / (d1 - d3)
+        lam[m] = np.stack([1 - t[m], t[m], np.zeros(m.sum())], 1)
+        lam[(d3 >= 0) & (d4 <= d3)] = (0, 1, 0)                          # vertex B
+        lam[(d1 <= 0) & (d2 <= 0)] = (1, 0, 0)                           # vertex A
+    q = lam[:, :1] * a + lam[:, 1:2] * b + lam[:, 2:] * c
+    return q, lam
+
+
+def segment_segment_distance(p1, q1, p2, q2):
+    """(M,) distances between segments p1q1 and p2q2 (M,3) (Ericson, RTCD §5.1.9)."""
+    return np.linalg.norm(segment_segment_offset(p1, q1, p2, q2), axis=1)
+
+
+def segment_segment_offset(p1, q1, p2, q2):
+    """(M,3) c₁ − c₂ for the closest points c₁ ∈ p1q1, c₂ ∈ p2q2 (Ericson, RTCD §5.1.9)."""
+    return segment_segment_closest(p1, q1, p2, q2)[0]
+
+
+def segment_segment_closest(p1, q1, p2, q2):
+    """(r, s, t): r = c₁ − c₂ (M,3) for the closest points c₁ = p1 + s(q1 − p1),
+    c₂ = p2 + t(q2 − p2), s, t ∈ [0, 1] (M,) (Ericson, RTCD §5.1.9)."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e, f = dot(d1, d1), dot(d2, d2), dot(d2, r)
+    c, b = dot(d1, r), dot(d1, d2)
+    den = a * e - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(den > 1e-14 * a * e, np.clip((b * f - c * e) / den, 0, 1), 0.0)
+        t = (b * s + f) / e
+        lo, hi = t < 0, t > 1
+        s = np.where(lo, np.clip(-c / a, 0, 1), np.where(hi, np.clip((b - c) / a, 0, 1), s))
+        t = np.clip(t, 0, 1)
+    return p1 + s[:, None] * d1 - p2 - t[:, None] * d2, s, t
+
+
+def ring_keys(cells: np.ndarray, n: int, k: int) -> np.ndarray:
+    """Sorted int64 keys i·n + j of all vertex pairs at graph distance ≤ k (i = j included)."""
+    e = surface.unique_edges(cells)
+    A = sparse.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                          shape=(n, n)).tocsr() + sparse.identity(n, format="csr")
+    R = A.copy()
+    for _ in range(k - 1):
+        R = R @ A
+        R.data[:] = 1.0
+    R = R.tocoo()
+    return np.sort(R.row.astype(np.int64) * n + R.col)
+
+
+def member(keys, q):
+    """Boolean: q (int64) in the sorted array keys (needles sorted first: cache-friendly)."""
+    if not len(q):
+        return np.zeros(0, bool)
+    o = np.argsort(q)
+    pos = np.minimum(np.searchsorted(keys, q[o]), len(keys) - 1)
+    out = np.empty(len(q), bool)
+    out[o] = keys[pos] == q[o]
+    return out
+
+
+def vertex_triangle_candidates(x, P, radius):
+    """Pairs (i, t) (int64 arrays) of vertices x (N,3) and triangles P (T,3,3) whose bounding
+    spheres (centroid, largest centroid–corner distance) come within ``radius``, i ∉ t not yet
+    excluded."""
+    cen = P.mean(1)
+    rad = np.linalg.norm(P - cen[:, None], axis=2).max(1)
+    sd = cKDTree(x).sparse_distance_matrix(cKDTree(cen), radius + rad.max(), output_type="ndarray")
+    keep = sd["v"] <= radius + rad[sd["j"]]
+    return sd["i"][keep].astype(np.int64), sd["j"][keep].astype(np.int64)
+
+
+def edge_edge_candidates(x, cells, radius):
+    """Pairs of edges sharing no vertex whose midpoints lie within radius + 2 max half-length:
+    (ea (M,2), eb (M,2), lb (M,)) with lb = |m_a − m_b| − ½|a| − ½|b| ≤ their distance."""
+    e = surface.unique_edges(cells)
+    mid = 0.5 * (x[e[:, 0]] + x[e[:, 1]])
+    half = 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
+    pp = cKDTree(mid).query_pairs(radius + 2 * half.max(), output_type="ndarray").astype(np.int64)
+    a, b = pp[:, 0], pp[:, 1]
+    ea, eb = e[a], e[b]
+    keep = ((ea[:, :1] != eb) & (ea[:, 1:] != eb)).all(1)
+    lb = np.linalg.norm(mid[a] - mid[b], axis=1) - half[a] - half[b]
+    return ea[keep], eb[keep], lb[keep]
