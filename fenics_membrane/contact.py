@@ -35,6 +35,14 @@ Potential (a lumped single surface integral of the IPC barrier of the gap to the
     the tip of a sharp fold, whose ω_i lies along the other sheet: at level-3 (1.5, 0.9),
     μ_c = 3·10³, such a tip walked onto it unseen, to 10⁻¹¹ h) — and dist < d̂ (the gap
     outside the membrane, e.g. a neck slit, and inside it, e.g. two flattened sheets, alike).
+  * Fold pairs: a facing triangle within the k rings (but not at i itself) enters with its
+    distance stretched, d_T = |x_i − p_T| / ε, ε = ``ContactParams.fold_range`` (opt-in, 0.1:
+    ``params.FOLD_BARRIERS``; 0, the default, leaves them out), so its
+    barrier acts below ε d̂ only. A smooth surface has no such pair (its neighbours are ~h away
+    and do not face each other); a fold that closes within one ring does (level-3 (1.5, 0.9),
+    μ_c = 3·10³: a vertex 5·10⁻¹³ h from a facing triangle 1 ring away, which the step limiter
+    let close by 90 % per step because the barrier did not see it). A 0-ring exclusion, the
+    full barrier on them, ended that run at the angle floor.
     A former side test, (r·ν_T)(r·ω_i) < 0 for r = x_i − p_T, flipped where the closest point
     lies on T's boundary and r turns perpendicular to ω_i: a jump of P_s (+2.5e-5 of the total
     energy at level-3 (1.6, 0.9)) that the flow pressed into, stalling it at τ ~ 1e-13. The
@@ -173,9 +181,11 @@ class SelfContact:
     def pairs(self, x, cells) -> dict:
         """Active vertex–triangle pairs (every candidate triangle within d̂) and the soft distances.
 
-        Returns dict with, per pair: i (P,) vertices, t (P,) triangles, d (P,) distances,
-        lam (P,3) barycentric coordinates of the closest point, n (P,3) unit vectors
-        (x_i − p)/d, w (P,) soft-minimum weights, grp (P,) index of the pair's vertex in vi;
+        Returns dict with, per pair: i (P,) vertices, t (P,) triangles, gap (P,) distances
+        |x_i − p|, d (P,) barrier distances (gap, or gap/ε for a fold pair), lam (P,3)
+        barycentric coordinates of the closest point p, n (P,3) their gradients ∂d/∂x_i (unit
+        vectors (x_i − p)/gap, times 1/ε for a fold pair), w (P,) soft-minimum weights, grp (P,)
+        index of the pair's vertex in vi;
         per active vertex: vi (V,) vertex ids, ds (V,) soft distances d_i; and "ee", the
         active edge–edge pairs (``_edge_pairs``).
         """
@@ -195,14 +205,17 @@ class SelfContact:
         # plane distance |r·ν_T| ≤ dist (the same for any foot point): a cheap prefilter
         keep = np.abs(dot(x[i] - P[t, 0], nu[t])) < dhat
         i, t = i[keep], t[keep]
-        keep = ~self.excluded(i, cells[t], n, keys)                     # not a k-ring neighbour
-        i, t = i[keep], t[keep]
+        fold = self.excluded(i, cells[t], n, keys)                      # a k-ring neighbour: ...
+        keep = ~fold | ((self.params.fold_range > 0) & np.all(cells[t] != i[:, None], axis=1))
+        i, t, fold = i[keep], t[keep], fold[keep]
         q, lam = closest_point_triangle(x[i], P[t, 0], P[t, 1], P[t, 2])
         r = x[i] - q
-        d = np.linalg.norm(r, axis=1)
+        gap = np.linalg.norm(r, axis=1)
+        stretch = np.where(fold, 1.0 / max(self.params.fold_range, 1e-300), 1.0)   # ... range ε d̂
+        d = stretch * gap
         keep = (d < dhat) & (d > 0)
-        i, t, d, lam, r = i[keep], t[keep], d[keep], lam[keep], r[keep]
-        r = r / d[:, None]
+        i, t, d, gap, lam, r, stretch = i[keep], t[keep], d[keep], gap[keep], lam[keep], r[keep], stretch[keep]
+        r = r * (stretch / gap)[:, None]                                # ∂d/∂x_i
         # soft minimum over each vertex's candidate triangles (module docstring), in units of
         # each vertex's smallest distance (no overflow of d^−p at tiny gaps)
         vi, grp = np.unique(i, return_inverse=True)
@@ -213,7 +226,7 @@ class SelfContact:
         S = rho ** p + np.bincount(grp, u ** p - rho[grp] ** p * (1 + p * (1 - d / dhat)), minlength=len(vi))
         ds = dmin * S ** (-1.0 / p)
         w = (ds / dmin)[grp] ** (p + 1) * (u ** (p + 1) - rho[grp] ** (p + 1))
-        out = {"i": i, "t": t, "d": d, "lam": lam, "n": r, "w": w, "grp": grp, "vi": vi, "ds": ds}
+        out = {"i": i, "t": t, "d": d, "gap": gap, "lam": lam, "n": r, "w": w, "grp": grp, "vi": vi, "ds": ds}
         out["ee"] = self._edge_pairs(x, cells, keys, om, vi, out["ds"])
         self._last = (x.copy(), sig, out)
         return out
@@ -380,7 +393,7 @@ class SelfContact:
         pull = np.stack([np.bincount(pr["grp"], pr["w"] * pr["n"][:, a], minlength=len(m)) for a in range(3)], 1)
         f = 0.5 * self.params.stiffness * m * np.abs(barrier_derivative(pr["ds"] / self.dhat)) * np.linalg.norm(pull, axis=1)
         return {"contact_area": float(m.sum()), "contact_force": float(f.sum()),
-                "min_gap": float(pr["d"].min()) if len(pr["d"]) else float("inf"),
+                "min_gap": float(pr["gap"].min()) if len(pr["gap"]) else float("inf"),
                 "n_pairs": int(len(pr["vi"]))}
 
     def smallest_gap(self, x, cells) -> float:

@@ -109,15 +109,30 @@ class ContactParams:
     enabled: bool = False          # self-contact penalty on/off
     stiffness: float = 1.0         # strength of the barrier
     distance: float = 1.0          # barrier range d̂ in mean edge lengths h
-    exclusion_rings: int = 1       # surface neighbours within this many rings never interact
+    exclusion_rings: int = 1       # surface neighbours within this many rings interact only across a fold:
+    fold_range: float = 0.0        # their facing pairs' barrier range, in units of d̂ (0: they never interact)
     soft_power: float = 8.0        # p of the p-norm soft minimum of the distance to the other sheet
+    hinge_angle_deg: float = 0.0   # two triangles at an edge whose normals part by more get a barrier (0: off)
+    hinge_stiffness: float = 1.0   # its strength, in units of the bending energy
 
     def __post_init__(self):
         _positive("contact.stiffness", self.stiffness, "self-contact penalty strength")
         _positive("contact.distance", self.distance, "self-contact range in mean edge lengths")
         _check(self.soft_power >= 1, f"contact.soft_power must be >= 1, got {self.soft_power}")
+        _check(isinstance(self.fold_range, (int, float)) and 0 <= self.fold_range <= 1,
+               f"contact.fold_range must be in [0, 1], got {self.fold_range}")
+        _check(isinstance(self.hinge_angle_deg, (int, float)) and 0 <= self.hinge_angle_deg < 180,
+               f"contact.hinge_angle_deg must be in [0, 180), got {self.hinge_angle_deg}")
+        _positive("contact.hinge_stiffness", self.hinge_stiffness, "hinge barrier strength")
         _check(isinstance(self.exclusion_rings, int) and self.exclusion_rings >= 1,
                f"contact.exclusion_rings must be an integer >= 1, got {self.exclusion_rings}")
+
+
+# the fold barriers (opt-in: ``--fold-barriers``, or these two contact settings in a config): facing
+# pairs within the exclusion rings at 0.1 of the barrier range, and the hinge barrier beyond 150°.
+# Not the default: at level-3 (1.7, 0.9), μ_c = 10³, they change the run's path (docs/symmetry_breaking.md,
+# "Thirteenth session"), and the default phase diagram has not been rerun with them.
+FOLD_BARRIERS = {"fold_range": 0.1, "hinge_angle_deg": 150.0}
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ from . import surface
 from .analysis import measure_shape
 from .classify import classify_shape
 from .contact import SelfContact
+from .hinge import HingeBarrier
 from .container import Container
 from .intersection import count_self_intersections
 from .errors import DivergenceError, InputError, SolverError
@@ -195,7 +196,8 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
     if p.contact.enabled and (count_self_intersections(x, cells) or not math.isfinite(contact.energy(x, cells))):
         raise InputError("the starting shape intersects itself or has touching sheets, which the "
                          "self-contact barrier cannot separate; start from a shape with open gaps")
-    penalties = [container] + ([contact] if p.contact.enabled else [])
+    hinge = HingeBarrier(p.contact)
+    penalties = [container] + ([contact] if p.contact.enabled else []) + ([hinge] if hinge.enabled else [])
     stepper = Stepper(model, penalties, p.target, p.stepper, LinearSolver(p.solver, comm),
                       model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
     t_setup = time.perf_counter() - t_start
@@ -240,6 +242,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         "e_b": model.energy(x, kappa) / (8 * math.pi),
         "container_energy": container.energy(x, cells),
         "contact_energy": contact.energy(x, cells),          # 0 when the barrier is off
+        **hinge.report(x, cells),
         "n_vertices": len(x), "n_steps": state.step, "n_rejected": state.rejected,
         "wall_s": time.perf_counter() - t_start, "setup_s": t_setup, "stepping_s": t_run,
         "converged": bool(state.converged and status == "finished"),
@@ -256,7 +259,8 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
     }
     # the energy the run minimises, in the units of e_b: branches at one (a, v) are compared by
     # it (a state pressed into the soft wall pays there what a folded one pays in bending)
-    summary["e_total"] = summary["e_b"] + (summary["container_energy"] + summary["contact_energy"]) / (8 * math.pi)
+    summary["e_total"] = summary["e_b"] + (summary["container_energy"] + summary["contact_energy"]
+                                             + summary["hinge_energy"]) / (8 * math.pi)
     summary["n_ranks"] = comm.size
     if not root:  # the analysis is deterministic numpy on replicated data: done once, shared
         return comm.bcast(None, root=0)

@@ -5,7 +5,7 @@ import pathlib
 PKG = pathlib.Path(__file__).resolve().parents[1] / "fenics_membrane"
 # pipeline order; errors/params/compat may be imported by anyone
 ORDER = ["surface", "intersection", "remesh", "curvature", "slice", "analysis", "classify", "mesh", "forms",
-         "model", "container", "proximity", "contact", "scheme", "solver", "acceleration", "stepper", "io", "plot", "figures",
+         "model", "container", "proximity", "contact", "hinge", "scheme", "solver", "acceleration", "stepper", "io", "plot", "figures",
          "simulation", "parallel", "sweep", "phase_diagram", "named_states", "cli"]
 FREE = {"errors", "params", "compat", "__init__"}
 
@@ -37,7 +37,7 @@ def test_imports_flow_one_way():
 
 def test_numpy_geometry_does_not_import_dolfinx():
     for name in ["surface", "intersection", "remesh", "curvature", "slice", "analysis", "classify", "container",
-                 "proximity", "contact", "plot", "figures"]:
+                 "proximity", "contact", "hinge", "plot", "figures"]:
         path = PKG / f"{name}.py"
         if path.exists():
             assert "dolfinx" not in {n.split(".")[0] for n in _all_imports(path)}, name

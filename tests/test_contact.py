@@ -1,6 +1,8 @@
 """Self-contact barrier (method note §2.2): exact gradient, neighbour exclusion, the step limiter
 never lets one sheet pass through another, and pressed sheets rest where the barrier pressure
 −μ β'(d/d̂) balances the applied pressure."""
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -9,10 +11,11 @@ from fenics_membrane import surface
 from fenics_membrane.contact import (LOCAL_ETA, SelfContact, barrier, barrier_derivative,
                                      barrier_second_derivative)
 from fenics_membrane.intersection import count_self_intersections
-from fenics_membrane.params import ContactParams
+from fenics_membrane.params import FOLD_BARRIERS, ContactParams
 from fenics_membrane.proximity import closest_point_triangle, segment_segment_distance
 
 ON = ContactParams(enabled=True, stiffness=1.0, distance=1.0, exclusion_rings=2)
+ON_FOLDS = dataclasses.replace(ON, **FOLD_BARRIERS)        # the opt-in fold pairs (range 0.1 d̂)
 
 
 def grid(n, h):
@@ -109,19 +112,30 @@ def _sheets_aligned():
     return x, c, 0.1
 
 
-@pytest.mark.parametrize("make", [_sheets_perturbed, _curved_sheets, _sheets_aligned, _crossed_ridges],
-                         ids=["facing-sheets", "curved-sheets", "aligned-ties", "crossed-ridges"])
+def _closing_fold():
+    """A hairpin folded to 0.08 d̂, perturbed: its arms face each other both within the 2
+    exclusion rings (fold pairs, range ε d̂ = 0.1 d̂) and beyond them (the full barrier)."""
+    x, c, _ = hairpin(n_arm=1, width=8, gap=0.008)
+    return x + 3e-4 * np.random.default_rng(2).normal(size=x.shape), c, 0.1
+
+
+@pytest.mark.parametrize("make", [_sheets_perturbed, _curved_sheets, _sheets_aligned, _crossed_ridges, _closing_fold],
+                         ids=["facing-sheets", "curved-sheets", "aligned-ties", "crossed-ridges", "closing-fold"])
 def test_energy_gradient_taylor(make):
     """|P(x+εv) − P(x) − ε ∇P·v| falls like ε² (exact gradient incl. the mass variation, and
     no kink where triangles tie for the closest point)."""
     x, c, h = make()
     assert count_self_intersections(x, c) == 0
-    sc = SelfContact(ON, h=h)
+    sc = SelfContact(ON_FOLDS if make is _closing_fold else ON, h=h)
     E, g = sc.energy(x, c), sc.gradient(x, c)
     rep = sc.report(x, c)
     assert E > 0 and rep["n_pairs"] > 10 and 0 < rep["min_gap"] < sc.dhat
     if make is _crossed_ridges:
         assert len(sc.pairs(x, c)["ee"]["d"]) > 0                                # the edge–edge term
+    if make is _closing_fold:
+        pr = sc.pairs(x, c)
+        fold = sc.excluded(pr["i"], c[pr["t"]], len(x), sc._topology[1])
+        assert 0 < fold.sum() < len(fold)                                         # both kinds of pair
     v = np.random.default_rng(1).normal(size=x.shape) * sc.h
     eps = 2e-3 * 0.5 ** np.arange(5)
     r = np.array([abs(sc.energy(x + e * v, c) - E - e * np.sum(g * v)) for e in eps])
@@ -353,10 +367,33 @@ def test_default_barrier_sees_a_fold_two_rings_across():
         assert SelfContact(ContactParams(enabled=True)).report(y, cy)["n_pairs"] == 0
 
 
-def _press(x, c, sc, F, mobile, steps=80, tau=0.2):
+def test_a_fold_within_the_exclusion_rings_rests_at_the_fold_barrier():
+    """One arm of a hairpin pressed onto the other (p = 2, lower arm fixed): every pair across
+    it is within the 2 exclusion rings, so with the opt-in fold pairs (fold_range ε = 0.1) the
+    barrier sees it only below ε d̂ (at 0.2 d̂ there is no pair). It rests there, 0 < gap < ε d̂,
+    never crossing, with the contact force equal to the applied one (p·A, 1 %). With ε = 0 (the
+    default: the step limiter alone) the arm closes onto the other until the oracle counts them
+    touching: at level-3 (1.5, 0.9), μ_c = 3·10³, a fold 1 ring across closed to 5·10⁻¹³ h."""
+    x, c, n_upper = hairpin(n_arm=1, width=4, gap=0.02)
+    sc = SelfContact(ON_FOLDS, h=0.1)
+    assert sc.params.fold_range == 0.1 and sc.report(x, c)["n_pairs"] == 0
+    m = surface.lumped_masses(x, c)
+    F = np.zeros_like(x)
+    F[:n_upper, 2] = -2.0 * m[:n_upper]
+    y, cut = _press(x, c, sc, F, np.arange(n_upper), steps=150)              # checks the oracle
+    rep = sc.report(y, c)
+    assert cut > 0 and 0 < rep["min_gap"] < 0.1 * sc.dhat
+    assert rep["contact_force"] == pytest.approx(-F[:, 2].sum(), rel=0.01)
+    bare = SelfContact(ON, h=0.1)                                        # the default: no fold pairs
+    assert bare.params.fold_range == 0.0
+    y, _ = _press(x, c, bare, F, np.arange(n_upper), steps=150, oracle=False)
+    assert count_self_intersections(y, c) > 0
+
+
+def _press(x, c, sc, F, mobile, steps=80, tau=0.2, oracle=True):
     """Explicit mass-scaled gradient steps on P_s − F·x (z components of the mobile vertices),
     cut by max_step_fraction and then by Armijo backtracking (trial fraction at most twice the
-    last accepted one); the oracle checks every step."""
+    last accepted one); the oracle checks every step (``oracle``)."""
     m = surface.lumped_masses(x, c)
     phi = lambda y: sc.energy(y, c) - np.sum(F * y)
     cut, last = 0, 1.0
@@ -371,7 +408,7 @@ def _press(x, c, sc, F, mobile, steps=80, tau=0.2):
         while phi(x + a * dx) > f0 + 1e-4 * a * np.sum(g * dx) and a > 1e-12:   # Armijo
             a *= 0.5
         x, last = x + a * dx, a
-        assert count_self_intersections(x, c) == 0
+        assert not oracle or count_self_intersections(x, c) == 0
     return x, cut
 
 

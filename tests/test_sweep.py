@@ -220,6 +220,9 @@ def test_phase_params():
     assert phase_diagram.phase_params(remesh_deg=0)((1.2, 0.8)).stepper.remesh_min_angle_deg == 0
     assert phase_diagram._contact_option("off") is False and phase_diagram._contact_option("1.4") == 1.4
     assert phase_diagram._contact_option(None) is None
+    assert p.contact.fold_range == 0 and p.contact.hinge_angle_deg == 0          # fold barriers opt-in
+    folds = phase_diagram.phase_params(fold_barriers=True)((1.5, 0.7)).contact
+    assert (folds.fold_range, folds.hinge_angle_deg) == (0.1, 150.0) and folds.enabled
     # a diverged run counts as done for the phase diagram (deterministic), not for Table 1
 
 
