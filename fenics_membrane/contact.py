@@ -92,6 +92,24 @@ LOCAL_ETA = 0.1   # the fraction of its distance a k-ring pair keeps in one step
 __all__ = ["SelfContact", "barrier", "barrier_derivative", "barrier_second_derivative"]
 
 
+# ---------------------------------------------------------------- 3×3 blocks of a (3N,3N) matrix
+
+def diagonal_blocks(H: sparse.spmatrix, n: int) -> np.ndarray:
+    """(n,3,3) the blocks H_kk of a matrix in interleaved (3k+α) numbering."""
+    H = H.tocoo()
+    on = H.row // 3 == H.col // 3
+    out = np.zeros((n, 3, 3))
+    np.add.at(out, (H.row[on] // 3, H.row[on] % 3, H.col[on] % 3), H.data[on])
+    return out
+
+
+def off_diagonal_blocks(H: sparse.spmatrix) -> sparse.csr_matrix:
+    """The blocks H_kl, k ≠ l, of a matrix in interleaved (3k+α) numbering (the rest zero)."""
+    H = H.tocoo()
+    off = H.row // 3 != H.col // 3
+    return sparse.csr_matrix((H.data[off], (H.row[off], H.col[off])), shape=H.shape)
+
+
 # ---------------------------------------------------------------- barrier β(s), s = d/d̂
 
 def barrier(s):
@@ -366,20 +384,13 @@ class SelfContact:
 
     def hessian_blocks(self, x, cells) -> np.ndarray:
         """(N,3,3) diagonal blocks H_kk of ``hessian`` (the interface of Stepper penalties)."""
-        N = len(x)
-        H = self.hessian(x, cells).tocoo()
-        on = H.row // 3 == H.col // 3
-        out = np.zeros((N, 3, 3))
-        np.add.at(out, (H.row[on] // 3, H.row[on] % 3, H.col[on] % 3), H.data[on])
-        return out
+        return diagonal_blocks(self.hessian(x, cells), len(x))
 
     def hessian_coupling(self, x, cells) -> sparse.csr_matrix:
         """(3N,3N) off-diagonal blocks H_kl (k ≠ l) of ``hessian``. Without them a vertex pressed
         on a vertex of the other sheet sees half the stiffness of their relative motion, and the
         implicit step overshoots to its mirror image (a period-2 stall)."""
-        H = self.hessian(x, cells).tocoo()
-        off = H.row // 3 != H.col // 3
-        return sparse.csr_matrix((H.data[off], (H.row[off], H.col[off])), shape=H.shape)
+        return off_diagonal_blocks(self.hessian(x, cells))
 
     def report(self, x, cells) -> dict:
         """contact_area Σ m_i over vertices within d̂ of the other sheet, contact_force

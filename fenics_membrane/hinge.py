@@ -27,7 +27,8 @@ import numpy as np
 from scipy import sparse
 
 from . import surface
-from .contact import barrier, barrier_derivative, barrier_second_derivative
+from .contact import (barrier, barrier_derivative, barrier_second_derivative, diagonal_blocks,
+                      off_diagonal_blocks)
 from .params import ContactParams
 
 __all__ = ["HingeBarrier"]
@@ -124,17 +125,11 @@ class HingeBarrier:
 
     def hessian_blocks(self, x, cells) -> np.ndarray:
         """(N,3,3) diagonal blocks of ``hessian`` (the interface of Stepper penalties)."""
-        H = self.hessian(x, cells).tocoo()
-        on = H.row // 3 == H.col // 3
-        out = np.zeros((len(x), 3, 3))
-        np.add.at(out, (H.row[on] // 3, H.row[on] % 3, H.col[on] % 3), H.data[on])
-        return out
+        return diagonal_blocks(self.hessian(x, cells), len(x))
 
     def hessian_coupling(self, x, cells) -> sparse.csr_matrix:
         """(3N,3N) off-diagonal blocks of ``hessian``: a hinge's four corners move together."""
-        H = self.hessian(x, cells).tocoo()
-        off = H.row // 3 != H.col // 3
-        return sparse.csr_matrix((H.data[off], (H.row[off], H.col[off])), shape=H.shape)
+        return off_diagonal_blocks(self.hessian(x, cells))
 
     def signed_sines(self, x, cells) -> tuple[np.ndarray, np.ndarray]:
         """(cos φ_e, sin φ_e) of every edge's signed angle between its triangles' normals,
