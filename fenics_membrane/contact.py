@@ -233,7 +233,7 @@ class SelfContact:
         d = stretch * gap
         keep = (d < dhat) & (d > 0)
         i, t, d, gap, lam, r, stretch = i[keep], t[keep], d[keep], gap[keep], lam[keep], r[keep], stretch[keep]
-        r = r * (stretch / gap)[:, None]                                # ∂d/∂x_i
+        r = r / gap[:, None] * stretch[:, None]                         # ∂d/∂x_i (stretch 1: as before, bit for bit)
         # soft minimum over each vertex's candidate triangles (module docstring), in units of
         # each vertex's smallest distance (no overflow of d^−p at tiny gaps)
         vi, grp = np.unique(i, return_inverse=True)

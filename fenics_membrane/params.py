@@ -130,8 +130,9 @@ class ContactParams:
 
 # the fold barriers (opt-in: ``--fold-barriers``, or these two contact settings in a config): facing
 # pairs within the exclusion rings at 0.1 of the barrier range, and the hinge barrier beyond 150°.
-# Not the default: at level-3 (1.7, 0.9), μ_c = 10³, they change the run's path (docs/symmetry_breaking.md,
-# "Thirteenth session"), and the default phase diagram has not been rerun with them.
+# Not the default, because the default phase diagram has not been rerun with them; at its hardest
+# point, level-3 (1.7, 0.9), μ_c = 10³, they never act (the run is bit-identical without them;
+# docs/symmetry_breaking.md, "Thirteenth session").
 FOLD_BARRIERS = {"fold_range": 0.1, "hinge_angle_deg": 150.0}
 
 
