@@ -30,8 +30,16 @@ from . import surface
 from .contact import (barrier, barrier_derivative, barrier_second_derivative, diagonal_blocks,
                       off_diagonal_blocks)
 from .params import ContactParams
+from .remesh import edge_topology
 
 __all__ = ["HingeBarrier"]
+
+
+def _unit_normals(x, cells):
+    """(ν (T,3), |T| (T,)): the triangles' unit normals and areas."""
+    fa = surface.face_area_vectors(x, cells)
+    area = np.linalg.norm(fa, axis=1)
+    return fa / area[:, None], area
 
 
 class HingeBarrier:
@@ -51,28 +59,18 @@ class HingeBarrier:
         return 1.0 + math.cos(math.radians(self.params.hinge_angle_deg))
 
     def _edges(self, cells):
-        """(e (E,2), faces (E,2)): the edges with two triangles, e directed as in faces[:, 0]
-        (a surface's border edges, in the tests' open patches, have no hinge)."""
+        """(e (E,2), faces (E,2)): the edges with two triangles (``remesh.edge_topology``; a
+        border edge, in the tests' open patches, has no hinge), e directed as in faces[:, 0]."""
         sig = (cells.shape, hash(cells.tobytes()))
         if self._topology is None or self._topology[0] != sig:
-            n = int(cells.max()) + 1
-            a, b = cells.ravel().astype(np.int64), np.roll(cells, -1, axis=1).ravel().astype(np.int64)
-            face = np.repeat(np.arange(len(cells)), 3)
-            key = a * n + b
-            order = np.argsort(key)
-            fwd = np.flatnonzero(a < b)
-            pos = np.minimum(np.searchsorted(key[order], b[fwd] * n + a[fwd]), len(key) - 1)
-            twin = key[order][pos] == b[fwd] * n + a[fwd]
-            fwd, pos = fwd[twin], pos[twin]
-            self._topology = (sig, np.stack([a[fwd], b[fwd]], 1), np.stack([face[fwd], face[order[pos]]], 1))
+            top = edge_topology(cells, int(cells.max()) + 1)
+            self._topology = (sig, top["e"], np.stack([top["f1"], top["f2"]], 1))
         return self._topology[1], self._topology[2]
 
     def _active(self, x, cells):
         """Edges with s_e < 1: (faces (M,2), s (M,), the unit normals (T,3), the areas |T| (T,))."""
         _, faces = self._edges(cells)
-        fa = surface.face_area_vectors(x, cells)
-        norm = np.linalg.norm(fa, axis=1)
-        nu = fa / norm[:, None]
+        nu, norm = _unit_normals(x, cells)
         c = np.einsum("ij,ij->i", nu[faces[:, 0]], nu[faces[:, 1]])
         s = (1.0 + c) / self.scale
         on = s < 1.0
@@ -135,8 +133,7 @@ class HingeBarrier:
         """(cos φ_e, sin φ_e) of every edge's signed angle between its triangles' normals,
         sin φ_e = (ν₁ × ν₂)·ê with ê the edge's unit direction."""
         e, faces = self._edges(cells)
-        fa = surface.face_area_vectors(x, cells)
-        nu = fa / np.linalg.norm(fa, axis=1)[:, None]
+        nu, _ = _unit_normals(x, cells)
         t = x[e[:, 1]] - x[e[:, 0]]
         t /= np.linalg.norm(t, axis=1)[:, None]
         n1, n2 = nu[faces[:, 0]], nu[faces[:, 1]]

@@ -47,7 +47,8 @@ __all__ = ["flip_edges", "flip_valence", "split_edges", "collapse_edges", "smoot
 # ---------------------------------------------------------------- topology
 
 def edge_topology(cells: np.ndarray, n: int) -> dict:
-    """Unique edges with their two faces and opposite vertices.
+    """Unique edges with their two faces and opposite vertices (the edges with two faces: on a
+    closed surface all of them; a border edge of an open patch has none and is left out).
 
     Returns dict: e (E,2) with e[:,0] → e[:,1] directed in face f1 (opposite vertex c) and
     reversed in face f2 (opposite vertex d); keys (sorted int64 a·n+b of both directions);
@@ -62,7 +63,10 @@ def edge_topology(cells: np.ndarray, n: int) -> dict:
     order = np.argsort(key)
     skey = key[order]
     fwd = np.flatnonzero(a < b)
-    tw = order[np.searchsorted(skey, b[fwd].astype(np.int64) * n + a[fwd])]
+    twin_key = b[fwd].astype(np.int64) * n + a[fwd]
+    pos = np.minimum(np.searchsorted(skey, twin_key), len(skey) - 1)
+    has_twin = skey[pos] == twin_key
+    fwd, tw = fwd[has_twin], order[pos[has_twin]]
     return {"e": np.stack([a[fwd], b[fwd]], 1), "f1": face[fwd], "c": opp[fwd], "f2": face[tw],
             "d": opp[tw], "keys": skey, "valence": np.bincount(a, minlength=n)}
 
