@@ -157,6 +157,7 @@ class SelfContact:
         self._topology = None     # (cells signature, k-ring keys, the triangles at each vertex (CSR))
         self._last = None         # (x copy, cells signature, evaluation)
         self._hess = None         # (the pairs() result it was built from, Gauss–Newton matrix)
+        self.fold_evaluations = 0  # pair searches (new x) with a fold pair in range: 0, the run is the one without them
 
     @property
     def dhat(self) -> float:
@@ -233,6 +234,7 @@ class SelfContact:
         d = stretch * gap
         keep = (d < dhat) & (d > 0)
         i, t, d, gap, lam, r, stretch = i[keep], t[keep], d[keep], gap[keep], lam[keep], r[keep], stretch[keep]
+        self.fold_evaluations += bool(np.any(fold[keep]))
         r = r / gap[:, None] * stretch[:, None]                         # ∂d/∂x_i (stretch 1: as before, bit for bit)
         # soft minimum over each vertex's candidate triangles (module docstring), in units of
         # each vertex's smallest distance (no overflow of d^−p at tiny gaps)
@@ -396,16 +398,18 @@ class SelfContact:
         """contact_area Σ m_i over vertices within d̂ of the other sheet, contact_force
         Σ_i (μ/2) m_i |β'(s_i)| |Σ_T w_T n_T| (the total normal force the sheets exchange: each
         vertex's own pull, the same again reaches the other sheet's triangles), min_gap (the
-        smallest vertex–triangle distance, inf if none within d̂), n_pairs (active vertices)."""
+        smallest vertex–triangle distance, inf if none within d̂), n_pairs (active vertices),
+        fold_pair_evaluations (``fold_evaluations``, this object's count)."""
         if not self.params.enabled:
-            return {"contact_area": 0.0, "contact_force": 0.0, "min_gap": float("inf"), "n_pairs": 0}
+            return {"contact_area": 0.0, "contact_force": 0.0, "min_gap": float("inf"), "n_pairs": 0,
+                    "fold_pair_evaluations": 0}
         pr = self.pairs(x, cells)
         m = surface.lumped_masses(x, cells)[pr["vi"]]
         pull = np.stack([np.bincount(pr["grp"], pr["w"] * pr["n"][:, a], minlength=len(m)) for a in range(3)], 1)
         f = 0.5 * self.params.stiffness * m * np.abs(barrier_derivative(pr["ds"] / self.dhat)) * np.linalg.norm(pull, axis=1)
         return {"contact_area": float(m.sum()), "contact_force": float(f.sum()),
                 "min_gap": float(pr["gap"].min()) if len(pr["gap"]) else float("inf"),
-                "n_pairs": int(len(pr["vi"]))}
+                "n_pairs": int(len(pr["vi"])), "fold_pair_evaluations": self.fold_evaluations}
 
     def smallest_gap(self, x, cells) -> float:
         """min_i s_i, s_i = d_i/d̂ the soft gap of vertex i in barrier units, or an active

@@ -48,6 +48,9 @@ class HingeBarrier:
     def __init__(self, params: ContactParams):
         self.params = params
         self._topology = None           # (cells signature, edges (E,2), faces (E,2))
+        # how often the term acted: 0 and 0 mean a run bit-for-bit the one without it
+        self.active_evaluations = 0     # evaluations with a hinge beyond θ₀
+        self.refused_steps = 0          # steps refused by max_step_fraction
 
     @property
     def enabled(self) -> bool:
@@ -74,6 +77,7 @@ class HingeBarrier:
         c = np.einsum("ij,ij->i", nu[faces[:, 0]], nu[faces[:, 1]])
         s = (1.0 + c) / self.scale
         on = s < 1.0
+        self.active_evaluations += bool(on.any())
         return faces[on], s[on], nu, norm
 
     def _jacobian(self, x, cells, faces, nu, norm):
@@ -149,11 +153,14 @@ class HingeBarrier:
         c0, s0 = self.signed_sines(x, cells)
         c1, s1 = self.signed_sines(x + dx, cells)
         through = (c0 < 0) & (c1 < 0) & (np.sign(s0) != np.sign(s1))
+        self.refused_steps += bool(through.any())
         return 0.0 if through.any() else 1.0
 
     def report(self, x, cells) -> dict:
-        """hinge_energy P_h and the largest angle between two neighbouring triangles' normals."""
+        """hinge_energy P_h, the largest angle between two neighbouring triangles' normals, and
+        this object's counts hinge_active_evaluations and hinge_refused_steps (before this call)."""
         x, cells = np.asarray(x, float), np.asarray(cells)
+        counts = {"hinge_active_evaluations": self.active_evaluations, "hinge_refused_steps": self.refused_steps}
         c, _ = self.signed_sines(x, cells)
         return {"hinge_energy": self.energy(x, cells),
-                "max_hinge_angle_deg": float(np.degrees(np.arccos(np.clip(c.min(), -1.0, 1.0))))}
+                "max_hinge_angle_deg": float(np.degrees(np.arccos(np.clip(c.min(), -1.0, 1.0)))), **counts}

@@ -28,7 +28,8 @@ PHASE_COLUMNS = ["a", "v", "shape_class", "e_b", "converged", "self_intersection
                  "valid", "measured_class", "nu_two_sphere", "reduced_volume", "n_steps",
                  "n_vertices", "stationarity", "sheets", "axisymmetry_deviation", "neck_aspect",
                  "contact_area", "min_gap", "remeshes", "metastable_paper", "status", "reason",
-                 "classify_note", "contact_enabled", "tol", "run_dir", "slice_spread", "e_total"]
+                 "classify_note", "contact_enabled", "tol", "run_dir", "slice_spread", "e_total",
+                 "fold_barrier_evaluations"]
 # Phase-diagram protocol: the Table 1 growth protocol (seed 0.2, ramp 100) plus, for a ≥ 1.4
 # only (``HIGH_GROWTH_FROM``), the self-contact barrier and remeshing below 12°: at a = 1.6 the
 # ramp stalls on collapsing triangles without remeshing, while at a ≤ 1.2 remeshing keeps the
@@ -168,8 +169,17 @@ def phase_rows(summaries: dict, metastable=PAPER_METASTABLE, run_dirs: dict | No
                      "remeshes": s.get("remeshes"), "classify_note": note,
                      "contact_enabled": s.get("contact_enabled"), "tol": _num(s.get("tol")),
                      "run_dir": (run_dirs or {}).get((a, v)),
+                     # evaluations where a fold barrier acted (0: the run is the one without them)
+                     "fold_barrier_evaluations": _fold_barrier_evaluations(s),
                      "metastable_paper": any(abs(a - ma) < 1e-9 and abs(v - mv) < 1e-9 for ma, mv in metastable)})
     return rows
+
+
+def _fold_barrier_evaluations(s: dict):
+    """fold_pair_evaluations + hinge_active_evaluations + hinge_refused_steps of a summary
+    (None for summaries written before the counts existed)."""
+    keys = ("fold_pair_evaluations", "hinge_active_evaluations", "hinge_refused_steps")
+    return sum(s[k] for k in keys) if all(k in s for k in keys) else None
 
 
 def slit_azimuth(run: dict) -> float:

@@ -383,11 +383,12 @@ def test_a_fold_within_the_exclusion_rings_rests_at_the_fold_barrier():
     y, cut = _press(x, c, sc, F, np.arange(n_upper), steps=150)              # checks the oracle
     rep = sc.report(y, c)
     assert cut > 0 and 0 < rep["min_gap"] < 0.1 * sc.dhat
+    assert rep["fold_pair_evaluations"] > 0        # the count a run reports: the fold pairs acted
     assert rep["contact_force"] == pytest.approx(-F[:, 2].sum(), rel=0.01)
     bare = SelfContact(ON, h=0.1)                                        # the default: no fold pairs
     assert bare.params.fold_range == 0.0
     y, _ = _press(x, c, bare, F, np.arange(n_upper), steps=150, oracle=False)
-    assert count_self_intersections(y, c) > 0
+    assert count_self_intersections(y, c) > 0 and bare.report(y, c)["fold_pair_evaluations"] == 0
 
 
 def _press(x, c, sc, F, mobile, steps=80, tau=0.2, oracle=True):

@@ -64,6 +64,9 @@ def test_smooth_surfaces_and_open_folds_have_no_hinge_term():
         assert hb.report(x, c)["max_hinge_angle_deg"] < 30
     x, c, _ = book(149.0)
     assert hb.energy(x, c) == 0.0
+    assert hb.report(x, c)["hinge_active_evaluations"] == 0         # the count a run reports
+    hb.energy(*book(151.0)[:2])
+    assert hb.report(x, c)["hinge_active_evaluations"] == 1
     assert HingeBarrier(ContactParams(enabled=False, **FOLD_BARRIERS)).energy(*book(175.0)[:2]) == 0.0
     assert not HingeBarrier(ContactParams(enabled=True)).enabled                  # off by default
 
@@ -101,3 +104,4 @@ def test_a_step_through_the_flat_fold_is_refused():
     assert hb.report(x1, c)["max_hinge_angle_deg"] == pytest.approx(175.0)
     assert hb.max_step_fraction(x0, x1 - x0, c) == 0.0
     assert hb.max_step_fraction(x0, x2 - x0, c) == 1.0
+    assert hb.report(x0, c)["hinge_refused_steps"] == 1

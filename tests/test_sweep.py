@@ -144,6 +144,9 @@ def test_summary_total_energy_is_bending_plus_wall_plus_contact(small_run):
     assert s["e_total"] == pytest.approx(s["e_b"] + wall / (8 * math.pi), rel=1e-6)
     row = phase_diagram.phase_rows({(1.2, 0.8): s})[0]
     assert row["e_total"] == s["e_total"] and "e_total" in phase_diagram.PHASE_COLUMNS
+    # no fold barriers in this run: the counts are 0, and a row without them (older runs) has None
+    assert row["fold_barrier_evaluations"] == 0
+    assert phase_diagram.phase_rows({(1.2, 0.8): {"e_b": 1.0}})[0]["fold_barrier_evaluations"] is None
 
 
 def test_slice_data_interpolation(small_run):
