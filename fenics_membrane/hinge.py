@@ -48,6 +48,7 @@ class HingeBarrier:
     def __init__(self, params: ContactParams):
         self.params = params
         self._topology = None           # (cells signature, edges (E,2), faces (E,2))
+        self._cache = {}                # name → (cells signature, x copy, value), see _cached
         # how often the term acted: 0 and 0 mean a run bit-for-bit the one without it
         self.active_evaluations = 0     # evaluations with a hinge beyond θ₀
         self.refused_steps = 0          # steps refused by max_step_fraction
@@ -61,10 +62,23 @@ class HingeBarrier:
         """1 + cos θ₀: s_e = (1 + c_e) / scale."""
         return 1.0 + math.cos(math.radians(self.params.hinge_angle_deg))
 
+    @staticmethod
+    def _signature(cells):
+        return cells.shape, hash(cells.tobytes())
+
+    def _cached(self, name, x, cells, compute):
+        """compute(), reused while x and cells are unchanged: the Gauss–Newton matrix that the
+        diagonal blocks and the coupling both take, the start angles that a step's trials share."""
+        sig = self._signature(cells)
+        hit = self._cache.get(name)
+        if hit is None or hit[0] != sig or not np.array_equal(hit[1], x):
+            hit = self._cache[name] = (sig, x.copy(), compute())
+        return hit[2]
+
     def _edges(self, cells):
         """(e (E,2), faces (E,2)): the edges with two triangles (``remesh.edge_topology``; a
         border edge, in the tests' open patches, has no hinge), e directed as in faces[:, 0]."""
-        sig = (cells.shape, hash(cells.tobytes()))
+        sig = self._signature(cells)
         if self._topology is None or self._topology[0] != sig:
             top = edge_topology(cells, int(cells.max()) + 1)
             self._topology = (sig, top["e"], np.stack([top["f1"], top["f2"]], 1))
@@ -114,9 +128,12 @@ class HingeBarrier:
     def hessian(self, x, cells) -> sparse.csr_matrix:
         """(3N,3N) Gauss–Newton matrix Σ_e k β''(s_e)/(1 + cos θ₀)² J_eᵀJ_e (interleaved 3k+α)."""
         x, cells = np.asarray(x, float), np.asarray(cells)
-        N = len(x)
         if not self.enabled:
-            return sparse.csr_matrix((3 * N, 3 * N))
+            return sparse.csr_matrix((3 * len(x), 3 * len(x)))
+        return self._cached("hessian", x, cells, lambda: self._gauss_newton(x, cells))
+
+    def _gauss_newton(self, x, cells) -> sparse.csr_matrix:
+        N = len(x)
         faces, s, nu, norm = self._active(x, cells)
         nodes, J = self._jacobian(x, cells, faces, nu, norm)
         cols = (3 * nodes[:, :, None] + np.arange(3)).reshape(len(s), 18)
@@ -150,7 +167,7 @@ class HingeBarrier:
         if not self.enabled:
             return 1.0
         x, dx, cells = np.asarray(x, float), np.asarray(dx, float), np.asarray(cells)
-        c0, s0 = self.signed_sines(x, cells)
+        c0, s0 = self._cached("start", x, cells, lambda: self.signed_sines(x, cells))
         c1, s1 = self.signed_sines(x + dx, cells)
         through = (c0 < 0) & (c1 < 0) & (np.sign(s0) != np.sign(s1))
         self.refused_steps += bool(through.any())

@@ -105,3 +105,20 @@ def test_a_step_through_the_flat_fold_is_refused():
     assert hb.max_step_fraction(x0, x1 - x0, c) == 0.0
     assert hb.max_step_fraction(x0, x2 - x0, c) == 1.0
     assert hb.report(x0, c)["hinge_refused_steps"] == 1
+
+
+def test_cached_matrix_and_start_angles_follow_the_positions():
+    """The Gauss–Newton matrix and a step's start angles are reused while x is unchanged
+    (the stepper asks for blocks and coupling of one x), and recomputed when x moves: they then
+    equal a fresh barrier's, also when the caller moved x in place."""
+    hb = HingeBarrier(ON)
+    x, c, _ = book(170.0)
+    H = hb.hessian(x, c)
+    assert hb.hessian(x, c) is H
+    x[:] = book(175.0)[0]                                          # moved in place
+    fresh = HingeBarrier(ON)
+    assert abs(hb.hessian(x, c) - fresh.hessian(x, c)).max() == 0.0
+    assert abs(hb.hessian(x, c) - H).max() > 0
+    x0, x1, x2 = book(170.0)[0], book(185.0)[0], book(186.0)[0]
+    assert hb.max_step_fraction(x0, x1 - x0, c) == 0.0                 # through the flat fold
+    assert hb.max_step_fraction(x1, x2 - x1, c) == 1.0                 # 185° → 186° (the start is not 170°)
