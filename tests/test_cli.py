@@ -146,9 +146,10 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path):
 
 def test_restarted_contact_run_keeps_its_barrier_range(tmp_path):
     """d̂ = distance·h with h the mean edge of the *starting* mesh, saved in the checkpoint: a
-    restart (whose mesh has grown) must not re-derive it from the restart mesh."""
+    restart (whose mesh has grown) must not re-derive it from the restart mesh. The fold
+    barriers' counts go on from the checkpoint's (a continued run reports the whole run's)."""
     from fenics_membrane import simulation
-    from fenics_membrane.io import read_checkpoint
+    from fenics_membrane.io import read_checkpoint, write_checkpoint
     p = RunParams.from_dict({"target": {"a": 1.2, "v": 0.8}, "initial": {"level": 2, "seed_depth": 0.2},
                              "contact": {"enabled": True}, "stepper": {"max_steps": 30, "ramp_steps": 20},
                              "output": {"out": str(tmp_path), "picture": False}})
@@ -157,9 +158,13 @@ def test_restarted_contact_run_keeps_its_barrier_range(tmp_path):
     x, c, st, _ = read_checkpoint(str(tmp_path))
     assert st["contact_h"] == pytest.approx(h0, rel=1e-12)
     assert surface.edge_lengths(x, c).mean() > 1.05 * h0          # the restart mesh has grown
+    counts = {"fold_pair_evaluations": 3, "hinge_active_evaluations": 5, "hinge_refused_steps": 2}
+    assert set(st["barrier_counts"]) == set(counts)
+    write_checkpoint(str(tmp_path / "checkpoint.npz"), x, c, {**st, "barrier_counts": counts}, p.to_dict())
     s = simulation.run(p.replace("stepper", max_steps=35), restart=str(tmp_path), progress=False)
     assert read_checkpoint(str(tmp_path))[2]["contact_h"] == pytest.approx(h0, rel=1e-12)
     assert s["n_steps"] > 30                                     # it went on from step 30
+    assert all(s[k] >= n for k, n in counts.items())
 
 
 def test_keep_size_continues_from_the_mesh_area_and_volume(tmp_path):
