@@ -106,8 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--stiffness", type=_number(float), help="container penalty μ_c")
     d.add_argument("--contact", help="self-contact: on, off, or a0 (points with a ≥ a0; default 1.4)")
     d.add_argument("--remesh", type=_number(float), metavar="DEG", help="remesh below DEG degrees")
-    d.add_argument("--fold-barriers", action="store_true",
-                   help="barriers on folds within the contact exclusion rings and on hinges folded beyond 150°")
+    d.add_argument("--fold-barriers", action=argparse.BooleanOptionalAction, default=True,
+                   help="barriers on folds within the contact exclusion rings and on hinges folded beyond 150° "
+                        "(default on; --no-fold-barriers: off)")
     d.add_argument("--out", default="results/phase_diagram", help="output directory")
     f = sub.add_parser("fig3", help="the paper's symmetry-broken states (Fig. 3), both branches")
     f.add_argument("--level", type=_number(int), default=4, help="final icosphere level (default 4; growth on level - 1)")

@@ -36,8 +36,8 @@ Potential (a lumped single surface integral of the IPC barrier of the gap to the
     μ_c = 3·10³, such a tip walked onto it unseen, to 10⁻¹¹ h) — and dist < d̂ (the gap
     outside the membrane, e.g. a neck slit, and inside it, e.g. two flattened sheets, alike).
   * Fold pairs: a facing triangle within the k rings (but not at i itself) enters with its
-    distance stretched, d_T = |x_i − p_T| / ε, ε = ``ContactParams.fold_range`` (opt-in, 0.1:
-    ``params.FOLD_BARRIERS``; 0, the default, leaves them out), so its
+    distance stretched, d_T = |x_i − p_T| / ε, ε = ``ContactParams.fold_range`` (default 0.1;
+    0, ``params.NO_FOLD_BARRIERS``, leaves them out), so its
     barrier acts below ε d̂ only. A smooth surface has no such pair (its neighbours are ~h away
     and do not face each other); a fold that closes within one ring does (level-3 (1.5, 0.9),
     μ_c = 3·10³: a vertex 5·10⁻¹³ h from a facing triangle 1 ring away, which the step limiter

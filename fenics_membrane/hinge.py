@@ -3,7 +3,7 @@
   P_h = k Σ_e β(s_e),   s_e = (1 + ν₁·ν₂) / (1 + cos θ₀),   β(s) = −(s − 1)² ln s (0 < s < 1), 0 (s ≥ 1)
 
 over the edges e, ν₁, ν₂ the unit normals of e's two triangles, θ₀ = ``ContactParams.hinge_angle_deg``
-(opt-in, 150° in ``params.FOLD_BARRIERS``; 0, the default, is off) the angle between them where the term starts (C², with β of ``contact``), k =
+(default 150°; 0, ``params.NO_FOLD_BARRIERS``, is off) the angle between them where the term starts (C², with β of ``contact``), k =
 ``ContactParams.hinge_stiffness`` in units of the bending energy. s_e → 0 as the hinge folds
 flat (ν₁ = −ν₂), where P_h → ∞. A smooth surface meshed at h turns by ~κh ≪ θ₀ per edge and has
 no term. The self-contact barrier and its step limiter leave out pairs that share a vertex, so

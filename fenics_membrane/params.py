@@ -110,9 +110,9 @@ class ContactParams:
     stiffness: float = 1.0         # strength of the barrier
     distance: float = 1.0          # barrier range d̂ in mean edge lengths h
     exclusion_rings: int = 1       # surface neighbours within this many rings interact only across a fold:
-    fold_range: float = 0.0        # their facing pairs' barrier range, in units of d̂ (0: they never interact)
+    fold_range: float = 0.1        # their facing pairs' barrier range, in units of d̂ (0: they never interact)
     soft_power: float = 8.0        # p of the p-norm soft minimum of the distance to the other sheet
-    hinge_angle_deg: float = 0.0   # two triangles at an edge whose normals part by more get a barrier (0: off)
+    hinge_angle_deg: float = 150.0  # two triangles at an edge whose normals part by more get a barrier (0: off)
     hinge_stiffness: float = 1.0   # its strength, in units of the bending energy
 
     def __post_init__(self):
@@ -128,12 +128,14 @@ class ContactParams:
                f"contact.exclusion_rings must be an integer >= 1, got {self.exclusion_rings}")
 
 
-# the fold barriers (opt-in: ``--fold-barriers``, or these two contact settings in a config): facing
-# pairs within the exclusion rings at 0.1 of the barrier range, and the hinge barrier beyond 150°.
-# Not the default, because the default phase diagram has not been rerun with them; at its hardest
-# point, level-3 (1.7, 0.9), μ_c = 10³, they never act (the run is bit-identical without them;
-# docs/symmetry_breaking.md, "Thirteenth session").
-FOLD_BARRIERS = {"fold_range": 0.1, "hinge_angle_deg": 150.0}
+# the fold barriers (``fold_range``, ``hinge_angle_deg``) are on wherever contact is: facing pairs
+# within the exclusion rings at 0.1 of the barrier range, and the hinge barrier beyond 150°. These
+# contact settings switch them off (``phase-diagram --no-fold-barriers``, or in a config). On the
+# default level-3 grid they acted at one point of 35, (1.7, 0.8), which converged to the same class
+# 0.002 lower in e_total; the other 34 are bit-identical without them. At μ_c = 3·10³ they keep
+# folds from crossing where the runs without them ended intersecting (docs/phase_diagram.md,
+# "Fourteenth session"; docs/symmetry_breaking.md, "Thirteenth session").
+NO_FOLD_BARRIERS = {"fold_range": 0.0, "hinge_angle_deg": 0.0}
 
 
 @dataclass(frozen=True)

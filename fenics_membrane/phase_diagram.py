@@ -14,7 +14,7 @@ import time
 
 from . import parallel
 from .errors import InputError
-from .params import FOLD_BARRIERS
+from .params import NO_FOLD_BARRIERS
 from .sweep import _num, case_name, invalid_reason, run_grid, saved_params, table1_params, write_csv
 
 log = logging.getLogger(__name__)
@@ -105,14 +105,14 @@ def two_sphere_nu(a: float, v: float) -> float | None:
 def phase_params(level: int = 3, stiffness: float | None = None, max_steps: int | None = None,
                  contact: bool | float | None = None, remesh_deg: float | None = None,
                  protocol: dict | None = None, high_from: float = HIGH_GROWTH_FROM,
-                 fold_barriers: bool = False):
+                 fold_barriers: bool = True):
     """make_params for phase-diagram points: ``PHASE_PROTOCOL`` at icosphere ``level``; points
     with a ≥ ``high_from`` get the protocol's 'high_growth' settings (contact barrier, remeshing).
 
     ``contact``: None (the protocol: a ≥ high_from), True (every point), False (never), or a
     number a₀ (points with a ≥ a₀). ``remesh_deg``: remeshing threshold angle for every point
-    (0: off; None: the protocol, 12° for a ≥ high_from). ``fold_barriers``: the contact
-    settings ``params.FOLD_BARRIERS`` for every point (the barrier acts only where contact is on).
+    (0: off; None: the protocol, 12° for a ≥ high_from). ``fold_barriers``: False sets
+    ``params.NO_FOLD_BARRIERS`` for every point (the barriers act only where contact is on).
     """
     proto = PHASE_PROTOCOL if protocol is None else protocol
     high = proto.get("high_growth", {})
@@ -128,8 +128,8 @@ def phase_params(level: int = 3, stiffness: float | None = None, max_steps: int 
         if contact is not None:
             on = contact if isinstance(contact, bool) else pt[0] >= float(contact) - 1e-9
             p = p.replace("contact", enabled=bool(on))
-        if fold_barriers:
-            p = p.replace("contact", **FOLD_BARRIERS)
+        if not fold_barriers:
+            p = p.replace("contact", **NO_FOLD_BARRIERS)
         if remesh_deg is not None:
             p = p.replace("stepper", remesh_min_angle_deg=float(remesh_deg))
         if max_steps is not None:
@@ -312,7 +312,7 @@ def phase_diagram_command(args) -> int:
             points.append((a, v))
     make = phase_params(getattr(args, "level", None) or 3, getattr(args, "stiffness", None),
                         getattr(args, "max_steps", None), _contact_option(getattr(args, "contact", None)),
-                        getattr(args, "remesh", None), fold_barriers=bool(getattr(args, "fold_barriers", False)))
+                        getattr(args, "remesh", None), fold_barriers=bool(getattr(args, "fold_barriers", True)))
     workers = getattr(args, "workers", 1) or 1
     rpp = getattr(args, "ranks_per_point", 1) or 1
     summaries = run_grid(points, make, args.out, workers, accept_diverged=True, ranks_per_point=rpp)

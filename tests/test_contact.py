@@ -11,11 +11,11 @@ from fenics_membrane import surface
 from fenics_membrane.contact import (LOCAL_ETA, SelfContact, barrier, barrier_derivative,
                                      barrier_second_derivative)
 from fenics_membrane.intersection import count_self_intersections
-from fenics_membrane.params import FOLD_BARRIERS, ContactParams
+from fenics_membrane.params import NO_FOLD_BARRIERS, ContactParams
 from fenics_membrane.proximity import closest_point_triangle, segment_segment_distance
 
 ON = ContactParams(enabled=True, stiffness=1.0, distance=1.0, exclusion_rings=2)
-ON_FOLDS = dataclasses.replace(ON, **FOLD_BARRIERS)        # the opt-in fold pairs (range 0.1 d̂)
+NO_FOLDS = dataclasses.replace(ON, **NO_FOLD_BARRIERS)      # fold pairs off (default: range 0.1 d̂)
 
 
 def grid(n, h):
@@ -126,7 +126,7 @@ def test_energy_gradient_taylor(make):
     no kink where triangles tie for the closest point)."""
     x, c, h = make()
     assert count_self_intersections(x, c) == 0
-    sc = SelfContact(ON_FOLDS if make is _closing_fold else ON, h=h)
+    sc = SelfContact(ON, h=h)
     E, g = sc.energy(x, c), sc.gradient(x, c)
     rep = sc.report(x, c)
     assert E > 0 and rep["n_pairs"] > 10 and 0 < rep["min_gap"] < sc.dhat
@@ -369,13 +369,13 @@ def test_default_barrier_sees_a_fold_two_rings_across():
 
 def test_a_fold_within_the_exclusion_rings_rests_at_the_fold_barrier():
     """One arm of a hairpin pressed onto the other (p = 2, lower arm fixed): every pair across
-    it is within the 2 exclusion rings, so with the opt-in fold pairs (fold_range ε = 0.1) the
+    it is within the 2 exclusion rings, so with the fold pairs (default fold_range ε = 0.1) the
     barrier sees it only below ε d̂ (at 0.2 d̂ there is no pair). It rests there, 0 < gap < ε d̂,
     never crossing, with the contact force equal to the applied one (p·A, 1 %). With ε = 0 (the
-    default: the step limiter alone) the arm closes onto the other until the oracle counts them
+    default until the fourteenth session: the step limiter alone) the arm closes onto the other until the oracle counts them
     touching: at level-3 (1.5, 0.9), μ_c = 3·10³, a fold 1 ring across closed to 5·10⁻¹³ h."""
     x, c, n_upper = hairpin(n_arm=1, width=4, gap=0.02)
-    sc = SelfContact(ON_FOLDS, h=0.1)
+    sc = SelfContact(ON, h=0.1)
     assert sc.params.fold_range == 0.1 and sc.report(x, c)["n_pairs"] == 0
     m = surface.lumped_masses(x, c)
     F = np.zeros_like(x)
@@ -385,7 +385,7 @@ def test_a_fold_within_the_exclusion_rings_rests_at_the_fold_barrier():
     assert cut > 0 and 0 < rep["min_gap"] < 0.1 * sc.dhat
     assert rep["fold_pair_evaluations"] > 0        # the count a run reports: the fold pairs acted
     assert rep["contact_force"] == pytest.approx(-F[:, 2].sum(), rel=0.01)
-    bare = SelfContact(ON, h=0.1)                                        # the default: no fold pairs
+    bare = SelfContact(NO_FOLDS, h=0.1)                                  # no fold pairs
     assert bare.params.fold_range == 0.0
     y, _ = _press(x, c, bare, F, np.arange(n_upper), steps=150, oracle=False)
     assert count_self_intersections(y, c) > 0 and bare.report(y, c)["fold_pair_evaluations"] == 0

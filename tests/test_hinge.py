@@ -7,9 +7,9 @@ import pytest
 
 from fenics_membrane import surface
 from fenics_membrane.hinge import HingeBarrier
-from fenics_membrane.params import FOLD_BARRIERS, ContactParams
+from fenics_membrane.params import NO_FOLD_BARRIERS, ContactParams
 
-ON = ContactParams(enabled=True, **FOLD_BARRIERS)          # opt-in: θ₀ = 150°
+ON = ContactParams(enabled=True)          # the default θ₀ = 150°
 
 
 def book(angle_deg, n=1):
@@ -56,7 +56,7 @@ def test_hinge_gradient_taylor(angle):
 
 def test_smooth_surfaces_and_open_folds_have_no_hinge_term():
     """Below θ₀ = 150° between normals there is no term (spheres, an ellipsoid, a 149° fold), nor
-    with contact off or by default."""
+    with contact off or with the hinge switched off (θ₀ = 0)."""
     hb = HingeBarrier(ON)
     for x, c in (surface.icosphere(3), surface.icosphere(4), surface.ellipsoid(3, (1.0, 0.7, 1.3))):
         assert hb.energy(x, c) == 0.0 and not np.any(hb.gradient(x, c))
@@ -67,8 +67,8 @@ def test_smooth_surfaces_and_open_folds_have_no_hinge_term():
     assert hb.report(x, c)["hinge_active_evaluations"] == 0         # the count a run reports
     hb.energy(*book(151.0)[:2])
     assert hb.report(x, c)["hinge_active_evaluations"] == 1
-    assert HingeBarrier(ContactParams(enabled=False, **FOLD_BARRIERS)).energy(*book(175.0)[:2]) == 0.0
-    assert not HingeBarrier(ContactParams(enabled=True)).enabled                  # off by default
+    assert HingeBarrier(ContactParams(enabled=False)).energy(*book(175.0)[:2]) == 0.0
+    assert not HingeBarrier(ContactParams(enabled=True, **NO_FOLD_BARRIERS)).enabled
 
 
 def test_a_hinge_pressed_shut_rests_before_it_folds_flat():

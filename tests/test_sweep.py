@@ -144,7 +144,7 @@ def test_summary_total_energy_is_bending_plus_wall_plus_contact(small_run):
     assert s["e_total"] == pytest.approx(s["e_b"] + wall / (8 * math.pi), rel=1e-6)
     row = phase_diagram.phase_rows({(1.2, 0.8): s})[0]
     assert row["e_total"] == s["e_total"] and "e_total" in phase_diagram.PHASE_COLUMNS
-    # no fold barriers in this run: the counts are 0, and a row without them (older runs) has None
+    # contact is off at (1.2, 0.8), so no fold barrier acts: the counts are 0; a row without them (older runs) has None
     assert row["fold_barrier_evaluations"] == 0
     assert phase_diagram.phase_rows({(1.2, 0.8): {"e_b": 1.0}})[0]["fold_barrier_evaluations"] is None
 
@@ -223,9 +223,9 @@ def test_phase_params():
     assert phase_diagram.phase_params(remesh_deg=0)((1.2, 0.8)).stepper.remesh_min_angle_deg == 0
     assert phase_diagram._contact_option("off") is False and phase_diagram._contact_option("1.4") == 1.4
     assert phase_diagram._contact_option(None) is None
-    assert p.contact.fold_range == 0 and p.contact.hinge_angle_deg == 0          # fold barriers opt-in
-    folds = phase_diagram.phase_params(fold_barriers=True)((1.5, 0.7)).contact
-    assert (folds.fold_range, folds.hinge_angle_deg) == (0.1, 150.0) and folds.enabled
+    assert (p.contact.fold_range, p.contact.hinge_angle_deg) == (0.1, 150.0)        # fold barriers on
+    bare = phase_diagram.phase_params(fold_barriers=False)((1.5, 0.7)).contact
+    assert bare.fold_range == 0 and bare.hinge_angle_deg == 0 and bare.enabled
     # a diverged run counts as done for the phase diagram (deterministic), not for Table 1
 
 
