@@ -131,8 +131,8 @@ class ContactParams:
 # the fold barriers (``fold_range``, ``hinge_angle_deg``) are on wherever contact is: facing pairs
 # within the exclusion rings at 0.1 of the barrier range, and the hinge barrier beyond 150°. These
 # contact settings switch them off (``phase-diagram --no-fold-barriers``, or in a config). On the
-# default level-3 grid they acted at one point of 35, (1.7, 0.8), which converged to the same class
-# 0.002 lower in e_total; the other 34 are bit-identical without them. At μ_c = 3·10³ they keep
+# default level-3 grid they acted at 2 points of 35, (1.6, 0.9) and (1.7, 0.8), which converged to
+# the same class 0.090 and 0.002 lower in e_total; the other 33 are bit-identical without them. At μ_c = 3·10³ they keep
 # folds from crossing where the runs without them ended intersecting (docs/phase_diagram.md,
 # "Fourteenth session"; docs/symmetry_breaking.md, "Thirteenth session").
 NO_FOLD_BARRIERS = {"fold_range": 0.0, "hinge_angle_deg": 0.0}
