@@ -222,10 +222,10 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
 
     def on_step(xs, cs, st):
         last_good["x"] = xs
-        st.barrier_counts = barrier_counts(contact, hinge)
         if traj and st.step % p.output.trajectory_every == 0:
             traj.write(st.step, xs, cs)
         if root and p.output.checkpoint_every and st.step % p.output.checkpoint_every == 0:
+            st.barrier_counts = barrier_counts(contact, hinge)
             write_checkpoint(ckpt, xs, cs, st.to_dict(), p.to_dict())
 
     status = "finished"
