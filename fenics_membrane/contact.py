@@ -159,6 +159,16 @@ class SelfContact:
         self._hess = None         # (the pairs() result it was built from, Gauss–Newton matrix)
         self.fold_evaluations = 0  # pair searches (new x) with a fold pair in range: 0, the run is the one without them
 
+    COUNT_KEYS = ("fold_pair_evaluations",)   # counts() under the summary's names
+
+    def counts(self) -> dict:
+        """How often the fold pairs acted, under the summary's name (kept in a checkpoint)."""
+        return {"fold_pair_evaluations": self.fold_evaluations}
+
+    def restore_counts(self, counts: dict) -> None:
+        """Go on counting from a checkpoint's ``counts()`` (missing: 0)."""
+        self.fold_evaluations = int(counts.get("fold_pair_evaluations", 0))
+
     @property
     def dhat(self) -> float:
         return self.params.distance * self.h
@@ -399,17 +409,17 @@ class SelfContact:
         Σ_i (μ/2) m_i |β'(s_i)| |Σ_T w_T n_T| (the total normal force the sheets exchange: each
         vertex's own pull, the same again reaches the other sheet's triangles), min_gap (the
         smallest vertex–triangle distance, inf if none within d̂), n_pairs (active vertices),
-        fold_pair_evaluations (``fold_evaluations``, this object's count)."""
+        and ``counts()``."""
         if not self.params.enabled:
             return {"contact_area": 0.0, "contact_force": 0.0, "min_gap": float("inf"), "n_pairs": 0,
-                    "fold_pair_evaluations": 0}
+                    **self.counts()}
         pr = self.pairs(x, cells)
         m = surface.lumped_masses(x, cells)[pr["vi"]]
         pull = np.stack([np.bincount(pr["grp"], pr["w"] * pr["n"][:, a], minlength=len(m)) for a in range(3)], 1)
         f = 0.5 * self.params.stiffness * m * np.abs(barrier_derivative(pr["ds"] / self.dhat)) * np.linalg.norm(pull, axis=1)
         return {"contact_area": float(m.sum()), "contact_force": float(f.sum()),
                 "min_gap": float(pr["gap"].min()) if len(pr["gap"]) else float("inf"),
-                "n_pairs": int(len(pr["vi"])), "fold_pair_evaluations": self.fold_evaluations}
+                "n_pairs": int(len(pr["vi"])), **self.counts()}
 
     def smallest_gap(self, x, cells) -> float:
         """min_i s_i, s_i = d_i/d̂ the soft gap of vertex i in barrier units, or an active

@@ -53,6 +53,17 @@ class HingeBarrier:
         self.active_evaluations = 0     # evaluations with a hinge beyond θ₀
         self.refused_steps = 0          # steps refused by max_step_fraction
 
+    COUNT_KEYS = ("hinge_active_evaluations", "hinge_refused_steps")   # counts() under the summary's names
+
+    def counts(self) -> dict:
+        """How often the term acted, under the summary's names (kept in a checkpoint)."""
+        return {"hinge_active_evaluations": self.active_evaluations, "hinge_refused_steps": self.refused_steps}
+
+    def restore_counts(self, counts: dict) -> None:
+        """Go on counting from a checkpoint's ``counts()`` (missing: 0)."""
+        self.active_evaluations = int(counts.get("hinge_active_evaluations", 0))
+        self.refused_steps = int(counts.get("hinge_refused_steps", 0))
+
     @property
     def enabled(self) -> bool:
         return self.params.enabled and self.params.hinge_angle_deg > 0
@@ -175,9 +186,9 @@ class HingeBarrier:
 
     def report(self, x, cells) -> dict:
         """hinge_energy P_h, the largest angle between two neighbouring triangles' normals, and
-        this object's counts hinge_active_evaluations and hinge_refused_steps (before this call)."""
+        and ``counts()`` (before this call)."""
         x, cells = np.asarray(x, float), np.asarray(cells)
-        counts = {"hinge_active_evaluations": self.active_evaluations, "hinge_refused_steps": self.refused_steps}
+        counts = self.counts()
         c, _ = self.signed_sines(x, cells)
         return {"hinge_energy": self.energy(x, cells),
                 "max_hinge_angle_deg": float(np.degrees(np.arccos(np.clip(c.min(), -1.0, 1.0)))), **counts}

@@ -13,7 +13,9 @@ import os
 import time
 
 from . import parallel
+from .contact import SelfContact
 from .errors import InputError
+from .hinge import HingeBarrier
 from .params import NO_FOLD_BARRIERS
 from .sweep import _num, case_name, invalid_reason, run_grid, saved_params, table1_params, write_csv
 
@@ -178,7 +180,7 @@ def phase_rows(summaries: dict, metastable=PAPER_METASTABLE, run_dirs: dict | No
 def _fold_barrier_evaluations(s: dict):
     """fold_pair_evaluations + hinge_active_evaluations + hinge_refused_steps of a summary
     (None for summaries written before the counts existed)."""
-    keys = ("fold_pair_evaluations", "hinge_active_evaluations", "hinge_refused_steps")
+    keys = SelfContact.COUNT_KEYS + HingeBarrier.COUNT_KEYS
     return sum(s[k] for k in keys) if all(k in s for k in keys) else None
 
 

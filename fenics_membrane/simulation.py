@@ -159,20 +159,6 @@ def _progress(state, max_steps, stream=sys.stderr):
     stream.flush()
 
 
-def barrier_counts(contact: SelfContact, hinge: HingeBarrier) -> dict:
-    """How often the fold barriers acted (``SelfContact.fold_evaluations``, ``HingeBarrier``'s
-    counts), under the summary's names; kept in the checkpoint's state."""
-    return {"fold_pair_evaluations": contact.fold_evaluations,
-            "hinge_active_evaluations": hinge.active_evaluations, "hinge_refused_steps": hinge.refused_steps}
-
-
-def set_barrier_counts(contact: SelfContact, hinge: HingeBarrier, counts: dict) -> None:
-    """Start the counters at a checkpoint's ``barrier_counts`` (missing: 0)."""
-    contact.fold_evaluations = int(counts.get("fold_pair_evaluations", 0))
-    hinge.active_evaluations = int(counts.get("hinge_active_evaluations", 0))
-    hinge.refused_steps = int(counts.get("hinge_refused_steps", 0))
-
-
 def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=None) -> dict:
     """Relax a membrane; writes into ``p.output.out`` and returns the summary dict (on every
     rank of ``comm``).
@@ -211,7 +197,8 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         raise InputError("the starting shape intersects itself or has touching sheets, which the "
                          "self-contact barrier cannot separate; start from a shape with open gaps")
     hinge = HingeBarrier(p.contact)
-    set_barrier_counts(contact, hinge, state.barrier_counts)      # a restart goes on counting
+    for barrier in (contact, hinge):                     # a restart goes on counting
+        barrier.restore_counts(state.barrier_counts)
     penalties = [container] + ([contact] if p.contact.enabled else []) + ([hinge] if hinge.enabled else [])
     stepper = Stepper(model, penalties, p.target, p.stepper, LinearSolver(p.solver, comm),
                       model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
@@ -225,7 +212,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         if traj and st.step % p.output.trajectory_every == 0:
             traj.write(st.step, xs, cs)
         if root and p.output.checkpoint_every and st.step % p.output.checkpoint_every == 0:
-            st.barrier_counts = barrier_counts(contact, hinge)
+            st.barrier_counts = {**contact.counts(), **hinge.counts()}
             write_checkpoint(ckpt, xs, cs, st.to_dict(), p.to_dict())
 
     status = "finished"
@@ -239,7 +226,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         status = f"diverged: {e}"
         x = last_good["x"]
     model, cells = stepper.model, stepper.cells   # remeshing happens before on_step: consistent
-    state.barrier_counts = barrier_counts(contact, hinge)
+    state.barrier_counts = {**contact.counts(), **hinge.counts()}
     if progress and root and sys.stderr.isatty():
         sys.stderr.write("\n")
     if root:

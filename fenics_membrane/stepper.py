@@ -85,7 +85,7 @@ class StepState:
     normal_best_step: int = 0       # current normal-only phase (stall remeshing)
     normal_best_energy: float = math.inf
     stall_remeshes: int = 0
-    barrier_counts: dict = field(default_factory=dict)   # the fold barriers' counts so far (simulation.barrier_counts)
+    barrier_counts: dict = field(default_factory=dict)   # the fold barriers' counts() so far (SelfContact, HingeBarrier)
     converged: bool = False
     history: list = field(default_factory=list)
 

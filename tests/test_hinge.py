@@ -67,6 +67,9 @@ def test_smooth_surfaces_and_open_folds_have_no_hinge_term():
     assert hb.report(x, c)["hinge_active_evaluations"] == 0         # the count a run reports
     hb.energy(*book(151.0)[:2])
     assert hb.report(x, c)["hinge_active_evaluations"] == 1
+    again = HingeBarrier(ON)                                        # a restart goes on counting
+    again.restore_counts(hb.counts())
+    assert again.counts() == hb.counts() and tuple(hb.counts()) == HingeBarrier.COUNT_KEYS
     assert HingeBarrier(ContactParams(enabled=False)).energy(*book(175.0)[:2]) == 0.0
     assert not HingeBarrier(ContactParams(enabled=True, **NO_FOLD_BARRIERS)).enabled
 
