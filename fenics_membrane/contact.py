@@ -83,7 +83,7 @@ from scipy import sparse
 
 from . import surface
 from .params import ContactParams
-from .proximity import (closest_point_triangle, dot, edge_edge_candidates, member, ring_keys,
+from .proximity import (closest_point_triangle, dot, edge_edge_candidates, member, pair_distances, ring_keys,
                         segment_segment_closest, segment_segment_offset, vertex_triangle_candidates)
 
 log = logging.getLogger(__name__)
@@ -192,13 +192,14 @@ class SelfContact:
         """(M,) min over the triangles f at vertex i[m] of ν_f · normals[m]: vertex i faces a
         triangle T when some triangle of its fan does (ν_f · ν_T < 0)."""
         ptr, faces = self._topology[2]
-        cnt = ptr[i + 1] - ptr[i]
+        if not len(i):
+            return np.full(0, np.inf)
+        cnt = ptr[i + 1] - ptr[i]                      # ≥ 1: every vertex of a closed surface has a fan
+        first = np.cumsum(cnt) - cnt                   # where pair m's run of fan triangles starts
         pair = np.repeat(np.arange(len(i)), cnt)
-        start = np.repeat(ptr[i] - (np.cumsum(cnt) - cnt), cnt)
+        start = np.repeat(ptr[i] - first, cnt)
         d = dot(nu[faces[start + np.arange(len(pair))]], normals[pair])
-        out = np.full(len(i), np.inf)
-        np.minimum.at(out, pair, d)
-        return out
+        return np.minimum.reduceat(d, first)
 
     def excluded(self, i, verts, n, keys):
         """(M,) True where some vertex of verts (M,k) is in the k-ring of vertex i (M,)."""
@@ -229,10 +230,10 @@ class SelfContact:
         fa = surface.face_area_vectors(x, cells)
         nu = fa / np.linalg.norm(fa, axis=1)[:, None]
         om = surface.vertex_normals(x, cells)
-        keep = self._fan_min_dot(nu, i, nu[t]) < 0                       # sheets face each other
-        i, t = i[keep], t[keep]
         # plane distance |r·ν_T| ≤ dist (the same for any foot point): a cheap prefilter
         keep = np.abs(dot(x[i] - P[t, 0], nu[t])) < dhat
+        i, t = i[keep], t[keep]
+        keep = self._fan_min_dot(nu, i, nu[t]) < 0                       # sheets face each other
         i, t = i[keep], t[keep]
         fold = self.excluded(i, cells[t], n, keys)                      # a k-ring neighbour: ...
         keep = ~fold | ((self.params.fold_range > 0) & np.all(cells[t] != i[:, None], axis=1))
@@ -268,9 +269,8 @@ class SelfContact:
         n (M,3) unit c_a − c_b, s, t (M,) closest-point parameters along a and b, dref (M,),
         wref (M,4) the soft-minimum weights of the ends in d_ref."""
         n, dhat = len(x), self.dhat
-        a, b, lb = edge_edge_candidates(x, cells, dhat)
-        keep = lb < dhat
-        keep &= dot(om[a].sum(1), om[b].sum(1)) < 0                    # sheets face each other
+        a, b, _ = edge_edge_candidates(x, cells, dhat)
+        keep = dot(om[a[:, 0]] + om[a[:, 1]], om[b[:, 0]] + om[b[:, 1]]) < 0   # sheets face each other
         a, b = a[keep], b[keep]
         keep = ~(self.excluded(a[:, 0], b, n, keys) | self.excluded(a[:, 1], b, n, keys))
         a, b = a[keep], b[keep]
@@ -490,9 +490,9 @@ class SelfContact:
         i, t = vertex_triangle_candidates(x, P, rho)
         keep = np.all(cells[t] != i[:, None], axis=1)
         i, t = i[keep], t[keep]
-        cen = P[t].mean(1)
-        lb = np.linalg.norm(x[i] - cen, axis=1) - np.linalg.norm(P[t] - cen[:, None], axis=2).max(1)
-        keep = (1 - eta) * lb < alpha * (sp[i] + sp[cells[t]].max(1))
+        cen = P.mean(1)                                                    # per triangle, then per pair
+        lb = pair_distances(x, i, cen, t) - np.linalg.norm(P - cen[:, None], axis=2).max(1)[t]
+        keep = (1 - eta) * lb < alpha * (sp[i] + sp[cells].max(1)[t])
         i, t = i[keep], t[keep]
         if len(i):
             q, _ = closest_point_triangle(x[i], P[t, 0], P[t, 1], P[t, 2])
@@ -503,7 +503,7 @@ class SelfContact:
             alpha = min(alpha, _pair_alpha(d0, u, np.where(local, LOCAL_ETA, eta)))
         # edge–edge pairs, same filters
         ea, eb, lb = edge_edge_candidates(x, cells, rho)
-        keep = (1 - eta) * lb < alpha * (sp[ea].max(1) + sp[eb].max(1))
+        keep = (1 - eta) * lb < alpha * (np.maximum(sp[ea[:, 0]], sp[ea[:, 1]]) + np.maximum(sp[eb[:, 0]], sp[eb[:, 1]]))
         ea, eb = ea[keep], eb[keep]
         if len(ea):
             d0, u = _approach(segment_segment_offset(x[ea[:, 0]], x[ea[:, 1]], x[eb[:, 0]], x[eb[:, 1]]),

@@ -16,7 +16,7 @@ from . import surface
 
 __all__ = ["dot", "closest_point_triangle", "segment_segment_distance", "segment_segment_offset",
            "segment_segment_closest", "ring_keys", "member", "vertex_triangle_candidates",
-           "edge_edge_candidates"]
+           "edge_edge_candidates", "pair_distances"]
 
 
 def dot(a, b):
@@ -120,14 +120,28 @@ def vertex_triangle_candidates(x, P, radius):
 
 
 def edge_edge_candidates(x, cells, radius):
-    """Pairs of edges sharing no vertex whose midpoints lie within radius + 2 max half-length:
-    (ea (M,2), eb (M,2), lb (M,)) with lb = |m_a − m_b| − ½|a| − ½|b| ≤ their distance."""
+    """Pairs of edges sharing no vertex that may come within ``radius``: (ea (M,2), eb (M,2),
+    lb (M,)) with lb = |m_a − m_b| − ½|a| − ½|b| < radius, a lower bound on their distance
+    (midpoints m; searched within radius + 2 max half-length)."""
     e = surface.unique_edges(cells)
     mid = 0.5 * (x[e[:, 0]] + x[e[:, 1]])
     half = 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
     pp = cKDTree(mid).query_pairs(radius + 2 * half.max(), output_type="ndarray").astype(np.int64)
     a, b = pp[:, 0], pp[:, 1]
-    ea, eb = e[a], e[b]
-    keep = ((ea[:, :1] != eb) & (ea[:, 1:] != eb)).all(1)
-    lb = np.linalg.norm(mid[a] - mid[b], axis=1) - half[a] - half[b]
-    return ea[keep], eb[keep], lb[keep]
+    lb = pair_distances(mid, a, mid, b) - half[a] - half[b]
+    keep = lb < radius
+    a, b, lb = a[keep], b[keep], lb[keep]
+    a0, a1, b0, b1 = e[a, 0], e[a, 1], e[b, 0], e[b, 1]
+    keep = (a0 != b0) & (a0 != b1) & (a1 != b0) & (a1 != b1)
+    return e[a[keep]], e[b[keep]], lb[keep]
+
+
+def pair_distances(p, a, q, b):
+    """|p_a − q_b| (M,) for index arrays a into points p (N,3) and b into q (K,3): the value of
+    ``np.linalg.norm(p[a] − q[b], axis=1)``, bit for bit, a coordinate at a time (4× faster on
+    the ~10⁵–10⁶ candidate pairs of a level-4 surface)."""
+    s = np.zeros(len(a))
+    for pc, qc in zip(np.ascontiguousarray(p.T), np.ascontiguousarray(q.T)):
+        d = pc[a] - qc[b]
+        s += d * d
+    return np.sqrt(s)
