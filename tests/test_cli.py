@@ -144,6 +144,35 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path):
     assert b["converged"] and abs(a["e_b"] - b["e_b"]) < 1e-7
 
 
+def test_a_run_interrupted_after_a_checkpoint_resumes_to_the_same_run(tmp_path, monkeypatch):
+    """Ctrl-C right after the first checkpoint (raised from the checkpoint writer, so it does
+    not depend on timing as the CLI test above does): the interrupted run keeps step 10, and
+    the restart goes on to the uninterrupted run's steps and e_b (to round-off)."""
+    from fenics_membrane import simulation
+    from fenics_membrane.io import read_checkpoint
+
+    def params(out):
+        return RunParams.from_dict({"target": {"a": 1.0, "v": 0.9}, "initial": {"shape": "prolate", "level": 2},
+                                    "container": {"enabled": False},
+                                    "output": {"out": str(out), "picture": False, "checkpoint_every": 10}})
+    ref = simulation.run(params(tmp_path / "ref"), progress=False)
+    real, written = simulation.write_checkpoint, []
+
+    def interrupted_after_first(*args, **kwargs):
+        real(*args, **kwargs)
+        written.append(args[0])
+        if len(written) == 1:
+            raise KeyboardInterrupt
+    monkeypatch.setattr(simulation, "write_checkpoint", interrupted_after_first)
+    part = simulation.run(params(tmp_path / "part"), progress=False)
+    monkeypatch.setattr(simulation, "write_checkpoint", real)
+    assert not part["converged"] and part["n_steps"] == 10 == read_checkpoint(str(tmp_path / "part"))[2]["step"]
+    assert ref["converged"] and ref["n_steps"] > 10
+    res = simulation.run(params(tmp_path / "part"), restart=str(tmp_path / "part"), progress=False)
+    assert res["converged"] and res["n_steps"] == ref["n_steps"]
+    assert res["e_b"] == pytest.approx(ref["e_b"], abs=1e-12)
+
+
 def test_restarted_contact_run_keeps_its_barrier_range(tmp_path):
     """d̂ = distance·h with h the mean edge of the *starting* mesh, saved in the checkpoint: a
     restart (whose mesh has grown) must not re-derive it from the restart mesh. The fold
