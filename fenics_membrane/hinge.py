@@ -186,7 +186,7 @@ class HingeBarrier:
 
     def report(self, x, cells) -> dict:
         """hinge_energy P_h, the largest angle between two neighbouring triangles' normals, and
-        and ``counts()`` (before this call)."""
+        ``counts()`` (before this call)."""
         x, cells = np.asarray(x, float), np.asarray(cells)
         counts = self.counts()
         c, _ = self.signed_sines(x, cells)
