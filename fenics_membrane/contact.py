@@ -83,8 +83,9 @@ from scipy import sparse
 
 from . import surface
 from .params import ContactParams
-from .proximity import (closest_point_triangle, dot, edge_edge_candidates, member, pair_distances, ring_keys,
-                        segment_segment_closest, segment_segment_offset, vertex_triangle_candidates)
+from .proximity import (bounding_spheres, closest_point_triangle, dot, edge_edge_candidates, member,
+                        pair_distances, ring_keys, segment_segment_closest, segment_segment_offset,
+                        vertex_triangle_candidates)
 
 log = logging.getLogger(__name__)
 LOCAL_ETA = 0.1   # the fraction of its distance a k-ring pair keeps in one step (``max_step_fraction``)
@@ -487,11 +488,11 @@ class SelfContact:
         P = x[cells]
         sp = np.linalg.norm(dx, axis=1)
         # vertex–triangle pairs: cheap bound d₀ ≥ |x_i − c_T| − r_T, u ≤ |dx_i| + max_T |dx|
-        i, t = vertex_triangle_candidates(x, P, rho)
+        cen, rad = bounding_spheres(P)
+        i, t = vertex_triangle_candidates(x, P, rho, spheres=(cen, rad))
         keep = np.all(cells[t] != i[:, None], axis=1)
         i, t = i[keep], t[keep]
-        cen = P.mean(1)                                                    # per triangle, then per pair
-        lb = pair_distances(x, i, cen, t) - np.linalg.norm(P - cen[:, None], axis=2).max(1)[t]
+        lb = pair_distances(x, i, cen, t) - rad[t]
         keep = (1 - eta) * lb < alpha * (sp[i] + sp[cells].max(1)[t])
         i, t = i[keep], t[keep]
         if len(i):

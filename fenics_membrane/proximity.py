@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from . import surface
 
 __all__ = ["dot", "closest_point_triangle", "segment_segment_distance", "segment_segment_offset",
-           "segment_segment_closest", "ring_keys", "member", "vertex_triangle_candidates",
+           "segment_segment_closest", "ring_keys", "member", "bounding_spheres", "vertex_triangle_candidates",
            "edge_edge_candidates", "pair_distances"]
 
 
@@ -108,12 +108,16 @@ def member(keys, q):
     return out
 
 
-def vertex_triangle_candidates(x, P, radius):
-    """Pairs (i, t) (int64 arrays) of vertices x (N,3) and triangles P (T,3,3) whose bounding
-    spheres (centroid, largest centroid–corner distance) come within ``radius``, i ∉ t not yet
-    excluded."""
+def bounding_spheres(P):
+    """(centres (T,3), radii (T,)) of triangles P (T,3,3): centroid, largest centroid–corner distance."""
     cen = P.mean(1)
-    rad = np.linalg.norm(P - cen[:, None], axis=2).max(1)
+    return cen, np.linalg.norm(P - cen[:, None], axis=2).max(1)
+
+
+def vertex_triangle_candidates(x, P, radius, spheres=None):
+    """Pairs (i, t) (int64 arrays) of vertices x (N,3) and triangles P (T,3,3) whose bounding
+    spheres (``bounding_spheres(P)``, or given) come within ``radius``, i ∉ t not yet excluded."""
+    cen, rad = bounding_spheres(P) if spheres is None else spheres
     sd = cKDTree(x).sparse_distance_matrix(cKDTree(cen), radius + rad.max(), output_type="ndarray")
     keep = sd["v"] <= radius + rad[sd["j"]]
     return sd["i"][keep].astype(np.int64), sd["j"][keep].astype(np.int64)
