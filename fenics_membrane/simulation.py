@@ -149,12 +149,12 @@ def check_feasible(p: RunParams, x, cells) -> None:
 def _progress(state, max_steps, stream=sys.stderr):
     if not stream.isatty():
         if state.step % 50 == 0:
-            log.info("step %d  e_b %.8f  stationarity %.2e  tau %.1e  phase %s",
+            log.info("step %d  e_total %.8f  stationarity %.2e  tau %.1e  phase %s",
                      state.step, state.energy / (8 * math.pi), state.stationarity, state.tau, state.phase)
         return
     frac = state.step / max(max_steps, 1)
     bar = "#" * int(30 * frac)
-    stream.write(f"\r[{bar:<30}] step {state.step}/{max_steps} e_b {state.energy / (8 * math.pi):.6f} "
+    stream.write(f"\r[{bar:<30}] step {state.step}/{max_steps} e_total {state.energy / (8 * math.pi):.6f} "
                  f"res {state.stationarity:.1e} ")
     stream.flush()
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import InputError
-from .surface import orient_outward
+from .surface import orient_outward, triangle_edges
 
 __all__ = ["slice_plane", "revolve_profile", "revolve_profile_even"]
 
@@ -32,10 +32,7 @@ def slice_plane(x: np.ndarray, cells: np.ndarray, origin, normal) -> list[np.nda
     n = n / np.linalg.norm(n)
     d = (x - np.asarray(origin, float)) @ n
     pos = d >= 0
-    e_all = np.concatenate([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]])
-    e_all = np.sort(e_all, axis=1)
-    edges, inv = np.unique(e_all, axis=0, return_inverse=True)
-    tri_e = inv.reshape(3, -1).T                                  # (T,3) edge ids
+    edges, tri_e = triangle_edges(cells)                          # (E,2), (T,3) edge ids
     crossed = pos[edges[:, 0]] != pos[edges[:, 1]]
     tc = crossed[tri_e]                                           # (T,3)
     mixed = np.flatnonzero(tc.sum(axis=1) == 2)

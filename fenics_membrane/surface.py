@@ -52,9 +52,8 @@ def octasphere(level: int) -> tuple[np.ndarray, np.ndarray]:
 def refine_midpoint(x, cells):
     """Split each triangle into four by its edge midpoints; midpoint k of ``unique_edges(cells)``
     is vertex N + k."""
-    edges = np.sort(np.concatenate([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]]), axis=1)
-    uniq, inv = np.unique(edges, axis=0, return_inverse=True)
-    mid = x.shape[0] + inv.reshape(3, -1).T  # (T,3): midpoints of edges 01, 12, 20
+    uniq, tri_edges = triangle_edges(cells)
+    mid = x.shape[0] + tri_edges             # (T,3): midpoints of edges 01, 12, 20
     x_new = np.vstack([x, 0.5 * (x[uniq[:, 0]] + x[uniq[:, 1]])])
     a, b, c = cells.T
     ab, bc, ca = mid.T
@@ -190,10 +189,17 @@ def edge_lengths(x, cells) -> np.ndarray:
 
 def unique_edges(cells) -> np.ndarray:
     """(E,2) sorted unique edges."""
+    return triangle_edges(cells)[0].astype(cells.dtype, copy=False)
+
+
+def triangle_edges(cells) -> tuple[np.ndarray, np.ndarray]:
+    """The (E,2) sorted unique edges, in lexicographic order, and the (T,3) ids of each
+    triangle's edges 01, 12, 20."""
     e = np.sort(np.concatenate([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]]), axis=1).astype(np.int64)
     n = int(e.max()) + 1 if len(e) else 1
-    key = np.unique(e[:, 0] * n + e[:, 1])      # 1D keys: ~30× faster than unique(axis=0), same order
-    return np.stack([key // n, key % n], 1).astype(cells.dtype, copy=False)
+    # 1D keys a·n + b: ~30× faster than unique(axis=0), the same order
+    key, inv = np.unique(e[:, 0] * n + e[:, 1], return_inverse=True)
+    return np.stack([key // n, key % n], 1), inv.reshape(3, -1).T
 
 
 # ---------------------------------------------------------------- checks
