@@ -89,6 +89,7 @@ from .proximity import (bounding_spheres, closest_point_triangle, dot, edge_edge
 
 log = logging.getLogger(__name__)
 LOCAL_ETA = 0.1   # the fraction of its distance a k-ring pair keeps in one step (``max_step_fraction``)
+FACING_MARGIN = 1e-12   # above round-off: the facing bound drops only pairs the exact test drops
 
 __all__ = ["SelfContact", "barrier", "barrier_derivative", "barrier_second_derivative"]
 
@@ -189,6 +190,12 @@ class SelfContact:
                               surface.vertex_faces(cells, len(x)))
         return sig, self._topology[1]
 
+    def _fan_spread(self, nu, om):
+        """(N,) s_k = max over the triangles f at vertex k of |ν_f − ω_k|."""
+        ptr, faces = self._topology[2]
+        k = np.repeat(np.arange(len(om)), np.diff(ptr))
+        return np.maximum.reduceat(np.linalg.norm(nu[faces] - om[k], axis=1), ptr[:-1])
+
     def _fan_min_dot(self, nu, i, normals):
         """(M,) min over the triangles f at vertex i[m] of ν_f · normals[m]: vertex i faces a
         triangle T when some triangle of its fan does (ν_f · ν_T < 0)."""
@@ -234,6 +241,10 @@ class SelfContact:
         # plane distance |r·ν_T| ≤ dist (the same for any foot point): a cheap prefilter
         keep = np.abs(dot(x[i] - P[t, 0], nu[t])) < dhat
         i, t = i[keep], t[keep]
+        # ν_f·ν_T ≥ ω_i·ν_T − s_i over i's fan (s_i = max_f |ν_f − ω_i|): where that bound is
+        # positive no fan triangle faces T, which drops the same-sheet neighbours unexpanded
+        keep = dot(om[i], nu[t]) - self._fan_spread(nu, om)[i] <= FACING_MARGIN
+        i, t = i[keep], t[keep]
         keep = self._fan_min_dot(nu, i, nu[t]) < 0                       # sheets face each other
         i, t = i[keep], t[keep]
         fold = self.excluded(i, cells[t], n, keys)                      # a k-ring neighbour: ...
@@ -270,9 +281,7 @@ class SelfContact:
         n (M,3) unit c_a − c_b, s, t (M,) closest-point parameters along a and b, dref (M,),
         wref (M,4) the soft-minimum weights of the ends in d_ref."""
         n, dhat = len(x), self.dhat
-        a, b, _ = edge_edge_candidates(x, cells, dhat)
-        keep = dot(om[a[:, 0]] + om[a[:, 1]], om[b[:, 0]] + om[b[:, 1]]) < 0   # sheets face each other
-        a, b = a[keep], b[keep]
+        a, b, _ = edge_edge_candidates(x, cells, dhat, vertex_normals=om)   # sheets face each other
         keep = ~(self.excluded(a[:, 0], b, n, keys) | self.excluded(a[:, 1], b, n, keys))
         a, b = a[keep], b[keep]
         r, sa, tb = segment_segment_closest(x[a[:, 0]], x[a[:, 1]], x[b[:, 0]], x[b[:, 1]])

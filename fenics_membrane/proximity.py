@@ -123,15 +123,21 @@ def vertex_triangle_candidates(x, P, radius, spheres=None):
     return sd["i"][keep].astype(np.int64), sd["j"][keep].astype(np.int64)
 
 
-def edge_edge_candidates(x, cells, radius):
+def edge_edge_candidates(x, cells, radius, vertex_normals=None):
     """Pairs of edges sharing no vertex that may come within ``radius``: (ea (M,2), eb (M,2),
     lb (M,)) with lb = |m_a − m_b| − ½|a| − ½|b| < radius, a lower bound on their distance
-    (midpoints m; searched within radius + 2 max half-length)."""
+    (midpoints m; searched within radius + 2 max half-length). With ``vertex_normals`` ω (N,3):
+    only edges of sheets that face each other, (ω_a₀ + ω_a₁)·(ω_b₀ + ω_b₁) < 0, tested first
+    (it drops a sheet's own neighbours, nearly all the pairs, before the distance bound)."""
     e = surface.unique_edges(cells)
     mid = 0.5 * (x[e[:, 0]] + x[e[:, 1]])
     half = 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
     pp = cKDTree(mid).query_pairs(radius + 2 * half.max(), output_type="ndarray").astype(np.int64)
     a, b = pp[:, 0], pp[:, 1]
+    if vertex_normals is not None:
+        w = vertex_normals[e[:, 0]] + vertex_normals[e[:, 1]]
+        keep = dot(w[a], w[b]) < 0
+        a, b = a[keep], b[keep]
     lb = pair_distances(mid, a, mid, b) - half[a] - half[b]
     keep = lb < radius
     a, b, lb = a[keep], b[keep], lb[keep]

@@ -511,6 +511,23 @@ def test_vertex_at_a_sharp_fold_is_seen_though_its_normal_points_away():
     assert pr["ds"][np.searchsorted(pr["vi"], n0)] == pytest.approx(soft_gap(d, sc.dhat), rel=1e-12)
 
 
+def test_the_facing_bound_drops_only_pairs_the_fan_test_drops(monkeypatch):
+    """``pairs`` first drops vertex–triangle candidates whose bound ω_i·ν_T − max_f |ν_f − ω_i|
+    is positive, then tests each fan. On a crumpled pancake (two faces within d̂, vertices
+    jittered by a fifth of an edge: folds everywhere) every array equals that of the fan test
+    alone (the bound switched off by an infinite margin)."""
+    import fenics_membrane.contact as contact
+    x, c = surface.icosphere(3)
+    h = surface.edge_lengths(x, c).mean()
+    x = x * np.array([1.0, 1.0, 0.05]) + 0.2 * h * np.random.default_rng(5).uniform(-1, 1, x.shape)
+    with_bound = SelfContact(ON, h=h).pairs(x, c)
+    monkeypatch.setattr(contact, "FACING_MARGIN", np.inf)
+    fan_only = SelfContact(ON, h=h).pairs(x, c)
+    assert len(with_bound["vi"]) > 100
+    for k in ("i", "t", "d", "lam", "w", "vi", "ds"):
+        assert np.array_equal(with_bound[k], fan_only[k]), k
+
+
 def test_contact_energy_is_continuous_where_the_closest_point_turns_sideways():
     """A vertex beside a sheet's border edge (closest point on the edge, r = x_i − p with an
     in-plane part) whose normal tilts through r ⊥ ω_i: P_s must not jump there. (A side test

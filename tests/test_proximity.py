@@ -46,6 +46,22 @@ def test_edge_edge_candidates_hold_every_close_pair_of_edges():
         assert close and close <= found
 
 
+def test_edge_edge_candidates_of_facing_sheets_are_the_facing_subset():
+    """A sphere squashed to a pancake (two faces 0.06 apart): with vertex normals, the
+    candidates are exactly those without, less the pairs whose edges do not face each other
+    — the cross-face pairs stay, the same-face neighbours go."""
+    x, c = surface.icosphere(3)
+    x = x * np.array([1.0, 1.0, 0.03])
+    om = surface.vertex_normals(x, c)
+    radius = surface.edge_lengths(x, c).mean()
+    ea, eb, lb = edge_edge_candidates(x, c, radius)
+    facing = np.einsum("ij,ij->i", om[ea].sum(1), om[eb].sum(1)) < 0
+    fa, fb, flb = edge_edge_candidates(x, c, radius, vertex_normals=om)
+    assert 0 < facing.sum() < len(facing)
+    assert np.array_equal(fa, ea[facing]) and np.array_equal(fb, eb[facing]) and np.array_equal(flb, lb[facing])
+    assert np.all(np.sign(x[fa[:, 0], 2]) != np.sign(x[fb[:, 0], 2]))   # one edge on each face
+
+
 def test_pair_distances_are_numpys_norm_bit_for_bit():
     rng = np.random.default_rng(0)
     p, q = rng.normal(size=(50, 3)), rng.normal(size=(40, 3))
