@@ -84,11 +84,23 @@ def _num(v, fmt: str) -> str:
     return "—" if v is None else format(v, fmt)
 
 
+def tally(reports: list[dict]) -> str:
+    """The count under a sweep's lines: how many runs ended (converged, valid), are in progress,
+    or could not be read."""
+    ended = [s for s in reports if s["state"] == "ended"]
+    n = {k: sum(s["state"] == k for s in reports) for k in ("in progress", "unreadable")}
+    return (f"{len(reports)} runs: {len(ended)} ended ({sum(bool(s['converged']) for s in ended)} converged, "
+            f"{sum(bool(s['valid']) for s in ended)} valid), {n['in progress']} in progress, "
+            f"{n['unreadable']} unreadable")
+
+
 def status_command(args) -> int:
     found = [d for top in args.dirs for d in run_dirs(top)]
     reports = [run_status(d) for d in found]
     if args.json:
         print(json.dumps(reports, indent=1))
-    else:
-        print("\n".join(status_line(s) for s in reports))
+        return 0
+    print("\n".join(status_line(s) for s in reports))
+    if len(reports) > 1:
+        print(tally(reports))
     return 0

@@ -88,8 +88,9 @@ def test_the_command_prints_one_line_per_run_or_json(tmp_path, capsys):
     _summary(tmp_path / "r2")
     _age(tmp_path / "r2" / "checkpoint.npz", 5)
     assert cli.main(["status", str(tmp_path)]) == 0
-    lines = capsys.readouterr().out.splitlines()
+    *lines, last = capsys.readouterr().out.splitlines()
     assert [l.split(": ")[1].split(",")[0] for l in lines] == ["in progress", "finished"]
+    assert last == "2 runs: 1 ended (1 converged, 1 valid), 1 in progress, 0 unreadable"
     assert cli.main(["status", "--json", str(tmp_path / "r2")]) == 0
     (r,) = json.loads(capsys.readouterr().out)
     assert (r["state"], r["e_b"], r["n_steps"]) == ("ended", 1.5, 512)
