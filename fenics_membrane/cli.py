@@ -7,7 +7,7 @@
   fenics-membrane table1             the paper's Table 1 (six confined cases)
   fenics-membrane phase-diagram      the morphological phase diagram over an (a, v) grid
   fenics-membrane fig3               the symmetry-broken states of Fig. 3, both branches
-  fenics-membrane status DIR...      where runs stand (a run directory or a sweep's), while they go on
+  fenics-membrane status DIR...      where runs stand (a run directory or a sweep's), also while they go on
 
 Bad input gives one line ``fenics-membrane: error: ...`` and exit status 2; a failed run
 exit status 1; an interrupted run keeps its checkpoint (resume with ``--restart DIR``).
@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--max-steps", type=_number(int), help="step limit per stage")
     f.add_argument("--stiffness", type=_number(float), help="container penalty μ_c (default 1e3)")
     f.add_argument("--out", default="results/fig3", help="output directory")
-    s = sub.add_parser("status", help="where runs stand: ended (from summary.json) or in progress (from the checkpoint)")
+    s = sub.add_parser("status", help="where runs stand: ended (from summary.json) or unfinished (from the checkpoint)")
     s.add_argument("dirs", nargs="+", metavar="DIR", help="a run directory, or a sweep's: every run below it")
     s.add_argument("--json", action="store_true", help="one JSON list instead of one line per run")
     return p

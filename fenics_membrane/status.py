@@ -6,9 +6,11 @@ another shell while they go on:
 
 * ``summary.json`` newer than ``checkpoint.npz``: the run has ended (finished, interrupted or
   diverged), and the summary says how;
-* otherwise the checkpoint, written every ``output.checkpoint_every`` accepted steps: the step
-  reached, the ramp's progress, the stationarity against ``tol``, and
-  ``e_total = (E_h + penalties)/8π``, the energy the flow decreases.
+* otherwise the run is unfinished: it goes on, or it was killed before it could write its
+  summary, and the checkpoint's age tells which. The checkpoint, written every
+  ``output.checkpoint_every`` accepted steps, gives the step reached, the ramp's progress, the
+  stationarity against ``tol``, and ``e_total = (E_h + penalties)/8π``, the energy the flow
+  decreases.
 """
 from __future__ import annotations
 
@@ -40,7 +42,7 @@ def run_dirs(top: str) -> list[str]:
 
 
 def run_status(run_dir: str, now: float | None = None) -> dict:
-    """One run's standing: ``{"dir", "state": "ended" | "in progress" | "unreadable", ...}``."""
+    """One run's standing: ``{"dir", "state": "ended" | "unfinished" | "unreadable", ...}``."""
     now = time.time() if now is None else now
     summary, ckpt = os.path.join(run_dir, SUMMARY), os.path.join(run_dir, CHECKPOINT)
     ended = os.path.exists(summary) and (not os.path.exists(ckpt)
@@ -56,7 +58,7 @@ def run_status(run_dir: str, now: float | None = None) -> dict:
     except (InputError, OSError, ValueError) as e:
         return {"dir": run_dir, "state": "unreadable", "why": str(e).splitlines()[0]}
     stepper = params.get("stepper", {})
-    return {"dir": run_dir, "state": "in progress", "step": st["step"],
+    return {"dir": run_dir, "state": "unfinished", "step": st["step"],
             "max_steps": stepper.get("max_steps"), "phase": st["phase"], "ramp": st["ramp_s"],
             "stationarity": st["stationarity"], "tol": stepper.get("tol"),
             "e_total": st["energy"] / (8 * math.pi), "rejected": st["rejected"],
@@ -74,7 +76,7 @@ def status_line(s: dict) -> str:
                 f"e_b {_num(s['e_b'], '.6f')}, e_total {_num(s['e_total'], '.6f')}, "
                 f"{s['self_intersections']} self-intersections")
     ramp = f"ramp {100 * s['ramp']:.0f} %, " if s["ramp"] < 1 else ""
-    return (f"{d}: in progress, step {s['step']} of {s['max_steps']} (checkpoint {s['checkpoint_age_s']:.0f} s old), "
+    return (f"{d}: unfinished, step {s['step']} of {s['max_steps']} (checkpoint {s['checkpoint_age_s']:.0f} s old), "
             f"{ramp}{PHASES.get(s['phase'], s['phase'])}, stationarity {s['stationarity']:.1e} "
             f"(tol {_num(s['tol'], '.0e')}), e_total {s['e_total']:.6f}, {s['rejected']} rejected, "
             f"{s['remeshes']} remeshes")
@@ -85,12 +87,12 @@ def _num(v, fmt: str) -> str:
 
 
 def tally(reports: list[dict]) -> str:
-    """The count under a sweep's lines: how many runs ended (converged, valid), are in progress,
-    or could not be read."""
+    """The count under a sweep's lines: how many runs ended (converged, valid), are
+    unfinished, or could not be read."""
     ended = [s for s in reports if s["state"] == "ended"]
-    n = {k: sum(s["state"] == k for s in reports) for k in ("in progress", "unreadable")}
+    n = {k: sum(s["state"] == k for s in reports) for k in ("unfinished", "unreadable")}
     return (f"{len(reports)} runs: {len(ended)} ended ({sum(bool(s['converged']) for s in ended)} converged, "
-            f"{sum(bool(s['valid']) for s in ended)} valid), {n['in progress']} in progress, "
+            f"{sum(bool(s['valid']) for s in ended)} valid), {n['unfinished']} unfinished, "
             f"{n['unreadable']} unreadable")
 
 

@@ -39,7 +39,7 @@ def _age(path, seconds_ago):
 def test_a_run_in_progress_is_read_from_its_checkpoint(tmp_path):
     _checkpoint(tmp_path, step=140, ramp_s=0.5, energy=8 * math.pi * 2.25, max_steps=900)
     s = run_status(str(tmp_path))
-    assert s["state"] == "in progress"
+    assert s["state"] == "unfinished"
     assert (s["step"], s["max_steps"], s["phase"], s["tol"]) == (140, 900, "normal", 1e-6)
     assert s["e_total"] == pytest.approx(2.25, rel=1e-14)      # E/8π
     line = status_line(s)
@@ -57,7 +57,7 @@ def test_a_summary_newer_than_the_checkpoint_means_ended_and_an_older_one_a_rest
                               "e_b 1.500000, e_total 1.750000, 0 self-intersections")
     _age(tmp_path / "summary.json", 60)             # a restart has written checkpoints since
     s = run_status(str(tmp_path))
-    assert s["state"] == "in progress" and "ramp" not in status_line(s)
+    assert s["state"] == "unfinished" and "ramp" not in status_line(s)
 
 
 def test_a_sweep_directory_lists_every_run_below_it_and_skips_the_frames(tmp_path):
@@ -89,8 +89,8 @@ def test_the_command_prints_one_line_per_run_or_json(tmp_path, capsys):
     _age(tmp_path / "r2" / "checkpoint.npz", 5)
     assert cli.main(["status", str(tmp_path)]) == 0
     *lines, last = capsys.readouterr().out.splitlines()
-    assert [l.split(": ")[1].split(",")[0] for l in lines] == ["in progress", "finished"]
-    assert last == "2 runs: 1 ended (1 converged, 1 valid), 1 in progress, 0 unreadable"
+    assert [l.split(": ")[1].split(",")[0] for l in lines] == ["unfinished", "finished"]
+    assert last == "2 runs: 1 ended (1 converged, 1 valid), 1 unfinished, 0 unreadable"
     assert cli.main(["status", "--json", str(tmp_path / "r2")]) == 0
     (r,) = json.loads(capsys.readouterr().out)
     assert (r["state"], r["e_b"], r["n_steps"]) == ("ended", 1.5, 512)
