@@ -10,7 +10,8 @@
   fenics-membrane status DIR...      where runs stand (a run directory or a sweep's), also while they go on
 
 Bad input gives one line ``fenics-membrane: error: ...`` and exit status 2; a failed run
-exit status 1; an interrupted run keeps its checkpoint (resume with ``--restart DIR``).
+exit status 1; a run interrupted by Ctrl-C or SIGTERM keeps its checkpoint and writes its
+summary (exit status 130; resume with ``--restart DIR``).
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ import json
 import logging
 import os
 import re
+import signal
 import sys
 
 from .errors import InputError
@@ -170,8 +172,23 @@ def _is_root() -> bool:
     return MPI.COMM_WORLD.rank == 0
 
 
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _stop_on_sigterm() -> None:
+    """SIGTERM (``kill``, a batch scheduler at its time limit) stops a serial run as Ctrl-C
+    does: checkpoint and summary written, exit 130. It is the signal that reaches a run started
+    in the background, which ignores SIGINT (POSIX: ``cmd &`` without job control). Under
+    ``mpirun`` the ranks would stop at different points, so there SIGTERM keeps its default."""
+    from mpi4py import MPI
+    if MPI.COMM_WORLD.size == 1:
+        signal.signal(signal.SIGTERM, _raise_interrupt)
+
+
 def _cmd_run(args) -> int:
     p = params_from_args(args)
+    _stop_on_sigterm()
     from .simulation import run  # imports dolfinx: only now
     s = run(p, restart=args.restart, progress=not args.quiet)
     out = p.output.out

@@ -144,6 +144,31 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path):
     assert b["converged"] and abs(a["e_b"] - b["e_b"]) < 1e-7
 
 
+def test_sigterm_stops_a_background_run_like_ctrl_c(tmp_path):
+    """``kill`` (SIGTERM, also what a batch scheduler sends at its time limit) reaches a run
+    started in the background, which ignores SIGINT: the run stops with its checkpoint and an
+    'interrupted' summary, exit 130, and ``--restart`` goes on from the checkpoint's step. The
+    run's tolerance is out of reach, so it is still stepping when the signal comes."""
+    out = tmp_path / "bg"
+    p = subprocess.Popen(EXE + FREE_RUN + ["--tol", "1e-30", "--max-steps", "1000000", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    t0 = time.time()
+    while not (out / "checkpoint.npz").exists() and time.time() - t0 < 120:
+        time.sleep(0.05)
+    p.send_signal(signal.SIGINT)        # ignored, as in a background job
+    time.sleep(0.5)
+    assert p.poll() is None
+    p.send_signal(signal.SIGTERM)
+    stdout, err = p.communicate(timeout=120)
+    assert p.returncode == 130 and "resume with" in stdout, (p.returncode, stdout, err[-3000:])
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "interrupted" and s["n_steps"] >= 20
+    code, _, err = cli("run", "--restart", str(out), "--max-steps", str(s["n_steps"] + 5), "--quiet", "--no-picture")
+    r = json.loads((out / "summary.json").read_text())
+    assert code == 0 and (r["status"], r["converged"], r["n_steps"]) == ("finished", False, s["n_steps"] + 5), err
+
+
 def test_a_run_interrupted_after_a_checkpoint_resumes_to_the_same_run(tmp_path, monkeypatch):
     """Ctrl-C right after the first checkpoint (raised from the checkpoint writer, so it does
     not depend on timing as the CLI test above does): the interrupted run keeps step 10, and
