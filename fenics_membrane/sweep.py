@@ -92,13 +92,32 @@ def is_finished(case_dir: str, p: RunParams | None = None, accept_diverged: bool
     if not (st == "finished" or (accept_diverged and st.startswith("diverged"))):
         return False
     if p is not None and os.path.exists(os.path.join(case_dir, "sweep_params.json")):
-        try:   # options added since the run was made take their defaults on both sides
-            saved = _params_key(saved_params(case_dir))
-        except InputError:
-            return False
-        if json.loads(json.dumps(saved)) != json.loads(json.dumps(_params_key(p))):
-            return False
+        return _same_params(case_dir, p)
     return True
+
+
+def _same_params(case_dir: str, p: RunParams) -> bool:
+    """``case_dir`` was run with the parameters ``p`` (its sweep_params.json)."""
+    try:   # options added since the run was made take their defaults on both sides
+        saved = _params_key(saved_params(case_dir))
+    except InputError:
+        return False
+    return json.loads(json.dumps(saved)) == json.loads(json.dumps(_params_key(p)))
+
+
+def _own_checkpoint(case_dir: str, p: RunParams, source: str | None) -> str | None:
+    """``case_dir`` when it holds the checkpoint of an unfinished run of this point with these
+    parameters (a sweep interrupted while it ran), newer than its source's checkpoint when it is
+    a continuation: the point goes on from there instead of starting again."""
+    ckpt = os.path.join(case_dir, "checkpoint.npz")
+    if not (os.path.exists(ckpt) and os.path.exists(os.path.join(case_dir, "sweep_params.json"))
+            and _same_params(case_dir, p)):
+        return None
+    if source is not None:
+        src = os.path.join(source, "checkpoint.npz")
+        if not os.path.exists(src) or os.path.getmtime(ckpt) < os.path.getmtime(src):
+            return None
+    return case_dir
 
 
 def saved_params(case_dir: str) -> RunParams:
@@ -175,7 +194,8 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
     a point in ``restarts`` ({point: run directory}) continues from that directory's checkpoint.
 
     Points already finished with the same parameters (and, when continued, after their source's
-    checkpoint was written) are skipped (resumable; with ``accept_diverged`` also points whose run diverged). Serially the runs go to a pool of
+    checkpoint was written) are skipped (resumable; with ``accept_diverged`` also points whose run diverged);
+    a point whose run was interrupted goes on from its own checkpoint (``_own_checkpoint``). Serially the runs go to a pool of
     ``workers`` spawned processes; under mpirun to the MPI groups of ``ranks_per_point`` ranks
     (``parallel``). Returns {point: summary dict} in the order of ``points``, on every rank
     (a failed point has a summary with status 'error: …').
@@ -187,7 +207,7 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
         raise InputError(f"--workers {workers} cannot be combined with MPI groups (mpirun -n "
                          f"{parallel.world_size()}): the points are dealt to the MPI ranks; use one or the other")
     group = parallel.split_groups(ranks_per_point) if mpi else None
-    restarts = restarts or {}
+    restarts = dict(restarts or {})
     results, todo = {}, []
     if parallel.is_world_root():   # one rank decides what is finished, before anyone writes
         os.makedirs(out, exist_ok=True)
@@ -199,8 +219,12 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
                 results[pt] = read_summary(d)
             else:
                 todo.append(pt)
+                own = _own_checkpoint(d, make_params(pt).replace("output", out=d), restarts.get(pt))
+                if own:
+                    log.info("%s: unfinished earlier, going on from its checkpoint", case_name(pt))
+                    restarts[pt] = own
     if mpi:
-        results, todo = parallel.broadcast((results, todo))
+        results, todo, restarts = parallel.broadcast((results, todo, restarts))
         comm, g, n_groups = group
         mine, t_start = {}, time.perf_counter()
         if todo and parallel.is_world_root():

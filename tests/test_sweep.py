@@ -92,6 +92,29 @@ def test_finished_case_is_skipped(tmp_path, monkeypatch):
     assert not sweep.is_finished(str(done))
 
 
+def test_a_point_interrupted_mid_run_goes_on_from_its_checkpoint(small_run, tmp_path, monkeypatch):
+    """A sweep killed while a point ran: the next call continues that point from its own
+    checkpoint (step 20 of 25) instead of starting it again, and ends where the uninterrupted
+    run (``small_run``, the same parameters) ends."""
+    from fenics_membrane import simulation
+    make = sweep.table1_params(level=2, max_steps=25)
+    d = tmp_path / "a1.2_v0.8"
+    real = simulation.write_checkpoint
+
+    def interrupt_after_first(*args, **kwargs):
+        real(*args, **kwargs)
+        monkeypatch.setattr(simulation, "write_checkpoint", real)
+        raise KeyboardInterrupt
+    monkeypatch.setattr(simulation, "write_checkpoint", interrupt_after_first)
+    part = sweep._worker(make((1.2, 0.8)).replace("output", out=str(d)).to_dict(), str(d))
+    assert part["status"] == "interrupted" and part["n_steps"] == 20
+    res = sweep.run_grid([(1.2, 0.8)], make, str(tmp_path), workers=1)[(1.2, 0.8)]
+    assert "continuing " + str(d) in (d / "run.log").read_text()
+    ref = small_run[1]
+    assert (res["status"], res["n_steps"]) == ("finished", 25)
+    assert res["e_b"] == pytest.approx(ref["e_b"], abs=1e-12)
+
+
 def test_parse_range():
     assert phase_diagram.parse_range("1.1:1.7:0.1") == [1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7]
     assert phase_diagram.parse_range("0.5:0.9:0.1") == [0.5, 0.6, 0.7, 0.8, 0.9]
