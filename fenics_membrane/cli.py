@@ -20,7 +20,6 @@ import json
 import logging
 import os
 import re
-import signal
 import sys
 
 from .errors import InputError
@@ -172,24 +171,10 @@ def _is_root() -> bool:
     return MPI.COMM_WORLD.rank == 0
 
 
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
-def _stop_on_sigterm() -> None:
-    """SIGTERM (``kill``, a batch scheduler at its time limit) stops a serial run as Ctrl-C
-    does: checkpoint and summary written, exit 130. It is the signal that reaches a run started
-    in the background, which ignores SIGINT (POSIX: ``cmd &`` without job control). Under
-    ``mpirun`` the ranks would stop at different points, so there SIGTERM keeps its default."""
-    from mpi4py import MPI
-    if MPI.COMM_WORLD.size == 1:
-        signal.signal(signal.SIGTERM, _raise_interrupt)
-
-
 def _cmd_run(args) -> int:
     p = params_from_args(args)
-    _stop_on_sigterm()
-    from .simulation import run  # imports dolfinx: only now
+    from .simulation import run, stop_on_sigterm  # imports dolfinx: only now
+    stop_on_sigterm()
     s = run(p, restart=args.restart, progress=not args.quiet)
     out = p.output.out
     if _is_root():

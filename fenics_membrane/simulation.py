@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import signal
 import sys
 import time
 
@@ -157,6 +158,20 @@ def _progress(state, max_steps, stream=sys.stderr):
     stream.write(f"\r[{bar:<30}] step {state.step}/{max_steps} e_total {state.energy / (8 * math.pi):.6f} "
                  f"res {state.stationarity:.1e} ")
     stream.flush()
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def stop_on_sigterm() -> None:
+    """Make SIGTERM (``kill``, a batch scheduler at its time limit, ``timeout``) stop a serial
+    run as Ctrl-C does: checkpoint and summary written, status 'interrupted'. It is the signal
+    that reaches a run started in the background, which ignores SIGINT (POSIX: ``cmd &``
+    without job control). Under ``mpirun`` the ranks would stop at different points, so there
+    SIGTERM keeps its default."""
+    if MPI.COMM_WORLD.size == 1:
+        signal.signal(signal.SIGTERM, _raise_interrupt)
 
 
 def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=None) -> dict:

@@ -18,6 +18,7 @@ was chosen and how the six cases come out.
 """
 from __future__ import annotations
 
+import _thread
 import concurrent.futures as cf
 import csv
 import json
@@ -25,6 +26,7 @@ import logging
 import math
 import multiprocessing
 import os
+import threading
 import time
 
 from . import parallel
@@ -135,6 +137,7 @@ def _worker(params: dict, out: str, comm=None, restart: str | None = None) -> di
     ``comm``, on that MPI group in this process (its rank 0 writes and logs to run.log);
     ``restart``: a run directory whose checkpoint the point continues from."""
     root = comm is None or comm.rank == 0
+    RUNNING.set()
     lg = logging.getLogger("fenics_membrane")
     saved = lg.level, lg.propagate
     lg.setLevel(logging.INFO if root else logging.WARNING)
@@ -168,6 +171,37 @@ def _worker(params: dict, out: str, comm=None, restart: str | None = None) -> di
             handler.close()
         lg.setLevel(saved[0])
         lg.propagate = saved[1]
+        RUNNING.clear()
+        if ORPHANED.is_set():   # no sweep left to report to (``_worker_init``)
+            os._exit(130)
+
+
+ORPHANED = threading.Event()   # set in a worker whose sweep process has died
+RUNNING = threading.Event()    # set while a worker runs a point
+ORPHAN_GRACE_S = 300.0         # the time an orphaned run has to write its checkpoint and summary
+
+
+def _worker_init(poll_s: float = 1.0) -> None:
+    """Worker initializer: SIGTERM (sent to the whole process group by a scheduler or
+    ``timeout``) stops the worker's run as Ctrl-C does (``simulation.stop_on_sigterm``); and
+    when the sweep's own process dies (killed, its terminal closed), the run stops the same way
+    and the worker exits, instead of going on alone. Either way the checkpoint and summary are
+    written, and the next call of the sweep resumes the point from that checkpoint."""
+    from .simulation import stop_on_sigterm
+    stop_on_sigterm()
+    parent = os.getppid()
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        ORPHANED.set()
+        if RUNNING.is_set():
+            _thread.interrupt_main()
+        t0 = time.monotonic()        # _worker exits once the run has written its files
+        while RUNNING.is_set() and time.monotonic() - t0 < ORPHAN_GRACE_S:
+            time.sleep(0.1)
+        os._exit(130)
+    threading.Thread(target=watch, daemon=True, name="orphan-watch").start()
 
 
 def _log_done(name, s, t0):
@@ -244,7 +278,8 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
     if todo:
         log.info("running %d point(s) with %d worker(s)", len(todo), workers)
         ctx = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as ex:
+        with cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx,
+                                    initializer=_worker_init) as ex:
             t0 = {}
             futs = {}
             for pt, p, d in todo:

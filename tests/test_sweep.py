@@ -3,6 +3,10 @@ the figures on one small real run made through ``run_grid`` (a spawned worker pr
 import csv
 import json
 import os
+import signal
+import subprocess
+import sys
+import time
 import types
 
 import numpy as np
@@ -113,6 +117,62 @@ def test_a_point_interrupted_mid_run_goes_on_from_its_checkpoint(small_run, tmp_
     ref = small_run[1]
     assert (res["status"], res["n_steps"]) == ("finished", 25)
     assert res["e_b"] == pytest.approx(ref["e_b"], abs=1e-12)
+
+
+ORPHANED_PARENT = """
+import sys
+from fenics_membrane import sweep
+from fenics_membrane.params import RunParams
+if __name__ == "__main__":   # a free prolate vesicle, level 2, that steps on at an unreachable tolerance
+    p = RunParams.from_dict({"target": {"a": 1.0, "v": 0.9}, "initial": {"shape": "prolate", "level": 2},
+                             "container": {"enabled": False}, "stepper": {"max_steps": 10 ** 6, "tol": 1e-30},
+                             "output": {"picture": False}})
+    sweep.run_grid([(1.0, 0.9)], lambda pt: p, sys.argv[1], workers=1)
+"""
+
+
+@pytest.mark.parametrize("how", ["kill -9 the sweep", "SIGTERM the group"])
+def test_killing_a_sweep_stops_its_worker_with_its_checkpoint(tmp_path, how):
+    """``kill -9`` of the sweep's own process (its worker, orphaned, notices), or SIGTERM to the
+    whole process group (a scheduler, ``timeout``): the worker stops the point as on Ctrl-C
+    (checkpoint and an 'interrupted' summary) and exits, instead of running on alone or dying
+    without its summary (the point's tolerance is out of reach, so only that can end it)."""
+    script = tmp_path / "parent.py"
+    script.write_text(ORPHANED_PARENT)
+    d = tmp_path / "grid" / "a1_v0.9"
+    p = subprocess.Popen([sys.executable, str(script), str(tmp_path / "grid")], start_new_session=True,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        assert _wait_for(lambda: (d / "checkpoint.npz").exists(), 180)
+        if how == "kill -9 the sweep":
+            p.kill()
+        else:
+            os.killpg(p.pid, signal.SIGTERM)
+        p.wait()
+        assert _wait_for(lambda: (d / "summary.json").exists(), 60)
+        s = json.loads((d / "summary.json").read_text())
+        assert s["status"] == "interrupted" and s["n_steps"] >= 20
+        assert _wait_for(lambda: not _group_alive(p.pid), 60)      # the worker has exited
+    finally:
+        if _group_alive(p.pid):
+            os.killpg(p.pid, signal.SIGKILL)
+
+
+def _wait_for(cond, seconds):
+    t0 = time.time()
+    while not cond():
+        if time.time() - t0 > seconds:
+            return False
+        time.sleep(0.1)
+    return True
+
+
+def _group_alive(pgid) -> bool:
+    try:
+        os.killpg(pgid, 0)
+        return True
+    except ProcessLookupError:
+        return False
 
 
 def test_parse_range():
