@@ -132,6 +132,11 @@ def saved_params(case_dir: str) -> RunParams:
         raise InputError(f"{path}: {e}") from None
 
 
+ORPHANED = threading.Event()   # set in a worker whose sweep process has died
+RUNNING = threading.Event()    # set while a worker runs a point
+ORPHAN_GRACE_S = 300.0         # the time an orphaned run has to write its checkpoint and summary
+
+
 def _worker(params: dict, out: str, comm=None, restart: str | None = None) -> dict:
     """One grid point, in a worker process (imports dolfinx, via simulation, here) or, with
     ``comm``, on that MPI group in this process (its rank 0 writes and logs to run.log);
@@ -174,11 +179,6 @@ def _worker(params: dict, out: str, comm=None, restart: str | None = None) -> di
         RUNNING.clear()
         if ORPHANED.is_set():   # no sweep left to report to (``_worker_init``)
             os._exit(130)
-
-
-ORPHANED = threading.Event()   # set in a worker whose sweep process has died
-RUNNING = threading.Event()    # set while a worker runs a point
-ORPHAN_GRACE_S = 300.0         # the time an orphaned run has to write its checkpoint and summary
 
 
 def _worker_init(poll_s: float = 1.0) -> None:
