@@ -41,9 +41,8 @@ def run_dirs(top: str) -> list[str]:
     return found
 
 
-def run_status(run_dir: str, now: float | None = None) -> dict:
+def run_status(run_dir: str) -> dict:
     """One run's standing: ``{"dir", "state": "ended" | "unfinished" | "unreadable", ...}``."""
-    now = time.time() if now is None else now
     summary, ckpt = os.path.join(run_dir, SUMMARY), os.path.join(run_dir, CHECKPOINT)
     ended = os.path.exists(summary) and (not os.path.exists(ckpt)
                                          or os.path.getmtime(summary) >= os.path.getmtime(ckpt))
@@ -62,7 +61,7 @@ def run_status(run_dir: str, now: float | None = None) -> dict:
             "max_steps": stepper.get("max_steps"), "phase": st["phase"], "ramp": st["ramp_s"],
             "stationarity": st["stationarity"], "tol": stepper.get("tol"),
             "e_total": st["energy"] / (8 * math.pi), "rejected": st["rejected"],
-            "remeshes": st["remeshes"], "checkpoint_age_s": now - os.path.getmtime(ckpt)}
+            "remeshes": st["remeshes"], "checkpoint_age_s": time.time() - os.path.getmtime(ckpt)}
 
 
 def status_line(s: dict) -> str:

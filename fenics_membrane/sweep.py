@@ -112,14 +112,10 @@ def _own_checkpoint(case_dir: str, p: RunParams, source: str | None) -> str | No
     parameters (a sweep interrupted while it ran), newer than its source's checkpoint when it is
     a continuation: the point goes on from there instead of starting again."""
     ckpt = os.path.join(case_dir, "checkpoint.npz")
-    if not (os.path.exists(ckpt) and os.path.exists(os.path.join(case_dir, "sweep_params.json"))
-            and _same_params(case_dir, p)):
-        return None
-    if source is not None:
-        src = os.path.join(source, "checkpoint.npz")
-        if not os.path.exists(src) or os.path.getmtime(ckpt) < os.path.getmtime(src):
-            return None
-    return case_dir
+    if (os.path.exists(ckpt) and os.path.exists(os.path.join(case_dir, "sweep_params.json"))
+            and _same_params(case_dir, p) and _newer_than_source(ckpt, source)):
+        return case_dir
+    return None
 
 
 def saved_params(case_dir: str) -> RunParams:
@@ -215,11 +211,16 @@ def _log_done(name, s, t0):
 def _continued_after(case_dir: str, restart: str | None) -> bool:
     """True unless the run in ``case_dir`` continued an older checkpoint of ``restart`` than the
     one there now (its source was rerun since)."""
-    if restart is None:
+    return _newer_than_source(os.path.join(case_dir, "summary.json"), restart)
+
+
+def _newer_than_source(path: str, source: str | None) -> bool:
+    """True unless ``source`` (a continuation's source directory) has no checkpoint or one
+    written after ``path``."""
+    if source is None:
         return True
-    src = os.path.join(restart, "checkpoint.npz")
-    mine = os.path.join(case_dir, "summary.json")
-    return os.path.exists(src) and os.path.getmtime(mine) >= os.path.getmtime(src)
+    src = os.path.join(source, "checkpoint.npz")
+    return os.path.exists(src) and os.path.getmtime(path) >= os.path.getmtime(src)
 
 
 def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: bool = False,
@@ -247,13 +248,13 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
         os.makedirs(out, exist_ok=True)
         for pt in points:
             d = os.path.join(out, case_name(pt))
-            if (is_finished(d, make_params(pt).replace("output", out=d), accept_diverged)
-                    and _continued_after(d, restarts.get(pt))):
+            p = make_params(pt).replace("output", out=d)
+            if is_finished(d, p, accept_diverged) and _continued_after(d, restarts.get(pt)):
                 log.info("%s: finished earlier, skipped", case_name(pt))
                 results[pt] = read_summary(d)
             else:
                 todo.append(pt)
-                own = _own_checkpoint(d, make_params(pt).replace("output", out=d), restarts.get(pt))
+                own = _own_checkpoint(d, p, restarts.get(pt))
                 if own:
                     log.info("%s: unfinished earlier, going on from its checkpoint", case_name(pt))
                     restarts[pt] = own
