@@ -83,9 +83,9 @@ from scipy import sparse
 
 from . import surface
 from .params import ContactParams
-from .proximity import (bounding_spheres, closest_point_triangle, dot, edge_edge_candidates, member,
+from .proximity import (bounding_spheres, closest_point_triangle, dot, edge_balls, edge_edge_candidates, member,
                         pair_distances, ring_keys, segment_segment_closest, segment_segment_offset,
-                        vertex_triangle_candidates)
+                        sphere_overlaps, vertex_triangle_candidates)
 
 log = logging.getLogger(__name__)
 LOCAL_ETA = 0.1   # the fraction of its distance a k-ring pair keeps in one step (``max_step_fraction``)
@@ -468,9 +468,12 @@ class SelfContact:
         their corners' steps), so α_pair = (1 − η) d₀ / u is safe. Only the approach along n
         counts: two sheets sliding along each other are not cut (the bound |dx_p − dx_q| used
         before held the normal-only steps of a level-4 stomatocyte at τ ~ 1e-6, sheets
-        3·10⁻⁴ apart sliding by more). Pairs are searched within
-        ρ = min(2 max|dx| / (1 − η), reach) (reach default 2·max(h, d̂)); pairs farther than ρ are
-        covered by α ≤ (1 − η) ρ / (2 max|dx|). Independent of the facing filter (a sheet
+        3·10⁻⁴ apart sliding by more). Pairs farther than
+        ρ = min(2 max|dx| / (1 − η), reach) (reach default 2·max(h, d̂)) are covered by
+        α ≤ (1 − η) ρ / (2 max|dx|); nearer ones are searched by each piece's own step (a pair
+        whose lower distance bound exceeds α (|dx|₁ + |dx|₂)/(1 − η), the largest corner steps of
+        its pieces, cannot limit α: ``sphere_overlaps``; the steps vary ~20× over a surface, so this
+        leaves few pairs beside a search of every pair within ρ, and the same α). Independent of the facing filter (a sheet
         passing through another has flipped facing). k-ring pairs, which the barrier ignores,
         keep ``LOCAL_ETA`` of their distance (only pairs sharing a vertex are left out): a fold
         whose sides are within k rings can close but not pass through itself (it did once, at
@@ -496,13 +499,15 @@ class SelfContact:
         alpha = min(1.0, (1.0 - eta) * rho / (2.0 * M))
         P = x[cells]
         sp = np.linalg.norm(dx, axis=1)
-        # vertex–triangle pairs: cheap bound d₀ ≥ |x_i − c_T| − r_T, u ≤ |dx_i| + max_T |dx|
+        # a pair limits α only if (1 − η) d₀ < α u. Vertex–triangle: d₀ ≥ |x_i − c_T| − r_T and
+        # u ≤ |dx_i| + max_T |dx|, so only balls of radius α|dx_i|/(1 − η) about the vertices that
+        # overlap balls of radius r_T + α max_T|dx|/(1 − η) about the triangles can (each within ρ)
         cen, rad = bounding_spheres(P)
-        i, t = vertex_triangle_candidates(x, P, rho, spheres=(cen, rad))
+        st = sp[cells].max(1)
+        i, t, dc = sphere_overlaps(x, alpha / (1 - eta) * sp, cen, rad + alpha / (1 - eta) * st)
         keep = np.all(cells[t] != i[:, None], axis=1)
-        i, t = i[keep], t[keep]
-        lb = pair_distances(x, i, cen, t) - rad[t]
-        keep = (1 - eta) * lb < alpha * (sp[i] + sp[cells].max(1)[t])
+        i, t, dc = i[keep], t[keep], dc[keep]
+        keep = (1 - eta) * (dc - rad[t]) < alpha * (sp[i] + st[t])
         i, t = i[keep], t[keep]
         if len(i):
             q, _ = closest_point_triangle(x[i], P[t, 0], P[t, 1], P[t, 2])
@@ -511,9 +516,15 @@ class SelfContact:
             i, t, d0, u = i[keep], t[keep], d0[keep], u[keep]
             local = self.excluded(i, cells[t], n, keys)
             alpha = min(alpha, _pair_alpha(d0, u, np.where(local, LOCAL_ETA, eta)))
-        # edge–edge pairs, same filters
-        ea, eb, lb = edge_edge_candidates(x, cells, rho)
-        keep = (1 - eta) * lb < alpha * (np.maximum(sp[ea[:, 0]], sp[ea[:, 1]]) + np.maximum(sp[eb[:, 0]], sp[eb[:, 1]]))
+        # edge–edge pairs, the same bound with the edges' balls (midpoint, half-length) and the
+        # larger step of their two ends
+        e = surface.unique_edges(cells)
+        mid, half = edge_balls(x, e)
+        se = np.maximum(sp[e[:, 0]], sp[e[:, 1]])
+        a, b, dm = sphere_overlaps(mid, half + alpha / (1 - eta) * se)
+        ea, eb = e[a], e[b]
+        keep = (((ea[:, 0] != eb[:, 0]) & (ea[:, 0] != eb[:, 1]) & (ea[:, 1] != eb[:, 0]) & (ea[:, 1] != eb[:, 1]))
+                & ((1 - eta) * (dm - half[a] - half[b]) < alpha * (se[a] + se[b])))
         ea, eb = ea[keep], eb[keep]
         if len(ea):
             d0, u = _approach(segment_segment_offset(x[ea[:, 0]], x[ea[:, 1]], x[eb[:, 0]], x[eb[:, 1]]),

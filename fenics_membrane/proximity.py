@@ -16,7 +16,9 @@ from . import surface
 
 __all__ = ["dot", "closest_point_triangle", "segment_segment_distance", "segment_segment_offset",
            "segment_segment_closest", "ring_keys", "member", "bounding_spheres", "vertex_triangle_candidates",
-           "edge_edge_candidates", "pair_distances"]
+           "edge_balls", "edge_edge_candidates", "sphere_overlaps", "pair_distances"]
+OVERLAP_BIN_RATIO = 2.0   # ``sphere_overlaps``: the radii of one bin lie within this factor of its largest
+OVERLAP_MAX_BINS = 6      # ... and radii below ratio^-(bins-1) of the largest share the last bin
 
 
 def dot(a, b):
@@ -123,6 +125,11 @@ def vertex_triangle_candidates(x, P, radius, spheres=None):
     return sd["i"][keep].astype(np.int64), sd["j"][keep].astype(np.int64)
 
 
+def edge_balls(x, e):
+    """(midpoints (E,3), half-lengths (E,)) of the edges e (E,2): the smallest balls holding them."""
+    return 0.5 * (x[e[:, 0]] + x[e[:, 1]]), 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
+
+
 def edge_edge_candidates(x, cells, radius, vertex_normals=None):
     """Pairs of edges sharing no vertex that may come within ``radius``: (ea (M,2), eb (M,2),
     lb (M,)) with lb = |m_a − m_b| − ½|a| − ½|b| < radius, a lower bound on their distance
@@ -130,8 +137,7 @@ def edge_edge_candidates(x, cells, radius, vertex_normals=None):
     only edges of sheets that face each other, (ω_a₀ + ω_a₁)·(ω_b₀ + ω_b₁) < 0, tested first
     (it drops a sheet's own neighbours, nearly all the pairs, before the distance bound)."""
     e = surface.unique_edges(cells)
-    mid = 0.5 * (x[e[:, 0]] + x[e[:, 1]])
-    half = 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
+    mid, half = edge_balls(x, e)
     pp = cKDTree(mid).query_pairs(radius + 2 * half.max(), output_type="ndarray").astype(np.int64)
     a, b = pp[:, 0], pp[:, 1]
     if vertex_normals is not None:
@@ -144,6 +150,58 @@ def edge_edge_candidates(x, cells, radius, vertex_normals=None):
     a0, a1, b0, b1 = e[a, 0], e[a, 1], e[b, 0], e[b, 1]
     keep = (a0 != b0) & (a0 != b1) & (a1 != b0) & (a1 != b1)
     return e[a[keep]], e[b[keep]], lb[keep]
+
+
+def _radius_bins(r, ratio=OVERLAP_BIN_RATIO, max_bins=OVERLAP_MAX_BINS):
+    """Index arrays grouping radii r: bin k holds ratio^-(k+1) < r/r.max() ≤ ratio^-k (the last
+    bin everything smaller, zeros included); empty bins left out."""
+    top = r.max()
+    with np.errstate(divide="ignore"):
+        k = np.floor(np.log(top / r) / np.log(ratio)) if top > 0 else np.zeros(len(r))
+    k = np.minimum(np.nan_to_num(k, posinf=max_bins), max_bins - 1).astype(np.int64)
+    return [g for g in (np.flatnonzero(k == q) for q in range(max_bins)) if len(g)]
+
+
+def sphere_overlaps(ca, ra, cb=None, rb=None):
+    """Pairs of balls that overlap, |ca_i − cb_j| ≤ ra_i + rb_j, with their centre distances:
+    (i, j, d) int64, int64, float arrays (d bit for bit ``pair_distances(ca, i, cb, j)``). With
+    cb None, the pairs i < j among the balls (ca, ra) themselves.
+
+    Radii that vary over the set (the step limiter's per-piece reach, ~20× between the largest
+    and the median step) would make one k-d search at twice the largest radius collect mostly
+    pairs far out of reach. So the balls are binned by radius (``_radius_bins``) and each pair
+    of bins searched at the sum of its own largest radii; the exact test then keeps the pairs
+    that overlap (a relative 10⁻⁹ of slack makes the result a superset of what a caller's own
+    test with rounding of its own keeps)."""
+    same = cb is None
+    cb, rb = (ca, ra) if same else (cb, rb)
+    ra, rb = np.asarray(ra, float), np.asarray(rb, float)
+    if not len(ra) or not len(rb):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    ga = _radius_bins(ra)
+    gb = ga if same else _radius_bins(rb)
+    ta = [cKDTree(ca[g]) for g in ga]
+    tb = ta if same else [cKDTree(cb[g]) for g in gb]
+    I, J = [], []
+    for p, (g, t) in enumerate(zip(ga, ta)):
+        for q, (h, u) in enumerate(zip(gb, tb)):
+            if same and q < p:
+                continue
+            reach = (ra[g].max() + rb[h].max()) * (1 + 1e-9)
+            if same and q == p:
+                pp = t.query_pairs(reach, output_type="ndarray").astype(np.int64)
+                i, j = g[pp[:, 0]], g[pp[:, 1]]
+            else:
+                sd = t.sparse_distance_matrix(u, reach, output_type="ndarray")
+                i, j = g[sd["i"]], h[sd["j"]]
+            I.append(i)
+            J.append(j)
+    i, j = np.concatenate(I), np.concatenate(J)
+    if same:
+        i, j = np.minimum(i, j), np.maximum(i, j)
+    d = pair_distances(ca, i, cb, j)
+    keep = d <= (ra[i] + rb[j]) * (1 + 1e-9)
+    return i[keep], j[keep], d[keep]
 
 
 def pair_distances(p, a, q, b):

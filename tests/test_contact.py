@@ -294,6 +294,72 @@ def test_step_limiter_counts_only_the_approach_along_the_gap():
             assert np.all(cross_distances(x + f * dx) >= 0.5 * d_start - 1e-12)
 
 
+def _brute_force_step_fraction(sc, x, dx, c, eta, reach):
+    """min(1, (1 − η) ρ / 2 max|dx|, min over every vertex–triangle and edge–edge pair sharing no
+    vertex of (1 − η_pair) d₀/u): the step limiter's α without any search (see max_step_fraction),
+    and which of the three it is (0, 1, 2)."""
+    from fenics_membrane.contact import _approach, _pair_alpha
+    from fenics_membrane.proximity import segment_segment_offset
+    n = len(x)
+    _, keys = sc._setup(x, c)
+    i, t = np.divmod(np.arange(n * len(c)), len(c))
+    keep = np.all(c[t] != i[:, None], axis=1)
+    i, t = i[keep], t[keep]
+    q, _ = closest_point_triangle(x[i], x[c[t, 0]], x[c[t, 1]], x[c[t, 2]])
+    d0, u = _approach(x[i] - q, dx[i][:, None], dx[c[t]])
+    a_vt = _pair_alpha(d0, u, np.where(sc.excluded(i, c[t], n, keys), LOCAL_ETA, eta))
+    e = surface.unique_edges(c)
+    ia, ib = np.triu_indices(len(e), 1)
+    keep = ~(e[ia][:, :, None] == e[ib][:, None, :]).any((1, 2))
+    ea, eb = e[ia[keep]], e[ib[keep]]
+    d0, u = _approach(segment_segment_offset(x[ea[:, 0]], x[ea[:, 1]], x[eb[:, 0]], x[eb[:, 1]]), dx[ea], dx[eb])
+    local = sc.excluded(ea[:, 0], eb, n, keys) | sc.excluded(ea[:, 1], eb, n, keys)
+    a_ee = _pair_alpha(d0, u, np.where(local, LOCAL_ETA, eta))
+    M = np.linalg.norm(dx, axis=1).max()
+    rho = min(2 * M / (1 - eta), 2 * max(sc.h, sc.dhat) if reach is None else reach)
+    cands = [min(1.0, (1 - eta) * rho / (2 * M)), a_vt, a_ee]
+    return min(cands), int(np.argmin(cands))
+
+
+def test_step_limiter_equals_the_minimum_over_every_pair():
+    """The limiter searches each piece only as far as its own step reaches (steps vary ~20× over
+    a surface). Against brute force, with a few fast spots, the same number: on a crumpled
+    pancake (gaps below an edge, the default reach) and on two sheets four edges apart that one
+    fast spot closes (reach unlimited: there a search shorter than the steps misses the pair
+    that limits), and a vertex far below a small triangle (checked: each fails with its balls'
+    step term scaled by 0.5)."""
+    rng = np.random.default_rng(7)
+    eta = 0.5
+    limited_by = []
+    xp, cp = surface.icosphere(2)
+    xp = xp * np.array([1.0, 1.0, 0.06])
+    xs, cs, ns = two_sheets(6, 0.1, 0.4, (0.03, 0.02))
+    for x, c, reach in ((xp, cp, None), (xs, cs, 1e3)):
+        x = x + 0.1 * surface.edge_lengths(x, c).mean() * rng.uniform(-1, 1, x.shape)
+        h = surface.edge_lengths(x, c).mean()
+        sc = SelfContact(ON, h=h)
+        for trial in range(4):
+            fast = np.exp(-np.linalg.norm(x - x[rng.integers(len(x), size=3)][:, None], axis=2) ** 2 / 0.05).sum(0)
+            dx = h * (0.01 + (0.6 if reach is None else 0.02) * fast)[:, None] * rng.normal(size=x.shape)
+            if reach is not None:                       # the lower sheet rises by 0.25 under one spot
+                spot = np.exp(-np.sum((x[:, :2] - x[rng.integers(ns), :2]) ** 2, 1) / 0.2)
+                dx[:ns, 2] += 0.25 * spot[:ns]
+            want, which = _brute_force_step_fraction(sc, x, dx, c, eta, reach)
+            limited_by.append(which)
+            assert sc.max_step_fraction(x, dx, c, eta=eta, reach=reach) == want
+    assert {1, 2} <= set(limited_by)     # both kinds of pair limit in some trial
+    # a far vertex–triangle pair that limits: a vertex rising by 0.25 towards a small triangle
+    # 0.4 above it (every edge–edge pair is a little farther)
+    x = np.array([[0, 0, 0], [0.1, 0, -0.05], [0, 0.1, -0.05],
+                  [0.04, -0.02, 0.4], [-0.02, 0.04, 0.4], [-0.03, -0.03, 0.4]], float)
+    c = np.array([[0, 1, 2], [3, 4, 5]])
+    dx = np.zeros_like(x)
+    dx[0, 2] = 0.25
+    sc = SelfContact(ON, h=0.1)
+    want, which = _brute_force_step_fraction(sc, x, dx, c, eta, 1e3)
+    assert which == 1 and sc.max_step_fraction(x, dx, c, eta=eta, reach=1e3) == want
+
+
 def hairpin(n_arm=1, width=4, h=0.1, gap=0.02):
     """A strip folded shut: two arms of n_arm segments at z = ±gap/2 along +x, joined by a row of
     bend vertices at x = −h/2. With one segment per arm every vertex–triangle pair of the two arms

@@ -4,7 +4,7 @@ import numpy as np
 
 from fenics_membrane import surface
 from fenics_membrane.proximity import (closest_point_triangle, edge_edge_candidates, pair_distances,
-                                      segment_segment_distance)
+                                      segment_segment_distance, sphere_overlaps)
 
 
 def test_closest_point_triangle_against_sampling():
@@ -67,3 +67,24 @@ def test_pair_distances_are_numpys_norm_bit_for_bit():
     p, q = rng.normal(size=(50, 3)), rng.normal(size=(40, 3))
     a, b = rng.integers(0, 50, 1000), rng.integers(0, 40, 1000)
     assert np.array_equal(pair_distances(p, a, q, b), np.linalg.norm(p[a] - q[b], axis=1))
+
+
+def test_sphere_overlaps_are_the_overlapping_pairs_brute_force():
+    """Balls with radii over three decades (zeros included), both modes: exactly the pairs with
+    |c_i − c_j| ≤ r_i + r_j (i < j within one set), each once, with pair_distances' distances."""
+    rng = np.random.default_rng(5)
+    ca, cb = rng.uniform(-1, 1, (400, 3)), rng.uniform(-1, 1, (300, 3))
+    ra = 0.4 * 10.0 ** rng.uniform(-3, 0, 400)
+    rb = 0.4 * 10.0 ** rng.uniform(-3, 0, 300)
+    ra[:20] = 0.0
+    D = np.linalg.norm(ca[:, None] - cb[None], axis=2)
+    i, j, d = sphere_overlaps(ca, ra, cb, rb)
+    want = set(zip(*np.nonzero(D <= ra[:, None] + rb[None])))
+    assert len(want) > 500
+    assert len(i) == len(want) == len(set(zip(i.tolist(), j.tolist()))) and set(zip(i.tolist(), j.tolist())) == want
+    assert np.array_equal(d, pair_distances(ca, i, cb, j))
+    D = np.linalg.norm(ca[:, None] - ca[None], axis=2)
+    i, j, d = sphere_overlaps(ca, ra)
+    want = {(p, q) for p, q in zip(*np.nonzero(D <= ra[:, None] + ra[None])) if p < q}
+    assert np.all(i < j) and len(i) == len(want) and set(zip(i.tolist(), j.tolist())) == want
+    assert len(want) > 200
