@@ -84,8 +84,8 @@ from scipy import sparse
 from . import surface
 from .params import ContactParams
 from .proximity import (bounding_spheres, closest_point_triangle, dot, edge_balls, edge_edge_candidates, member,
-                        pair_distances, ring_keys, segment_segment_closest, segment_segment_offset,
-                        sphere_overlaps, vertex_triangle_candidates)
+                        ring_keys, segment_segment_closest, segment_segment_offset, sphere_overlaps,
+                        vertex_triangle_candidates)
 
 log = logging.getLogger(__name__)
 LOCAL_ETA = 0.1   # the fraction of its distance a k-ring pair keeps in one step (``max_step_fraction``)
@@ -470,11 +470,11 @@ class SelfContact:
         before held the normal-only steps of a level-4 stomatocyte at τ ~ 1e-6, sheets
         3·10⁻⁴ apart sliding by more). Pairs farther than
         ρ = min(2 max|dx| / (1 − η), reach) (reach default 2·max(h, d̂)) are covered by
-        α ≤ (1 − η) ρ / (2 max|dx|); nearer ones are searched by each piece's own step (a pair
-        whose lower distance bound exceeds α (|dx|₁ + |dx|₂)/(1 − η), the largest corner steps of
-        its pieces, cannot limit α: ``sphere_overlaps``; the steps vary ~20× over a surface, so this
-        leaves few pairs beside a search of every pair within ρ, and the same α). Independent of the facing filter (a sheet
-        passing through another has flipped facing). k-ring pairs, which the barrier ignores,
+        α ≤ (1 − η) ρ / (2 max|dx|). Nearer ones are searched by each piece's own step: a pair
+        whose lower distance bound exceeds α (s₁ + s₂)/(1 − η), with s the largest corner step
+        of a piece, cannot limit α (``sphere_overlaps``; steps vary ~20× over a surface, so
+        this finds far fewer pairs than a search of all within ρ, and the same α). Independent
+        of the facing filter (a sheet passing through another has flipped facing). k-ring pairs, which the barrier ignores,
         keep ``LOCAL_ETA`` of their distance (only pairs sharing a vertex are left out): a fold
         whose sides are within k rings can close but not pass through itself (it did once, at
         level-3 (1.6, 0.9), μ_c = 3·10³, when these pairs were skipped). A disabled term does not

@@ -1,7 +1,8 @@
 """Distance queries between pieces of a triangulated surface, for the self-contact barrier and
 its step limiter (``contact``): closest points of point–triangle and segment–segment pairs
 (Ericson, *Real-Time Collision Detection*, §5.1.5, §5.1.9), the k-ring neighbourhood keys that
-exclude pairs near on the surface, and the bounding-sphere candidate searches (k-d trees).
+exclude pairs near on the surface, and the bounding-sphere candidate searches (k-d trees; balls
+of varying radius by radius bins, ``sphere_overlaps``).
 
 The self-intersection oracle (``intersection``) keeps its own tests on purpose: it certifies the
 results of the code that uses these.
@@ -116,10 +117,10 @@ def bounding_spheres(P):
     return cen, np.linalg.norm(P - cen[:, None], axis=2).max(1)
 
 
-def vertex_triangle_candidates(x, P, radius, spheres=None):
+def vertex_triangle_candidates(x, P, radius):
     """Pairs (i, t) (int64 arrays) of vertices x (N,3) and triangles P (T,3,3) whose bounding
-    spheres (``bounding_spheres(P)``, or given) come within ``radius``, i ∉ t not yet excluded."""
-    cen, rad = bounding_spheres(P) if spheres is None else spheres
+    spheres (``bounding_spheres(P)``) come within ``radius``, i ∉ t not yet excluded."""
+    cen, rad = bounding_spheres(P)
     sd = cKDTree(x).sparse_distance_matrix(cKDTree(cen), radius + rad.max(), output_type="ndarray")
     keep = sd["v"] <= radius + rad[sd["j"]]
     return sd["i"][keep].astype(np.int64), sd["j"][keep].astype(np.int64)
