@@ -77,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--keep-size", action="store_true",
                    help="start from --mesh as it is (not scaled to the target area, no seed): the ramp carries "
                         "area and volume from the mesh's to the targets (continuation from a neighbouring state)")
+    r.add_argument("--perturb", type=_number(float), metavar="AMP",
+                   help="stability test: add a smooth normal displacement of largest size AMP to the start")
+    r.add_argument("--perturb-seed", type=_number(int), metavar="N", help="its random modes (default 1)")
     r.add_argument("--config", help="TOML configuration file (see 'fenics-membrane config')")
     r.add_argument("--out", help="output directory")
     r.add_argument("--restart", metavar="DIR", help="continue the run saved in DIR")
@@ -141,7 +144,8 @@ def params_from_args(args):
     ini = {k: v for k, v in (("level", args.level), ("mesh", args.mesh), ("shape", args.initial),
                               ("aspect", args.aspect), ("seed_depth", args.seed_depth),
                               ("seed_aspect", args.seed_aspect), ("refine", args.refine),
-                              ("keep_size", args.keep_size or None)) if v is not None}
+                              ("keep_size", args.keep_size or None), ("perturb", args.perturb),
+                              ("perturb_seed", args.perturb_seed)) if v is not None}
     p = p.replace("initial", **ini) if ini else p
     if args.no_container:
         p = p.replace("container", enabled=False)

@@ -69,6 +69,8 @@ class InitialParams:
     refine: int = 0                # 1-to-4 subdivisions of the initial mesh (curved midpoints; flat with contact on)
     keep_size: bool = False        # a mesh start as it is, not scaled to the target area: the ramp moves
                                    # A and V from the mesh's to the targets (continuation from a neighbouring (a, v))
+    perturb: float = 0.0           # > 0: a smooth normal displacement of this largest size applied to the start
+    perturb_seed: int = 1          # ... its random mode coefficients (surface.smooth_normal_perturbation)
 
     def __post_init__(self):
         _check(self.shape in ("sphere", "prolate", "oblate"),
@@ -84,6 +86,10 @@ class InitialParams:
         _check(isinstance(self.refine, int) and 0 <= self.refine <= 3,
                f"refine (subdivisions of the initial mesh) must be an integer in 0..3, got {self.refine}")
         _check(not self.keep_size or self.mesh, "keep_size applies to a mesh start only (give --mesh)")
+        _check(isinstance(self.perturb, (int, float)) and math.isfinite(self.perturb) and self.perturb >= 0,
+               f"perturb (largest normal displacement of the start) must be a number >= 0, got {self.perturb}")
+        _check(isinstance(self.perturb_seed, int) and self.perturb_seed >= 0,
+               f"perturb_seed must be an integer >= 0, got {self.perturb_seed}")
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,9 @@ symmetry-broken branch), then move the targets linearly from the start's (A, V) 
 targets to stationarity. Free runs start from the spheroid of the target reduced volume at the
 target area, so no ramp is needed. A mesh start is scaled to the target area, unless
 ``initial.keep_size`` (continuation from a neighbouring state: no seed, and the ramp carries
-A and V from the mesh's values to the targets).
+A and V from the mesh's values to the targets). ``initial.perturb`` > 0 adds a smooth normal
+displacement of that largest size to the start (a stability test: does a relaxed state come
+back after a small kick?).
 """
 from __future__ import annotations
 
@@ -99,12 +101,17 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
         g = np.exp(-0.5 * theta**2 * (np.cos(phi)**2 / wx**2 + np.sin(phi)**2 / wy**2))
         x = x.mean(0) + c * (1 - ini.seed_depth * g)[:, None]
     if ini.keep_size:   # continuation: the ramp carries A and V from this shape's values to the targets
-        return x, cells
-    if p.container.enabled and ini.shape == "sphere" and not ini.mesh:
+        pass
+    elif p.container.enabled and ini.shape == "sphere" and not ini.mesh:
         scale = p.container.radius * np.sqrt(4 * np.pi / surface.surface_area(*surface.icosphere(ini.level)))
         x = x * scale  # the unit sphere: touches the container, grows by the ramp
     else:
         x = x * np.sqrt(tg.area / surface.surface_area(x, cells))
+    if ini.perturb > 0:
+        x = surface.smooth_normal_perturbation(x, cells, ini.perturb, ini.perturb_seed)
+        if count_self_intersections(x, cells):
+            raise InputError(f"the perturbation of size {ini.perturb:g} makes the starting surface "
+                             "intersect itself; give a smaller --perturb")
     return x, cells
 
 

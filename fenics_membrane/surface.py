@@ -145,6 +145,16 @@ def vertex_normals(x, cells) -> np.ndarray:
     return w / np.linalg.norm(w, axis=1)[:, None]
 
 
+def smooth_normal_perturbation(x, cells, amplitude: float, seed: int = 1) -> np.ndarray:
+    """x + amplitude·f/max|f|·ω: a smooth normal displacement (a stability test's kick), with
+    f = Σ c_k p_k over p = (x, y, z, xy, xz, yz, x² − y², 3z² − 1) in the container's frame and
+    c ~ N(0, 1) from ``seed``; the largest vertex moves by exactly ``amplitude``."""
+    X, Y, Z = np.asarray(x).T
+    modes = np.stack([X, Y, Z, X * Y, X * Z, Y * Z, X**2 - Y**2, 3 * Z**2 - 1], 1)
+    f = modes @ np.random.default_rng(seed).normal(size=modes.shape[1])
+    return x + (amplitude * f / np.abs(f).max())[:, None] * vertex_normals(x, cells)
+
+
 def vertex_faces(cells, n) -> tuple[np.ndarray, np.ndarray]:
     """CSR (ptr (n+1,), faces) of the triangles at each vertex: those at k are faces[ptr[k]:ptr[k+1]]."""
     v = np.asarray(cells).ravel()

@@ -243,3 +243,40 @@ def test_keep_size_continues_from_the_mesh_area_and_volume(tmp_path):
     assert s["a"] == pytest.approx(a0 * 1.03, rel=1e-3) and s["v"] == pytest.approx(v0, rel=1e-3)
     rc, _, err = cli("run", "--keep-size", "--no-picture")
     assert rc == 2 and "--mesh" in error_line(err)
+
+
+def test_perturb_kicks_the_start_by_a_smooth_normal_field_of_the_given_size(tmp_path):
+    """--perturb AMP (a stability test): the start moves along its vertex normals, by a field in
+    the span of the eight low-order modes (smooth), whose largest value is AMP; the seed picks
+    the modes' weights. A kick that makes the surface cross itself is refused with a clear error."""
+    from fenics_membrane import simulation
+    from fenics_membrane.cli import build_parser, params_from_args
+    x, c = surface.icosphere(3)
+    x = 0.9 * x * np.array([1.0, 1.0, 0.8])
+    mesh = str(tmp_path / "start.vtu")
+    meshio.write(mesh, meshio.Mesh(x, [("triangle", c)]))
+    base = ["run", "--mesh", mesh, "--area", "1.1", "--volume", "0.7", "--keep-size", "--out", str(tmp_path)]
+    start = lambda *extra: simulation.initial_surface(params_from_args(build_parser().parse_args(base + list(extra))))
+    x, cr = start()                                                         # as read (orientation, order)
+    start_x = lambda *extra: start(*extra)[0]
+    n = surface.vertex_normals(x, cr)
+    kicks = {}
+    for seed in ("1", "2"):
+        d = start_x("--perturb", "0.004", "--perturb-seed", seed) - x
+        s = np.einsum("ij,ij->i", d, n)
+        np.testing.assert_allclose(d, s[:, None] * n, atol=1e-15)           # normal only
+        assert np.abs(s).max() == pytest.approx(0.004, rel=1e-12)
+        X, Y, Z = x.T
+        modes = np.stack([X, Y, Z, X * Y, X * Z, Y * Z, X**2 - Y**2, 3 * Z**2 - 1], 1)
+        fit = np.linalg.lstsq(modes, s, rcond=None)[0]
+        np.testing.assert_allclose(modes @ fit, s, atol=1e-14)               # smooth: in the modes' span
+        kicks[seed] = s
+    assert np.abs(kicks["1"] - kicks["2"]).max() > 1e-3                      # the seed matters
+    np.testing.assert_allclose(start_x("--perturb", "0.004") - x, kicks["1"][:, None] * n, atol=1e-16)   # default seed 1
+    flat = str(tmp_path / "flat.vtu")
+    meshio.write(flat, meshio.Mesh(x * np.array([1.0, 1.0, 0.25]), [("triangle", c)]))
+    rc, _, err = cli("run", "--mesh", flat, "--area", "1.1", "--keep-size", "--perturb", "0.1", "--no-picture",
+                     "--out", str(tmp_path / "r"))
+    assert rc == 2 and "intersect itself" in error_line(err) and "--perturb" in error_line(err)
+    rc, _, err = cli("run", "--perturb", "-1", "--no-picture", "--out", str(tmp_path / "r"))
+    assert rc == 2 and "perturb" in error_line(err)
