@@ -62,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-container", action="store_true", help="free membrane (no container)")
     r.add_argument("--stiffness", type=_number(float), help="container penalty μ_c")
     r.add_argument("--contact", action="store_true", help="self-contact barrier between sheets")
+    r.add_argument("--contact-h", type=_number(float), metavar="H",
+                   help="the barrier's length scale h (d̂ = distance·h; default: a --mesh run's own, else the mean edge)")
     r.add_argument("--remesh", type=_number(float), metavar="DEG",
                    help="remesh when a triangle angle falls below DEG (0: never)")
     r.add_argument("--scheme", choices=["bgn", "dziuk"], help="time-stepping scheme")
@@ -153,6 +155,8 @@ def params_from_args(args):
         p = p.replace("container", stiffness=args.stiffness)
     if args.contact:
         p = p.replace("contact", enabled=True)
+    if args.contact_h is not None:
+        p = p.replace("contact", length=args.contact_h)
     st = {k: v for k, v in (("scheme", args.scheme), ("max_steps", args.max_steps), ("tol", args.tol),
                              ("ramp_steps", args.ramp_steps), ("remesh_min_angle_deg", args.remesh))
           if v is not None}

@@ -115,6 +115,7 @@ class ContactParams:
     enabled: bool = False          # self-contact penalty on/off
     stiffness: float = 1.0         # strength of the barrier
     distance: float = 1.0          # barrier range d̂ in mean edge lengths h
+    length: float = 0.0            # h itself (0: from the start: a --mesh run's own h, else the mean edge)
     exclusion_rings: int = 1       # surface neighbours within this many rings interact only across a fold:
     fold_range: float = 0.1        # their facing pairs' barrier range, in units of d̂ (0: they never interact)
     soft_power: float = 8.0        # p of the p-norm soft minimum of the distance to the other sheet
@@ -124,6 +125,8 @@ class ContactParams:
     def __post_init__(self):
         _positive("contact.stiffness", self.stiffness, "self-contact penalty strength")
         _positive("contact.distance", self.distance, "self-contact range in mean edge lengths")
+        _check(isinstance(self.length, (int, float)) and math.isfinite(self.length) and self.length >= 0,
+               f"contact.length (the barrier's length scale h) must be a number >= 0, got {self.length}")
         _check(self.soft_power >= 1, f"contact.soft_power must be >= 1, got {self.soft_power}")
         _check(isinstance(self.fold_range, (int, float)) and 0 <= self.fold_range <= 1,
                f"contact.fold_range must be in [0, 1], got {self.fold_range}")

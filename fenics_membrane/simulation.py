@@ -107,12 +107,42 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
         x = x * scale  # the unit sphere: touches the container, grows by the ramp
     else:
         x = x * np.sqrt(tg.area / surface.surface_area(x, cells))
-    if ini.perturb > 0:
-        x = surface.smooth_normal_perturbation(x, cells, ini.perturb, ini.perturb_seed)
-        if count_self_intersections(x, cells):
-            raise InputError(f"the perturbation of size {ini.perturb:g} makes the starting surface "
-                             "intersect itself; give a smaller --perturb")
     return x, cells
+
+
+def perturbed_start(p: RunParams, x, cells) -> np.ndarray:
+    """The start kicked by ``initial.perturb`` (``surface.smooth_normal_perturbation``); refused
+    if the kick makes the surface intersect itself. Applied after the model's lengths (the
+    contact h) are fixed from the unkicked start, so the kick changes the shape only."""
+    ini = p.initial
+    if ini.perturb <= 0:
+        return x
+    x = surface.smooth_normal_perturbation(x, cells, ini.perturb, ini.perturb_seed)
+    if count_self_intersections(x, cells):
+        raise InputError(f"the perturbation of size {ini.perturb:g} makes the starting surface "
+                         "intersect itself; give a smaller --perturb")
+    return x
+
+
+def contact_length(p: RunParams, x, cells) -> float:
+    """h of the self-contact range d̂ = distance·h: ``contact.length`` if set; for a ``--mesh``
+    start written by a run (its checkpoint beside it), that run's h times the start's mean edge
+    over the file's (1 for ``--keep-size``; ½ per ``--refine``); otherwise the start's mean edge.
+    A continuation from a run's shape.vtu thus keeps its model: with the mean edge of a grown
+    level-3 (1.6, 0.7) state instead (5 % longer), the same state converged 7.4e-4 higher in
+    e_total, the size of the gaps between competing states at level 4."""
+    if p.contact.length > 0:
+        return p.contact.length
+    mean_edge = float(surface.edge_lengths(x, cells).mean())
+    source = os.path.dirname(os.path.abspath(p.initial.mesh)) if p.initial.mesh else None
+    if source and os.path.exists(os.path.join(source, "checkpoint.npz")):
+        h = read_checkpoint(source)[2].get("contact_h", 0.0)
+        if h > 0:
+            x_file, cells_file = read_surface(p.initial.mesh)
+            h *= mean_edge / float(surface.edge_lengths(x_file, cells_file).mean())
+            log.info("self-contact length h = %.6g: the one of the run %s, which wrote the start mesh", h, source)
+            return h
+    return mean_edge
 
 
 def shape_report(x, cells, container_radius: float = 1.0) -> dict:
@@ -199,8 +229,11 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
     if restart:
         x, cells, state_d, _ = read_checkpoint(restart)
         state = StepState(**state_d)
+        contact_h = state.contact_h or float(surface.edge_lengths(x, cells).mean())   # (older checkpoints)
     else:
         x, cells = initial_surface(p)
+        contact_h = contact_length(p, x, cells)
+        x = perturbed_start(p, x, cells)
         check_feasible(p, x, cells)
     if root:
         os.makedirs(out, exist_ok=True)
@@ -212,8 +245,8 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
     if state is None:
         state = StepState(tau=p.stepper.tau0, area0=surface.surface_area(x, cells),
                           volume0=surface.enclosed_volume(x, cells))
-    if not state.contact_h:   # the barrier range is fixed by the starting mesh, also on restart
-        state.contact_h = float(surface.edge_lengths(x, cells).mean())
+    if not state.contact_h:   # the barrier range is fixed by the start, also on restart
+        state.contact_h = contact_h
     contact = SelfContact(p.contact, h=state.contact_h)
     if p.contact.enabled and (count_self_intersections(x, cells) or not math.isfinite(contact.energy(x, cells))):
         raise InputError("the starting shape intersects itself or has touching sheets, which the "
@@ -282,6 +315,10 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         "contact_enabled": p.contact.enabled,
         **{k: v for k, v in contact.report(x, cells).items()},
         "remeshes": state.remeshes,
+        "contact_h": state.contact_h,      # h of the barrier range d̂ = contact.distance·h
+        # e_total's change at each remesh, [step, Δe_total] (the surface unchanged, the mesh new):
+        # a measure of how much the energies of one mesh can be trusted against another's
+        "remesh_energy_jumps": state.remesh_jumps,
     }
     # the energy the run minimises, in the units of e_b: branches at one (a, v) are compared by
     # it (a state pressed into the soft wall pays there what a folded one pays in bending)

@@ -45,6 +45,8 @@ from .solver import LinearSolver
 log = logging.getLogger(__name__)
 LIMITER_REJECTS_TO_NORMAL = 6   # consecutive contact-limiter rejections of BGN trials before normal-only steps
 SNAP_REJECTS_TO_NORMAL = 8      # ... and consecutive too-large displacements that do not shrink (> 0.8×) as τ is cut
+LONG_EDGE_RATIO = 1.6           # an edge this many target edges long is remeshed (the growing invagination) ...
+LONG_EDGE_START_MARGIN = 1.05   # ... or, for a start mesh with longer edges, this × its longest edge
 FLOOR_BAND_DEG = 1.0            # normal-only steps remesh when a triangle angle is this close to min_angle_deg
 FLOOR_REMESHES_MAX = 10         # ... at most this many times per run
 DEGRADED_REMESHES_MAX = 10      # remeshes of a degraded normal-only phase (min angle < 0.6× at the switch), per run
@@ -77,6 +79,7 @@ class StepState:
     floor_remeshes: int = 0         # remeshes of a triangle at the angle floor (own budget)
     degraded_remeshes: int = 0      # remeshes of a degraded normal-only phase (own budget)
     target_edge: float = 0.0    # remeshing target edge length (0: the mean edge at the first remesh)
+    long_edge: float = 0.0      # an edge longer than this is remeshed (LONG_EDGE_RATIO × target, or above the start's longest)
     contact_h: float = 0.0      # self-contact length scale h (d̂ = distance·h), kept across restarts
     snaps: int = 0              # accepted τ-independent energy rises (BGN tangential snaps)
     bgn_best: float = math.inf  # lowest residual of the current post-ramp BGN phase ...
@@ -85,6 +88,7 @@ class StepState:
     normal_best_step: int = 0       # current normal-only phase (stall remeshing)
     normal_best_energy: float = math.inf
     stall_remeshes: int = 0
+    remesh_jumps: list = field(default_factory=list)    # [step, Δe_total] of each remesh (new mesh − old, same shape)
     barrier_counts: dict = field(default_factory=dict)   # the fold barriers' counts() so far (SelfContact, HingeBarrier)
     converged: bool = False
     history: list = field(default_factory=list)
@@ -133,8 +137,12 @@ class Stepper:
     def maybe_remesh(self, x, state) -> np.ndarray:
         """Flips/splits/collapses/smoothing (``remesh.improve_mesh``, target edge: the starting
         mesh's mean edge) when a triangle angle falls below ``remesh_min_angle_deg`` or an edge
-        grows beyond 1.6 target edges (the growing invagination). Only during the ramp and, at
-        most twice, after it (each remesh restarts the tangential relaxation); normal-only steps
+        grows beyond 1.6 target edges (the growing invagination) — for a start mesh that has
+        such edges already (a grown shape given as ``--mesh``), beyond 1.05× its longest: a
+        continuation from a converged level-3 (1.6, 0.7) state at the same (a, v) was remeshed
+        before its first step for the edges it came with (939 → 914 vertices) and converged
+        0.0059 higher in e_total, a different discretisation rather than the same state.
+        Only during the ramp and, at most twice, after it (each remesh restarts the tangential relaxation); normal-only steps
         keep the mesh unless a triangle is within ``FLOOR_BAND_DEG`` of the angle floor
         ``min_angle_deg``, where every trial that moves it is rejected (a run stuck at τ ~ 1e-14);
         such floor remeshes, in either phase, have their own budget (``FLOOR_REMESHES_MAX``).
@@ -180,9 +188,11 @@ class Stepper:
             return x
         if floor_budget and state.floor_remeshes >= FLOOR_REMESHES_MAX:
             return x
-        if state.target_edge <= 0:
-            state.target_edge = float(np.mean(surface.edge_lengths(x, self.cells)))
-        too_long = surface.edge_lengths(x, self.cells).max() > 1.6 * state.target_edge
+        edges = surface.edge_lengths(x, self.cells)
+        if state.target_edge <= 0:   # the first call: the start mesh
+            state.target_edge = float(np.mean(edges))
+            state.long_edge = max(LONG_EDGE_RATIO * state.target_edge, LONG_EDGE_START_MARGIN * float(edges.max()))
+        too_long = edges.max() > (state.long_edge or LONG_EDGE_RATIO * state.target_edge)
         if not (too_long or min_angle < p.remesh_min_angle_deg or stalled or degraded):
             return x
         if stalled:   # counted whether or not the mesh changes: the next try is a full stall away
@@ -204,12 +214,21 @@ class Stepper:
         state.remeshes_after_ramp += int(counted)
         state.floor_remeshes += int(floor_budget)
         state.degraded_remeshes += int(degraded)
-        log.info("step %d: remeshed%s (%d splits, %d collapses, %d flips; min angle %.1f° → %.1f°; %d → %d vertices)",
-                 state.step, " (stalled normal-only phase)" if stalled else "", rep["splits"], rep["collapses"],
-                 rep["flips"], rep["min_angle_before"], rep["min_angle_after"], rep["n_vertices_before"],
-                 rep["n_vertices_after"])
         self._use(self.model_factory(xn, cn))
-        return self.model.mesh.x0.copy()
+        xn = self.model.mesh.x0.copy()
+        # the same surface on another mesh: its energy differs by discretisation (and by the
+        # projection onto A, V), which no step accounts for (level-3 (1.6, 0.7), μ_c = 2e3: a
+        # stall remesh at step 880 raised e_total by 0.034; the run then relaxed 0.019 below it)
+        energy = self.total_energy(xn)
+        jump = (energy - state.energy) / (8 * math.pi)     # nan before the first step
+        if math.isfinite(jump):
+            state.remesh_jumps.append([state.step, jump])
+        state.energy = energy
+        log.info("step %d: remeshed%s (%d splits, %d collapses, %d flips; min angle %.1f° → %.1f°; %d → %d vertices; "
+                 "e_total %+.2e)", state.step, " (stalled normal-only phase)" if stalled else "", rep["splits"],
+                 rep["collapses"], rep["flips"], rep["min_angle_before"], rep["min_angle_after"],
+                 rep["n_vertices_before"], rep["n_vertices_after"], jump)
+        return xn
 
     def _reanchor_ramp(self, state, x, cells) -> None:
         """Move the ramp's start (A₀, V₀) so that its targets at the current progress s are the

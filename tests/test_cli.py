@@ -1,6 +1,7 @@
 """The command line as a user runs it (subprocesses): messages word for word, exit codes,
 outputs, restart after interruption."""
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 
 from fenics_membrane import surface
+from fenics_membrane.io import read_surface
 from fenics_membrane.params import RunParams
 
 EXE = [sys.executable, "-m", "fenics_membrane.cli"]
@@ -256,7 +258,10 @@ def test_perturb_kicks_the_start_by_a_smooth_normal_field_of_the_given_size(tmp_
     mesh = str(tmp_path / "start.vtu")
     meshio.write(mesh, meshio.Mesh(x, [("triangle", c)]))
     base = ["run", "--mesh", mesh, "--area", "1.1", "--volume", "0.7", "--keep-size", "--out", str(tmp_path)]
-    start = lambda *extra: simulation.initial_surface(params_from_args(build_parser().parse_args(base + list(extra))))
+    def start(*extra):
+        p = params_from_args(build_parser().parse_args(base + list(extra)))
+        x, c = simulation.initial_surface(p)
+        return simulation.perturbed_start(p, x, c), c
     x, cr = start()                                                         # as read (orientation, order)
     start_x = lambda *extra: start(*extra)[0]
     n = surface.vertex_normals(x, cr)
@@ -280,3 +285,46 @@ def test_perturb_kicks_the_start_by_a_smooth_normal_field_of_the_given_size(tmp_
     assert rc == 2 and "intersect itself" in error_line(err) and "--perturb" in error_line(err)
     rc, _, err = cli("run", "--perturb", "-1", "--no-picture", "--out", str(tmp_path / "r"))
     assert rc == 2 and "perturb" in error_line(err)
+
+
+def test_a_continuation_from_a_runs_shape_keeps_its_contact_length(tmp_path):
+    """The barrier range d̂ = distance·h is part of the model: a --mesh start written by a run
+    takes that run's h (scaled by the start's mean edge over the file's: ½ for one --refine),
+    --contact-h sets it, and any other mesh gets its mean edge; the summary reports it."""
+    from fenics_membrane import simulation
+    from fenics_membrane.cli import build_parser, params_from_args
+    from fenics_membrane.io import read_checkpoint
+    src = str(tmp_path / "src")
+    rc, _, err = cli("run", "--area", "1.1", "--volume", "0.9", "--level", "2", "--contact", "--ramp-steps", "3", "--max-steps", "6",
+                     "--no-picture", "--quiet", "--out", src)
+    assert rc == 0, err
+    h_src = read_checkpoint(src)[2]["contact_h"]
+    with open(os.path.join(src, "summary.json")) as f:
+        assert json.load(f)["contact_h"] == h_src
+    shape = os.path.join(src, "shape.vtu")
+    x_file, c_file = surface.icosphere(2)
+    mean = lambda x, c: surface.edge_lengths(x, c).mean()
+    assert mean(*read_surface(shape)) > 1.01 * h_src          # the grown mesh's edges are longer than h
+
+    def h_of(*extra):
+        p = params_from_args(build_parser().parse_args(
+            ["run", "--area", "1.1", "--volume", "0.9", "--contact", "--out", str(tmp_path / "r"), *extra]))
+        x, c = simulation.initial_surface(p)
+        return simulation.contact_length(p, x, c), mean(x, c)
+    assert h_of("--mesh", shape, "--keep-size")[0] == h_src
+    h_ref, e_ref = h_of("--mesh", shape, "--keep-size", "--refine", "1")
+    assert h_ref == pytest.approx(h_src * e_ref / mean(*read_surface(shape)), rel=1e-12)
+    assert 0.45 * h_src < h_ref < 0.55 * h_src
+    kicked = str(tmp_path / "kicked")                 # a stability test: the kick changes the shape, not h
+    rc, _, err = cli("run", "--mesh", shape, "--keep-size", "--perturb", "0.01", "--area", "1.1", "--volume", "0.9",
+                     "--contact", "--max-steps", "1", "--no-picture", "--quiet", "--out", kicked)
+    assert rc == 0, err
+    with open(os.path.join(kicked, "summary.json")) as f:
+        assert json.load(f)["contact_h"] == h_src
+    assert h_of("--mesh", shape, "--keep-size", "--contact-h", "0.2")[0] == 0.2
+    other = str(tmp_path / "other.vtu")
+    meshio.write(other, meshio.Mesh(1.05 * x_file, [("triangle", c_file)]))
+    h, e = h_of("--mesh", other, "--keep-size")
+    assert h == e
+    rc, _, err = cli("run", "--contact-h", "-1", "--no-picture", "--out", str(tmp_path / "r"))
+    assert rc == 2 and "contact.length" in error_line(err)

@@ -256,6 +256,28 @@ def test_start_mesh_below_the_remesh_threshold_is_remeshed_first():
     assert surface.triangle_angles_deg(x1, st.cells).min() > 12
 
 
+def test_a_start_mesh_is_not_remeshed_for_the_edge_lengths_it_comes_with():
+    """A start mesh whose longest edge is already beyond 1.6 mean edges, with good angles (a
+    grown shape given as --mesh), is kept before the first step; an edge that then grows past
+    1.05× the start's longest is remeshed as before. (A continuation from a converged state at
+    its own (a, v) was otherwise remeshed at once and converged to another discretisation.)"""
+    x, c = surface.icosphere(2)
+    cap = x[:, 2] > 0.5
+    x[cap, 2] = 0.5 + 3.0 * (x[cap, 2] - 0.5)          # a stretched cap: long edges, angles > 19°
+    e = surface.edge_lengths(x, c)
+    assert e.max() > 2 * e.mean() and surface.triangle_angles_deg(x, c).min() > 19
+    st = _remeshing_stepper(x, c)
+    x0 = st.model.mesh.x0
+    state = _state_at(st, x0)
+    state.ramp_s, state.step = 0.0, 0
+    assert st.maybe_remesh(x0, state) is x0 and state.remeshes == 0
+    assert state.long_edge == pytest.approx(1.05 * e.max())
+    grown = 1.1 * x0                                  # the surface grows: every edge by 10 %
+    state.step = 1
+    y = st.maybe_remesh(grown, state)
+    assert y is not grown and state.remeshes == 1
+
+
 def _closing_remesher(respect_frozen: bool, dhat: float):
     """improve_mesh followed by a defect: the top-sheet vertex nearest the axis of a pancake
     dropped to 0.05 d̂ above the bottom sheet (as a split midpoint or a smoothed vertex at a fold
@@ -370,6 +392,28 @@ def test_a_remesh_after_the_ramp_lands_on_the_constraints():
     assert y is not x0 and state.floor_remeshes == 1
     assert surface.surface_area(y, st.cells) == pytest.approx(A, rel=1e-12)
     assert surface.enclosed_volume(y, st.cells) == pytest.approx(V, rel=1e-12)
+
+
+def test_a_remesh_records_the_energy_change_of_the_new_mesh():
+    """Each remesh appends [step, Δe_total] to ``remesh_jumps`` (the summary's
+    ``remesh_energy_jumps``): the new mesh's energy, computed here by a model built afresh on
+    it, minus the last step's, in units of 8π; the state's energy becomes the new mesh's. For a
+    sliver on a level-2 sphere the change is a discretisation change, small against e_b ≈ 1."""
+    from fenics_membrane.stepper import FLOOR_BAND_DEG
+    x, c = _sliver_sphere(5.0 + 0.5 * FLOOR_BAND_DEG)
+    st = _remeshing_stepper(x, c)
+    x0 = st.model.mesh.x0
+    state = _state_at(st, x0)
+    state.phase, state.step, state.remeshes_after_ramp = "normal", 100, 2
+    state.energy = e_old = st.total_energy(x0)
+    y = st.maybe_remesh(x0, state)
+    assert y is not x0
+    fresh = MembraneMesh(y, st.cells)
+    e_new = DiscreteModel(fresh).energy(fresh.x0)
+    assert len(state.remesh_jumps) == 1 and state.remesh_jumps[0][0] == 100
+    assert state.remesh_jumps[0][1] == pytest.approx((e_new - e_old) / (8 * math.pi), rel=1e-9, abs=1e-14)
+    assert state.energy == pytest.approx(e_new, rel=1e-12)
+    assert 0 < abs(state.remesh_jumps[0][1]) < 0.05 * e_old / (8 * math.pi)
 
 
 def test_a_remesh_during_the_ramp_lands_on_the_ramps_current_targets():
