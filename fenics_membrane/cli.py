@@ -8,6 +8,7 @@
   fenics-membrane phase-diagram      the morphological phase diagram over an (a, v) grid
   fenics-membrane fig3               the symmetry-broken states of Fig. 3, both branches
   fenics-membrane status DIR...      where runs stand (a run directory or a sweep's), also while they go on
+  fenics-membrane stability DIR      kick a converged state N times, relax each: does it come back?
 
 Bad input gives one line ``fenics-membrane: error: ...`` and exit status 2; a failed run
 exit status 1; a run interrupted by Ctrl-C or SIGTERM keeps its checkpoint and writes its
@@ -123,6 +124,16 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--max-steps", type=_number(int), help="step limit per stage")
     f.add_argument("--stiffness", type=_number(float), help="container penalty μ_c (default 1e3)")
     f.add_argument("--out", default="results/fig3", help="output directory")
+    k = sub.add_parser("stability", help="kick a converged run's state N times and relax each: does it come back?")
+    k.add_argument("run_dir", metavar="DIR", help="a converged run directory (summary.json, shape.vtu, checkpoint.npz)")
+    k.add_argument("--kicks", type=_number(int), default=4, help="number of kicks, seeds 1..N (default 4)")
+    k.add_argument("--amplitude", type=_number(float), default=0.005,
+                   help="largest normal displacement of a kick (default 0.005)")
+    k.add_argument("--energy-tol", type=_number(float), default=1e-3, metavar="DELTA",
+                   help="a kick has come back if it ends within DELTA in e_total, in the same class (default 1e-3)")
+    k.add_argument("--workers", type=_number(int), default=1, help="parallel worker processes")
+    k.add_argument("--max-steps", type=_number(int), help="step limit per kick (default: the run's)")
+    k.add_argument("--out", help="output directory (default DIR/stability)")
     s = sub.add_parser("status", help="where runs stand: ended (from summary.json) or unfinished (from the checkpoint)")
     s.add_argument("dirs", nargs="+", metavar="DIR", help="a run directory, or a sweep's: every run below it")
     s.add_argument("--json", action="store_true", help="one JSON list instead of one line per run")
@@ -235,6 +246,9 @@ def main(argv=None) -> int:
         if args.command == "fig3":
             from .named_states import fig3_command
             return fig3_command(args)
+        if args.command == "stability":
+            from .stability import stability_command
+            return stability_command(args)
         if args.command == "status":
             from .status import status_command
             return status_command(args)

@@ -224,8 +224,8 @@ def _newer_than_source(path: str, source: str | None) -> bool:
 
 
 def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: bool = False,
-             ranks_per_point: int = 1, restarts: dict | None = None) -> dict:
-    """Run ``make_params(point)`` (a RunParams) for every point in ``OUT/case_name(point)``;
+             ranks_per_point: int = 1, restarts: dict | None = None, name=case_name) -> dict:
+    """Run ``make_params(point)`` (a RunParams) for every point in ``OUT/name(point)``;
     a point in ``restarts`` ({point: run directory}) continues from that directory's checkpoint.
 
     Points already finished with the same parameters (and, when continued, after their source's
@@ -247,16 +247,16 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
     if parallel.is_world_root():   # one rank decides what is finished, before anyone writes
         os.makedirs(out, exist_ok=True)
         for pt in points:
-            d = os.path.join(out, case_name(pt))
+            d = os.path.join(out, name(pt))
             p = make_params(pt).replace("output", out=d)
             if is_finished(d, p, accept_diverged) and _continued_after(d, restarts.get(pt)):
-                log.info("%s: finished earlier, skipped", case_name(pt))
+                log.info("%s: finished earlier, skipped", name(pt))
                 results[pt] = read_summary(d)
             else:
                 todo.append(pt)
                 own = _own_checkpoint(d, p, restarts.get(pt))
                 if own:
-                    log.info("%s: unfinished earlier, going on from its checkpoint", case_name(pt))
+                    log.info("%s: unfinished earlier, going on from its checkpoint", name(pt))
                     restarts[pt] = own
     if mpi:
         results, todo, restarts = parallel.broadcast((results, todo, restarts))
@@ -265,17 +265,17 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
         if todo and parallel.is_world_root():
             log.info("running %d point(s) on %d MPI group(s) of %d rank(s)", len(todo), n_groups, comm.size)
         for pt in parallel.deal(todo, g, n_groups):
-            d = os.path.join(out, case_name(pt))
+            d = os.path.join(out, name(pt))
             mine[pt] = _worker(make_params(pt).replace("output", out=d).to_dict(), d, comm, restarts.get(pt))
         done = parallel.gather(mine, comm)
         comm.Free()
         for pt in todo:
             results[pt] = done[pt]
             if parallel.is_world_root():
-                _log_done(case_name(pt), done[pt], t_start)
+                _log_done(name(pt), done[pt], t_start)
         return {pt: results[pt] for pt in points}
-    todo = [(pt, make_params(pt).replace("output", out=os.path.join(out, case_name(pt))),
-             os.path.join(out, case_name(pt))) for pt in todo]
+    todo = [(pt, make_params(pt).replace("output", out=os.path.join(out, name(pt))),
+             os.path.join(out, name(pt))) for pt in todo]
     if todo:
         log.info("running %d point(s) with %d worker(s)", len(todo), workers)
         ctx = multiprocessing.get_context("spawn")
@@ -293,7 +293,7 @@ def run_grid(points, make_params, out: str, workers: int = 1, accept_diverged: b
                 except Exception as e:   # worker process died
                     s = {"status": f"error: worker died: {e}"}
                 results[pt] = s
-                _log_done(case_name(pt), s, t0[pt])
+                _log_done(name(pt), s, t0[pt])
     return {pt: results[pt] for pt in points}
 
 
