@@ -12,9 +12,13 @@ is one ``simulation.run`` in ``OUT/kick_k`` through ``sweep.run_grid`` (resumabl
 Verdict, with Δ_k = e_total(kick k) − e_total(state) and tolerance δ (``energy_tol``):
 * ``stable``: every kick converged, without self-intersections, to the state's class with
   |Δ_k| ≤ δ (it comes back);
-* ``unstable``: some valid kick ended in another class or with Δ_k < −δ: a lower state lies
-  within the kick's reach, so the state is not a local minimum at this resolution;
-* ``undecided``: otherwise (a kick did not converge, or ended higher than δ above the state).
+* ``unstable``: some valid kick ended with Δ_k < −δ, or in another class with Δ_k ≤ δ: a lower
+  (or no higher) state lies within the kick's reach, so the state is not a local minimum at
+  this resolution;
+* ``undecided``: otherwise (a kick did not converge, or ended more than δ above the state: at
+  level 3 a kicked relaxation can converge to another stationary state of the same shape class
+  up to 10⁻² higher, because E_h depends on where the vertices sit along the surface;
+  docs/stability.md).
 ``energy_spread`` = max − min of e_total over the state and its valid kicks: the error bar
 that the landscape's flatness puts on the state's energy.
 """
@@ -87,7 +91,8 @@ def stability_rows(base: dict, kicks: dict, out: str) -> list[dict]:
 def stability_verdict(base: dict, rows: list[dict], energy_tol: float) -> dict:
     """The verdict of the module docstring, its reason, and the energy spread."""
     valid = [r for r in rows if _valid(r)]
-    moved = [r for r in valid if r["shape_class"] != base.get("shape_class") or r["delta_e_total"] < -energy_tol]
+    moved = [r for r in valid if r["delta_e_total"] < -energy_tol
+             or (r["shape_class"] != base.get("shape_class") and r["delta_e_total"] <= energy_tol)]
     energies = [base["e_total"]] + [r["e_total"] for r in valid]
     if moved:
         low = min(moved, key=lambda r: r["e_total"])

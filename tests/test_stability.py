@@ -24,14 +24,15 @@ def kick(k, de, cls="ellipsoid-like", converged=True, crossings=0, status="finis
     ([kick(1, 2e-4), kick(2, -7e-3, "axisymmetric")], "unstable", "kick 2 ended axisymmetric"),
     ([kick(1, -2e-3), kick(2, 1e-4)], "unstable", "kick 1 ended ellipsoid-like, e_total -2.00e-03"),
     ([kick(1, 1e-4, "axisymmetric")], "unstable", "kick 1 ended axisymmetric"),   # same energy, other class
+    ([kick(1, 1e-4), kick(2, 3e-3, "axisymmetric")], "undecided", "more than 0.001 above"),   # other class, higher
     ([kick(1, 1e-4), kick(2, -0.2, converged=False, status="diverged: step size collapsed")], "undecided",
      "1 of 2 kicks did not converge"),
     ([kick(1, 1e-4), kick(2, -0.1, crossings=3)], "undecided", "did not converge without self-intersections"),
     ([kick(1, 1e-4), kick(2, 3e-3)], "undecided", "more than 0.001 above"),
 ])
 def test_the_verdict_follows_the_documented_rule(rows, verdict, words):
-    """stable: all valid, same class, |Δ| ≤ δ; unstable: a valid kick in another class or lower
-    than −δ (it wins over invalid kicks: a lower state was found); undecided: otherwise.
+    """stable: all valid, same class, |Δ| ≤ δ; unstable: a valid kick lower than −δ, or in another
+    class not above +δ (it wins over invalid kicks: a lower state was found); undecided: otherwise.
     The spread counts the state and its valid kicks only."""
     v = stability_verdict(BASE, rows, 1e-3)
     assert v["verdict"] == verdict and words in v["reason"], v
