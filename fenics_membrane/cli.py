@@ -8,7 +8,7 @@
   fenics-membrane phase-diagram      the morphological phase diagram over an (a, v) grid
   fenics-membrane fig3               the symmetry-broken states of Fig. 3, both branches
   fenics-membrane status DIR...      where runs stand (a run directory or a sweep's), also while they go on
-  fenics-membrane stability DIR      kick a converged state N times, relax each: does it come back?
+  fenics-membrane stability DIR      kick a converged state N times (and once not), relax each: does it come back?
 
 Bad input gives one line ``fenics-membrane: error: ...`` and exit status 2; a failed run
 exit status 1; a run interrupted by Ctrl-C or SIGTERM keeps its checkpoint and writes its

@@ -8,14 +8,18 @@ shape displaced along its normals by the smooth field of ``surface.smooth_normal
 (largest displacement ``amplitude``), relaxed at the run's own (a, v) with the run's model (its
 parameters from the checkpoint, its contact length h: ``simulation.contact_length``). Each kick
 is one ``simulation.run`` in ``OUT/kick_k`` through ``sweep.run_grid`` (resumable, workers).
+``OUT/kick_0`` is the control: the same restart without a kick. The restart alone moves a
+level-3 state (BGN steps re-project the mesh, and E_h depends on where the vertices sit along
+the surface): the (1.1, 0.9) Table-1 state by +2.2·10⁻³, the ellipsoid-like (1.56, 0.7) one
+by +4.6·10⁻³ (docs/stability.md).
 
 Verdict, with Δ_k = e_total(kick k) − e_total(state) and tolerance δ (``energy_tol``):
-* ``stable``: every kick converged, without self-intersections, to the state's class with
-  |Δ_k| ≤ δ (it comes back);
+* ``stable``: the control and every kick converged, without self-intersections, to the
+  state's class with |Δ_k| ≤ δ (it comes back);
 * ``unstable``: some valid kick ended with Δ_k < −δ, or in another class with Δ_k ≤ δ: a lower
   (or no higher) state lies within the kick's reach, so the state is not a local minimum at
   this resolution;
-* ``undecided``: otherwise (a kick did not converge, or ended more than δ above the state: at
+* ``undecided``: otherwise (a kick or the control did not converge, or ended more than δ above the state: at
   level 3 a kicked relaxation can converge to another stationary state of the same shape class
   up to 10⁻² higher, because E_h depends on where the vertices sit along the surface;
   docs/stability.md).
@@ -88,8 +92,9 @@ def stability_rows(base: dict, kicks: dict, out: str) -> list[dict]:
     return rows
 
 
-def stability_verdict(base: dict, rows: list[dict], energy_tol: float) -> dict:
-    """The verdict of the module docstring, its reason, and the energy spread."""
+def stability_verdict(base: dict, rows: list[dict], energy_tol: float, control: dict | None = None) -> dict:
+    """The verdict of the module docstring, its reason, and the energy spread (``control``: the
+    unkicked restart's row, which must come back too for ``stable``)."""
     valid = [r for r in rows if _valid(r)]
     moved = [r for r in valid if r["delta_e_total"] < -energy_tol
              or (r["shape_class"] != base.get("shape_class") and r["delta_e_total"] <= energy_tol)]
@@ -99,6 +104,12 @@ def stability_verdict(base: dict, rows: list[dict], energy_tol: float) -> dict:
         verdict = "unstable"
         reason = (f"kick {low['kick']} ended {low['shape_class']}, e_total {low['delta_e_total']:+.2e} "
                   f"from the state's")
+    elif control is not None and not (_valid(control) and abs(control["delta_e_total"]) <= energy_tol
+                                      and control["shape_class"] == base.get("shape_class")):
+        verdict = "undecided"
+        reason = ("the unkicked restart (kick 0) does not stay: it ended "
+                  + (f"{control['shape_class']}, e_total {control['delta_e_total']:+.2e} from the state's"
+                     if _valid(control) else str(control.get("status"))))
     elif len(valid) < len(rows):
         verdict = "undecided"
         reason = f"{len(rows) - len(valid)} of {len(rows)} kicks did not converge without self-intersections"
@@ -121,7 +132,7 @@ def stability_figure(base: dict, rows: list[dict], verdict: dict, energy_tol: fl
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
     ax.axhspan(-energy_tol, energy_tol, color="0.9", label=f"±δ = {energy_tol:g}")
     ax.axhline(0.0, color="0.5", lw=0.8)
-    for r in rows:
+    for r in rows:   # (the control, kick 0, is drawn at k = 0 like the kicks)
         if r["delta_e_total"] is None:
             continue
         if not _valid(r):
@@ -131,7 +142,7 @@ def stability_figure(base: dict, rows: list[dict], verdict: dict, energy_tol: fl
             ax.plot(r["kick"], r["delta_e_total"], "o", mfc="C0" if same else "none", mec="C0" if same else "C3")
             ax.annotate(r["shape_class"] or "?", (r["kick"], r["delta_e_total"]), fontsize=7,
                         xytext=(4, 3), textcoords="offset points")
-    ax.set_xlabel("kick (seed)")
+    ax.set_xlabel("kick (seed; 0: the unkicked control)")
     ax.set_ylabel("e_total(kick) − e_total(state)")
     ax.set_title(f"(a, v) = ({base.get('a_target', base.get('a')):g}, {base.get('v_target', base.get('v')):g}), "
                  f"{base.get('shape_class')}: {verdict['verdict']}", fontsize=9)
@@ -144,7 +155,8 @@ def stability_figure(base: dict, rows: list[dict], verdict: dict, energy_tol: fl
 
 def stability_command(args) -> int:
     """``fenics-membrane stability DIR``: kick, relax, compare (module docstring). Writes
-    ``OUT/stability.json``, ``stability.csv``, ``stability.png``; exit 0 if every kick is valid."""
+    ``OUT/stability.json``, ``stability.csv`` (kick 0: the control), ``stability.png``; exit 0
+    if the control and every kick are valid."""
     run_dir = args.run_dir
     if args.kicks < 1:
         raise InputError(f"--kicks must be >= 1, got {args.kicks}")
@@ -154,21 +166,21 @@ def stability_command(args) -> int:
         raise InputError(f"--energy-tol must be > 0, got {args.energy_tol}")
     base, p = base_state(run_dir)
     out = args.out or os.path.join(run_dir, "stability")
-    kicks = run_grid(list(range(1, args.kicks + 1)),
-                     lambda k: kick_params(p, run_dir, k, args.amplitude, args.max_steps),
+    kicks = run_grid(list(range(0, args.kicks + 1)),
+                     lambda k: kick_params(p, run_dir, k, args.amplitude if k else 0.0, args.max_steps),
                      out, args.workers, name=kick_name)
-    rows = stability_rows(base, kicks, out)
-    verdict = stability_verdict(base, rows, args.energy_tol)
+    control, *rows = stability_rows(base, kicks, out)
+    verdict = stability_verdict(base, rows, args.energy_tol, control)
     report = {"run_dir": run_dir, "a": base.get("a_target"), "v": base.get("v_target"),
               "amplitude": args.amplitude, "energy_tol": args.energy_tol,
               "state": {k: base.get(k) for k in ("e_total", "e_b", "shape_class", "axisymmetry_deviation", "n_vertices",
                                         "min_angle_deg")},
-              **verdict, "kicks": rows}
+              **verdict, "control": control, "kicks": rows}
     with open(os.path.join(out, "stability.json"), "w") as f:
         json.dump(report, f, indent=1)
-    write_csv(rows, os.path.join(out, "stability.csv"), STABILITY_COLUMNS)
-    stability_figure(base, rows, verdict, args.energy_tol, os.path.join(out, "stability.png"))
+    write_csv([control] + rows, os.path.join(out, "stability.csv"), STABILITY_COLUMNS)
+    stability_figure(base, [control] + rows, verdict, args.energy_tol, os.path.join(out, "stability.png"))
     print(f"stability of {run_dir}: {verdict['verdict']} ({verdict['reason']}); e_total {base['e_total']:.7f}, "
           f"spread {verdict['energy_spread']:.2e} over the state and its valid kicks; "
           f"{os.path.join(out, 'stability.json')}")
-    return 0 if all(_valid(r) for r in rows) else 1
+    return 0 if all(_valid(r) for r in [control] + rows) else 1

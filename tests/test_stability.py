@@ -40,10 +40,25 @@ def test_the_verdict_follows_the_documented_rule(rows, verdict, words):
     assert v["energy_spread"] == pytest.approx(max(valid + [2.0]) - min(valid + [2.0]), abs=1e-15)
 
 
+@pytest.mark.parametrize("control, rows, verdict, words", [
+    (kick(0, 5e-4), [kick(1, 2e-4)], "stable", "came back"),
+    (kick(0, 4.6e-3), [kick(1, 2e-4)], "undecided", "unkicked restart (kick 0) does not stay: it ended ellipsoid-like, e_total +4.60e-03"),
+    (kick(0, 1e-4, "axisymmetric"), [kick(1, 2e-4)], "undecided", "does not stay: it ended axisymmetric"),
+    (kick(0, 0.0, converged=False, status="finished"), [kick(1, 2e-4)], "undecided", "does not stay: it ended finished"),
+    (kick(0, 4.6e-3), [kick(1, -8e-3, "axisymmetric")], "unstable", "kick 1 ended axisymmetric"),   # a lower state wins
+])
+def test_stable_needs_the_unkicked_control_to_stay(control, rows, verdict, words):
+    """The restart alone (kick 0) can move a level-3 state by 10⁻³: a kick that 'comes back'
+    means nothing unless the control does too; a lower state found by a kick still counts."""
+    v = stability_verdict(BASE, rows, 1e-3, control)
+    assert v["verdict"] == verdict and words in v["reason"], v
+
+
 def test_stability_kicks_the_runs_state_with_its_model_and_resumes(tmp_path):
-    """Each kick is the run's final shape, kicked with seed k, relaxed at the run's (a, v) with
-    the run's parameters and contact length; the table, report and figure are written; a second
-    call runs nothing again. Not converged within the step cap: 'undecided', exit status 1."""
+    """Each kick is the run's final shape, kicked with seed k (kick 0: not kicked, the control),
+    relaxed at the run's (a, v) with the run's parameters and contact length; the table, report
+    and figure are written; a second call runs nothing again. Not converged within the step
+    cap: 'undecided', exit status 1."""
     base = str(tmp_path / "base")
     rc, _, err = cli("run", "--area", "1.1", "--volume", "0.9", "--level", "2", "--contact", "--ramp-steps", "3",
                      "--stiffness", "2e3", "--max-steps", "200", "--tol", "1e-3", "--no-picture", "--quiet", "--out", base)
@@ -59,20 +74,22 @@ def test_stability_kicks_the_runs_state_with_its_model_and_resumes(tmp_path):
     assert rep["verdict"] == "undecided" and rep["state"]["e_total"] == s["e_total"]
     assert f"stability of {base}: undecided" in out
     h_base = read_checkpoint(base)[2]["contact_h"]
-    for k in (1, 2):
+    assert rep["control"]["kick"] == 0 and len(rep["kicks"]) == 2
+    for k in (0, 1, 2):
         d = os.path.join(st, f"kick_{k}")
         with open(os.path.join(d, "sweep_params.json")) as f:
             p = json.load(f)
         assert p["initial"]["mesh"] == os.path.join(os.path.abspath(base), "shape.vtu") and p["initial"]["keep_size"]
-        assert p["initial"]["perturb"] == 0.004 and p["initial"]["perturb_seed"] == k
+        assert p["initial"]["perturb"] == (0.004 if k else 0.0) and p["initial"]["perturb_seed"] == k
         assert p["container"]["stiffness"] == 2e3 and p["contact"]["enabled"] and p["stepper"]["tol"] == 1e-3
         assert p["stepper"]["max_steps"] == 2
         with open(os.path.join(d, "summary.json")) as f:
             ks = json.load(f)
         assert ks["contact_h"] == h_base and ks["n_steps"] == 2
-        assert rep["kicks"][k - 1]["delta_e_total"] == pytest.approx(ks["e_total"] - s["e_total"], abs=1e-15)
+        row = rep["kicks"][k - 1] if k else rep["control"]
+        assert row["delta_e_total"] == pytest.approx(ks["e_total"] - s["e_total"], abs=1e-15)
     with open(os.path.join(st, "stability.csv")) as f:
-        assert [r["kick"] for r in csv.DictReader(f)] == ["1", "2"]
+        assert [r["kick"] for r in csv.DictReader(f)] == ["0", "1", "2"]
     assert os.path.getsize(os.path.join(st, "stability.png")) > 0
     mtime = os.path.getmtime(os.path.join(st, "kick_1", "summary.json"))
     rc, _, err = cli("stability", base, "--kicks", "2", "--amplitude", "0.004", "--max-steps", "2")
