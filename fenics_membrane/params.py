@@ -165,10 +165,12 @@ class StepperParams:
     bgn_stall_steps: int = 40      # after the ramp, BGN steps without a 0.7x drop of the residual before normal-only
     min_angle_deg: float = 5.0     # smallest triangle angle allowed
     anderson_depth: int = 5        # Anderson mixing of normal-only steps (0: off)
+    start_phase: str = "bgn"       # bgn | normal: normal-only steps from the first step (keeps a converged start's mesh gauge)
     remesh_min_angle_deg: float = 0.0  # remesh when a triangle angle falls below this (0: never)
 
     def __post_init__(self):
         _check(self.scheme in ("bgn", "dziuk"), f"scheme must be bgn or dziuk, got {self.scheme!r}")
+        _check(self.start_phase in ("bgn", "normal"), f"start_phase must be bgn or normal, got {self.start_phase!r}")
         _check(isinstance(self.max_steps, int) and self.max_steps >= 0,
                f"max_steps must be a non-negative integer, got {self.max_steps}")
         _positive("tol", self.tol, "stationarity tolerance")

@@ -6,12 +6,13 @@ of magnitude smaller than an edge (docs/symmetry_breaking.md, seventeenth and ei
 sessions). This module makes that test one command. Kick k (seed k = 1…N) is the run's final
 shape displaced along its normals by the smooth field of ``surface.smooth_normal_perturbation``
 (largest displacement ``amplitude``), relaxed at the run's own (a, v) with the run's model (its
-parameters from the checkpoint, its contact length h: ``simulation.contact_length``). Each kick
+parameters from the checkpoint, its contact length h: ``simulation.contact_length``), in
+normal-only steps from the first step (``stepper.start_phase``), which keep the state's mesh
+gauge (BGN steps re-project the mesh, and the state then converges elsewhere). Each kick
 is one ``simulation.run`` in ``OUT/kick_k`` through ``sweep.run_grid`` (resumable, workers).
-``OUT/kick_0`` is the control: the same restart without a kick. The restart alone moves a
-level-3 state (BGN steps re-project the mesh, and E_h depends on where the vertices sit along
-the surface): the (1.1, 0.9) Table-1 state by +2.2·10⁻³, the ellipsoid-like (1.56, 0.7) one
-by +4.6·10⁻³ (docs/stability.md).
+``OUT/kick_0`` is the control: the same restart without a kick. Restarted with BGN steps, five
+of six level-3 states moved by +1.9·10⁻³ to +9.4·10⁻³ (E_h depends on where the vertices sit
+along the surface; docs/stability.md); with normal-only steps the control stays.
 
 Verdict, with Δ_k = e_total(kick k) − e_total(state) and tolerance δ (``energy_tol``):
 * ``stable``: the control and every kick converged, without self-intersections, to the
@@ -67,7 +68,7 @@ def kick_params(p: RunParams, run_dir: str, k: int, amplitude: float, max_steps:
     """The run's parameters, started from its shape.vtu as it is, kicked with seed ``k``."""
     p = p.replace("initial", mesh=os.path.join(os.path.abspath(run_dir), "shape.vtu"), keep_size=True,
                   refine=0, shape="sphere", perturb=amplitude, perturb_seed=k)
-    st = {"ramp_steps": KICK_RAMP_STEPS}
+    st = {"ramp_steps": KICK_RAMP_STEPS, "start_phase": "normal"}
     if max_steps is not None:
         st["max_steps"] = max_steps
     return p.replace("stepper", **st).replace("output", picture=False)

@@ -548,6 +548,12 @@ class Stepper:
                 state.volume0 = surface.enclosed_volume(x, self.cells)
                 if on_step is not None:
                     on_step(x, self.cells, state)      # the caller's copy must follow the new cells
+            if p.start_phase == "normal" and state.phase == "bgn" and p.scheme != "dziuk":
+                # a converged start relaxed again (a stability test's kick, its control): BGN's first
+                # steps re-project the mesh and the state converges elsewhere — +1.9e-3 to +9.4e-3
+                # in e_total for five of six level-3 states restarted unkicked; normal-only steps
+                # keep its mesh gauge and come back (docs/stability.md)
+                self._enter_normal(state, smallest_angle_deg(x, self.cells), 0, "start_phase normal")
         while state.step < p.max_steps:
             ramp_done = not self.ramping(state)
             if ramp_done and state.stationarity < p.tol:

@@ -82,10 +82,10 @@ def test_stability_kicks_the_runs_state_with_its_model_and_resumes(tmp_path):
         assert p["initial"]["mesh"] == os.path.join(os.path.abspath(base), "shape.vtu") and p["initial"]["keep_size"]
         assert p["initial"]["perturb"] == (0.004 if k else 0.0) and p["initial"]["perturb_seed"] == k
         assert p["container"]["stiffness"] == 2e3 and p["contact"]["enabled"] and p["stepper"]["tol"] == 1e-3
-        assert p["stepper"]["max_steps"] == 2
+        assert p["stepper"]["max_steps"] == 2 and p["stepper"]["start_phase"] == "normal"
         with open(os.path.join(d, "summary.json")) as f:
             ks = json.load(f)
-        assert ks["contact_h"] == h_base and ks["n_steps"] == 2
+        assert ks["contact_h"] == h_base and ks["n_steps"] == (1 if k == 0 else 2)   # the control stays at once
         row = rep["kicks"][k - 1] if k else rep["control"]
         assert row["delta_e_total"] == pytest.approx(ks["e_total"] - s["e_total"], abs=1e-15)
     with open(os.path.join(st, "stability.csv")) as f:
@@ -109,3 +109,23 @@ def test_stability_refuses_what_it_cannot_test(tmp_path):
     for opt, val in (("--kicks", "0"), ("--amplitude", "0"), ("--energy-tol", "-1")):
         rc, _, err = cli("stability", run, opt, val)
         assert rc == 2 and opt in error_line(err)
+
+
+def test_a_converged_confined_state_comes_back_from_its_kicks(tmp_path):
+    """The (1.1, 0.9) invagination (the paper's Table 1, level 2 here) is a stable state. Its
+    restart in normal-only steps (``start_phase`` normal, what the kicks use) stays put: one
+    step, e_total to rounding; kicked by 0.004 (about h/60) it comes back within 1e-4, so the
+    verdict is 'stable'. (Restarted with BGN steps, the same state leaves: at the angle floor
+    after 10 steps, e_total 2.085 against 1.714.)"""
+    base = str(tmp_path / "base")
+    rc, _, err = cli("run", "--area", "1.1", "--volume", "0.9", "--level", "2", "--ramp-steps", "20",
+                     "--no-picture", "--quiet", "--out", base)
+    assert rc == 0, err
+    rc, out, err = cli("stability", base, "--kicks", "2", "--amplitude", "0.004", "--workers", "2")
+    assert rc == 0, err
+    with open(os.path.join(base, "stability", "stability.json")) as f:
+        rep = json.load(f)
+    assert rep["verdict"] == "stable", rep["reason"]
+    assert rep["control"]["n_steps"] == 1 and abs(rep["control"]["delta_e_total"]) < 1e-12
+    assert all(r["n_steps"] > 5 and abs(r["delta_e_total"]) < 1e-4 for r in rep["kicks"])
+    assert rep["energy_spread"] < 1e-4
