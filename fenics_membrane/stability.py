@@ -141,8 +141,10 @@ def stability_figure(base: dict, rows: list[dict], verdict: dict, energy_tol: fl
         else:
             same = r["shape_class"] == base.get("shape_class")
             ax.plot(r["kick"], r["delta_e_total"], "o", mfc="C0" if same else "none", mec="C0" if same else "C3")
-            ax.annotate(r["shape_class"] or "?", (r["kick"], r["delta_e_total"]), fontsize=7,
-                        xytext=(4, 3), textcoords="offset points")
+            ax.annotate(f"{r['shape_class'] or '?'} {r['delta_e_total']:+.1e}", (r["kick"], r["delta_e_total"]),
+                        fontsize=7, xytext=(4, 3), textcoords="offset points")
+    ax.set_xticks([r["kick"] for r in rows])
+    ax.margins(x=0.3)
     ax.set_xlabel("kick (seed; 0: the unkicked control)")
     ax.set_ylabel("e_total(kick) − e_total(state)")
     ax.set_title(f"(a, v) = ({base.get('a_target', base.get('a')):g}, {base.get('v_target', base.get('v')):g}), "
