@@ -145,6 +145,15 @@ def contact_length(p: RunParams, x, cells) -> float:
     return mean_edge
 
 
+def penalty_terms(p: RunParams, contact_h: float):
+    """The run's penalty terms (container, self-contact barrier of length h = ``contact_h``,
+    hinge barrier) and, in the stepper's order, the list of those that are on (a disabled
+    container contributes zeros and stays in the list)."""
+    container, contact, hinge = Container(p.container), SelfContact(p.contact, h=contact_h), HingeBarrier(p.contact)
+    on = [container] + ([contact] if p.contact.enabled else []) + ([hinge] if hinge.enabled else [])
+    return (container, contact, hinge), on
+
+
 def shape_report(x, cells, container_radius: float = 1.0) -> dict:
     """The summary's shape fields: ``measurements`` (L1…h3), ``axisymmetry_deviation``,
     ``invagination``, ``shape_analysis`` (axis, profile, classification details), ``shape_class``."""
@@ -241,20 +250,17 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
     mesh = MembraneMesh(x, cells)
     x, cells = mesh.x0, mesh.cells
     model = DiscreteModel(mesh)
-    container = Container(p.container)
     if state is None:
         state = StepState(tau=p.stepper.tau0, area0=surface.surface_area(x, cells),
                           volume0=surface.enclosed_volume(x, cells))
     if not state.contact_h:   # the barrier range is fixed by the start, also on restart
         state.contact_h = contact_h
-    contact = SelfContact(p.contact, h=state.contact_h)
+    (container, contact, hinge), penalties = penalty_terms(p, state.contact_h)
     if p.contact.enabled and (count_self_intersections(x, cells) or not math.isfinite(contact.energy(x, cells))):
         raise InputError("the starting shape intersects itself or has touching sheets, which the "
                          "self-contact barrier cannot separate; start from a shape with open gaps")
-    hinge = HingeBarrier(p.contact)
     for barrier in (contact, hinge):                     # a restart goes on counting
         barrier.restore_counts(state.barrier_counts)
-    penalties = [container] + ([contact] if p.contact.enabled else []) + ([hinge] if hinge.enabled else [])
     stepper = Stepper(model, penalties, p.target, p.stepper, LinearSolver(p.solver, comm),
                       model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
     t_setup = time.perf_counter() - t_start

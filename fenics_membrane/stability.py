@@ -35,7 +35,7 @@ import os
 from .errors import InputError
 from .io import read_checkpoint
 from .params import RunParams
-from .sweep import read_summary, run_grid, write_csv
+from .sweep import invalid_reason, read_summary, run_grid, write_csv
 
 __all__ = ["STABILITY_COLUMNS", "kick_params", "stability_rows", "stability_verdict", "stability_command"]
 
@@ -55,10 +55,9 @@ def base_state(run_dir: str) -> tuple[dict, RunParams]:
     s = read_summary(run_dir)
     if s is None:
         raise InputError(f"{run_dir}: no summary.json (not a finished run directory)")
-    if not (s.get("status") == "finished" and s.get("converged") and s.get("self_intersections") == 0):
-        raise InputError(f"{run_dir}: a stability test needs a converged run without self-intersections; this one "
-                         f"ended {s.get('status')}, converged {s.get('converged')}, "
-                         f"{s.get('self_intersections')} self-intersections")
+    if not _valid(s):
+        raise InputError(f"{run_dir}: a stability test needs a converged run without self-intersections; this "
+                         f"one: {invalid_reason(s)}")
     if not os.path.exists(os.path.join(run_dir, "shape.vtu")):
         raise InputError(f"{run_dir}: no shape.vtu")
     return s, RunParams.from_dict(read_checkpoint(run_dir)[3])
@@ -75,7 +74,8 @@ def kick_params(p: RunParams, run_dir: str, k: int, amplitude: float, max_steps:
 
 
 def _valid(s: dict) -> bool:
-    return s.get("status") == "finished" and bool(s.get("converged")) and s.get("self_intersections") == 0
+    """Ended normally, converged, without self-intersections (``sweep.invalid_reason``)."""
+    return invalid_reason(s) is None
 
 
 def stability_rows(base: dict, kicks: dict, out: str) -> list[dict]:
@@ -172,7 +172,8 @@ def stability_command(args) -> int:
     kicks = run_grid(list(range(0, args.kicks + 1)),
                      lambda k: kick_params(p, run_dir, k, args.amplitude if k else 0.0, args.max_steps),
                      out, args.workers, name=kick_name)
-    control, *rows = stability_rows(base, kicks, out)
+    all_rows = stability_rows(base, kicks, out)
+    control, *rows = all_rows
     verdict = stability_verdict(base, rows, args.energy_tol, control)
     report = {"run_dir": run_dir, "a": base.get("a_target"), "v": base.get("v_target"),
               "amplitude": args.amplitude, "energy_tol": args.energy_tol,
@@ -181,9 +182,9 @@ def stability_command(args) -> int:
               **verdict, "control": control, "kicks": rows}
     with open(os.path.join(out, "stability.json"), "w") as f:
         json.dump(report, f, indent=1)
-    write_csv([control] + rows, os.path.join(out, "stability.csv"), STABILITY_COLUMNS)
-    stability_figure(base, [control] + rows, verdict, args.energy_tol, os.path.join(out, "stability.png"))
+    write_csv(all_rows, os.path.join(out, "stability.csv"), STABILITY_COLUMNS)
+    stability_figure(base, all_rows, verdict, args.energy_tol, os.path.join(out, "stability.png"))
     print(f"stability of {run_dir}: {verdict['verdict']} ({verdict['reason']}); e_total {base['e_total']:.7f}, "
           f"spread {verdict['energy_spread']:.2e} over the state and its valid kicks; "
           f"{os.path.join(out, 'stability.json')}")
-    return 0 if all(_valid(r) for r in [control] + rows) else 1
+    return 0 if all(_valid(r) for r in all_rows) else 1

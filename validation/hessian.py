@@ -33,23 +33,16 @@ RIGID_TOL = 1e-10
 
 
 def _setup(run_dir: str):
-    """The run's final mesh, its model and penalty terms (as ``simulation.run`` builds them)."""
-    from fenics_membrane.container import Container
-    from fenics_membrane.contact import SelfContact
-    from fenics_membrane.hinge import HingeBarrier
+    """The run's final mesh, its model and penalty terms (``simulation.penalty_terms``)."""
     from fenics_membrane.io import read_checkpoint
     from fenics_membrane.mesh import MembraneMesh
     from fenics_membrane.model import DiscreteModel
     from fenics_membrane.params import RunParams
+    from fenics_membrane.simulation import penalty_terms
     x, cells, state, params = read_checkpoint(run_dir)
     p = RunParams.from_dict(params)
     mesh = MembraneMesh(x, cells)
-    penalties = [Container(p.container)]
-    if p.contact.enabled:
-        penalties.append(SelfContact(p.contact, h=state["contact_h"]))
-    hinge = HingeBarrier(p.contact)
-    if hinge.enabled:
-        penalties.append(hinge)
+    _, penalties = penalty_terms(p, state["contact_h"])
     return mesh.x0.copy(), mesh.cells, DiscreteModel(mesh), penalties, p
 
 
