@@ -19,12 +19,15 @@ def test_a_stable_free_vesicle_has_a_positive_normal_hessian_led_by_an_l2_mode(n
     """Continuum: the prolate is the stable minimum at ν = 0.98 (Seifert, Berndl & Lipowsky 1991)
     and its softest shape mode, A and V held and rigid motions removed, is the l = 2 deformation
     towards the oblate (on the sphere −Δ Y_lm = l(l+1) Y_lm: wavenumber² 6). Both hold for the
-    normal Hessian of the discrete model; the mode's largest share is spread (no vertex mode)."""
+    normal Hessian of the discrete model; the mode's largest share is spread (no vertex mode).
+    About the long axis it is the m = 2 mode, the triaxial path towards the oblate: the l = 2,
+    m = 0 mode changes the elongation, which A and V fix, and m = 1 is nearly a rotation."""
     r = second_variation(near_sphere, n_modes=3)
     assert r["normal_force_rms"] < 1e-6
     assert r["normal_negative"] == 0
     low = r["normal_modes"][0]
     assert low["mu"] > 0 and 5 < low["wavenumber2"] < 8 and low["localisation"] < 3
+    assert low["azimuthal_m"] == 2 and max(low["azimuthal_power"]) > 0.9
     assert r["normal_modes"][1]["mu"] > 5 * low["mu"]          # the next modes are l ≥ 3 or stiffer
 
 

@@ -23,10 +23,12 @@ a slit neck) goes through μ = 0.
 
 Cost: the columns are differenced in groups of vertices whose gradients' supports do not
 overlap (``column_groups``: a colouring of the square of the interaction pattern — mesh 2-rings
-and the penalties' own couplings), so 2·(number of groups) gradient evaluations, ≈ 2·60 for
-the normal Hessian and 3× that for the full one, against 2N and 6N one column at a time; then
-a dense eigenproblem (level 4, 3600 vertices: ≈ 1 min for the normal Hessian, the full one
-dense 10800² is not practical).
+and the penalties' own couplings), so 2·(number of groups) gradient evaluations for the normal
+Hessian and 3× that for the full one, against 2N and 6N one column at a time. The groups
+number ≈ 36 on a mesh without contact (at every level) and 84–118 for the confined states with
+contact. Then a dense eigenproblem: the normal Hessian takes ≈ 20 s at level 3 and ≈ 75 s at
+level 4 (3600 vertices); the full one at level 3 ≈ 10 s, at level 4 (dense 10800²) it is not
+practical.
 """
 from __future__ import annotations
 

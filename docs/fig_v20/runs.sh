@@ -30,6 +30,8 @@ run --area 1.58 --volume 0.7 --mesh $R/L4/G4/shape.vtu --keep-size --ramp-steps 
 printf '[stepper]\nstart_phase = "normal"\n' > $R/normal_start.toml
 run --area 1.58 --volume 0.7 --mesh $R/L4/G4/shape.vtu --keep-size --ramp-steps 20 $M --max-steps 4000 \
     --config $R/normal_start.toml --out $R/L4/En1.58
+run --area 1.595 --volume 0.7 --mesh $R/L4/G4/shape.vtu --keep-size --ramp-steps 10 $M --max-steps 4000 --out $R/L4/E1.595
+run --area 1.595 --volume 0.7 --mesh $R/L4/E1.59/shape.vtu --keep-size --ramp-steps 10 $M --max-steps 3000 --out $R/L4/A1.595
 run --area 1.6 --volume 0.68 --mesh $R/L4/G4/shape.vtu --keep-size --ramp-steps 20 $M --max-steps 4000 --out $R/L4/Ev0.68
 # the normal Hessian of every state (level 3: ≈ 20 s, level 4: ≈ 75 s each)
 for d in $R/L3/ga1.5 $R/L3/ga1.52 $R/L3/ga1.54 $R/L3/ga1.56 $R/L3/ca1.57 $R/L3/ca1.58 $R/L3/da1.54 $R/L3/da1.56 \
