@@ -51,7 +51,8 @@ def main(root, png):
             ax1.plot(a, mu, "o-", color=colour, label=f"level {level}, axisymmetric states")
             if len(a) >= 2:
                 a0 = a[-1] - mu[-1] * (a[-1] - a[-2]) / (mu[-1] - mu[-2])
-                ax1.plot([a[-1], a0], [mu[-1], 0], ":", color=colour)
+                ax1.plot([a[-1], a0], [mu[-1], 0], ":", color=colour,
+                         label=f"level {level}: line through the last two (an upper bound)")
                 ax1.annotate(f"{a0:.3f}", (a0, 0), textcoords="offset points", xytext=(-12, 8), color=colour)
         for s, _ in runs:
             ell = s["axisymmetry_deviation"] >= AXISYMMETRIC

@@ -33,6 +33,8 @@ run --area 1.58 --volume 0.7 --mesh $R/L4/G4/shape.vtu --keep-size --ramp-steps 
 run --area 1.595 --volume 0.7 --mesh $R/L4/G4/shape.vtu --keep-size --ramp-steps 10 $M --max-steps 4000 --out $R/L4/E1.595
 run --area 1.595 --volume 0.7 --mesh $R/L4/E1.59/shape.vtu --keep-size --ramp-steps 10 $M --max-steps 3000 --out $R/L4/A1.595
 run --area 1.6 --volume 0.68 --mesh $R/L4/G4/shape.vtu --keep-size --ramp-steps 20 $M --max-steps 4000 --out $R/L4/Ev0.68
+run --area 1.6 --volume 0.69 --mesh $R/L4/G4/shape.vtu --keep-size --ramp-steps 10 $M --max-steps 3000 --out $R/L4/Ev0.69
+run --area 1.6 --volume 0.69 --mesh $R/L4/Ev0.68/shape.vtu --keep-size --ramp-steps 10 $M --max-steps 3000 --out $R/L4/Av0.69
 # the normal Hessian of every state (level 3: ≈ 20 s, level 4: ≈ 75 s each)
 for d in $R/L3/ga1.5 $R/L3/ga1.52 $R/L3/ga1.54 $R/L3/ga1.56 $R/L3/ca1.57 $R/L3/ca1.58 $R/L3/da1.54 $R/L3/da1.56 \
          $R/L3/da1.58 $R/G3 $R/L4/*/; do
