@@ -53,7 +53,7 @@ def surface_reader(x, cells, n_near: int = 3):
     from fenics_membrane.proximity import closest_point_triangle
     ptr, faces = surface.vertex_faces(cells, len(x))
     val = np.diff(ptr)
-    pad = np.array([faces[ptr[k] + np.minimum(np.arange(val.max()), val[k] - 1)] for k in range(len(x))])
+    pad = faces[ptr[:-1, None] + np.minimum(np.arange(val.max()), val[:, None] - 1)]   # (N, max valence), last repeated
     tree = cKDTree(x)
 
     def read(points, f):
@@ -150,7 +150,7 @@ def differenced_hessian(grad, x, directions, P, groups, eps: float = 1e-6) -> np
             d = np.zeros_like(x)
             d[g] = eps * directions[g, a]
             diff = (grad(x + d) - grad(x - d)) / (2 * eps)
-            col = np.einsum("ibj,ij->ib", directions, diff) if k > 1 else np.einsum("ij,ij->i", diff, directions[:, 0])[:, None]
+            col = np.einsum("ibj,ij->ib", directions, diff)
             H[Pg.row * k + np.arange(k)[:, None], (g[Pg.col] * k + a)] = col[Pg.row].T
     return 0.5 * (H + H.T)
 
