@@ -38,22 +38,27 @@ class AndersonMixer:
         return (self._x[-1] + self._f[-1] - (dX + dF) @ gamma).reshape(x.shape)
 
 
-def project_constraints(x, cells, area: float, volume: float | None, iterations: int = 30, mobile=None):
-    """Move x along the area/volume gradients until A(x) = area (and V(x) = volume):
-    x += Σ_j μ_j G_j, G = (∇A, ∇V) restricted to the ``mobile`` vertices ((N,) bool; None or
-    none mobile: all), μ from the Gauss–Newton system (G_i · G_j) μ = −(A − area, V − volume)."""
+def project_constraints(x, cells, held, iterations: int = 30, mobile=None):
+    """Move x along the held quantities' gradients until each c_j(x) = t_j (``held``: a list of
+    (c_j, ∇c_j, t_j), e.g. area, volume, an order parameter; ``area_volume`` builds the first two):
+    x += Σ_j μ_j G_j, G_j = ∇c_j restricted to the ``mobile`` vertices ((N,) bool; None or
+    none mobile: all), μ from the Gauss–Newton system (G_i · G_j) μ = −(c − t).
+    Tolerance 10⁻¹³ relative, absolute below |t| = 1."""
+    scale = np.maximum(np.abs([t for _, _, t in held]), 1.0)
     for _ in range(iterations):
-        G = [surface.area_gradient(x, cells)]
-        res = [surface.surface_area(x, cells) - area]
-        if volume is not None:
-            G.append(surface.volume_gradient(x, cells))
-            res.append(surface.enclosed_volume(x, cells) - volume)
+        G = [grad(x, cells) for _, grad, _ in held]
         if mobile is not None and mobile.any():
             G = [g * mobile[:, None] for g in G]
-        res = np.array(res)
-        if np.all(np.abs(res) <= 1e-13 * np.abs([area] + ([volume] if volume is not None else []))):
+        res = np.array([c(x, cells) - t for c, _, t in held])
+        if np.all(np.abs(res) <= 1e-13 * scale):
             break
         J = np.array([[np.sum(a * b) for b in G] for a in G])
         mu = np.linalg.solve(J, -res)
         x = x + sum(m * g for m, g in zip(mu, G))
     return x
+
+
+def area_volume(area: float, volume: float | None = None) -> list:
+    """``project_constraints``' held list for A(x) = area (and V(x) = volume)."""
+    return [(surface.surface_area, surface.area_gradient, area)] + (
+        [] if volume is None else [(surface.enclosed_volume, surface.volume_gradient, volume)])

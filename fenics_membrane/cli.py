@@ -9,6 +9,7 @@
   fenics-membrane fig3               the symmetry-broken states of Fig. 3, both branches
   fenics-membrane status DIR...      where runs stand (a run directory or a sweep's), also while they go on
   fenics-membrane stability DIR      kick a converged state N times (and once not), relax each: does it come back?
+  fenics-membrane profile DIR --q …  the energy profile along the quadrupole order parameter Q from a converged state
 
 Bad input gives one line ``fenics-membrane: error: ...`` and exit status 2; a failed run
 exit status 1; a run interrupted by Ctrl-C or SIGTERM keeps its checkpoint and writes its
@@ -83,6 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--perturb", type=_number(float), metavar="AMP",
                    help="stability test: add a smooth normal displacement of largest size AMP to the start")
     r.add_argument("--perturb-seed", type=_number(int), metavar="N", help="its random modes (default 1)")
+    r.add_argument("--quadrupole", type=_number(float), metavar="Q",
+                   help="hold the quadrupole order parameter Q at this value (energy profiles along "
+                        "symmetry breaking; axis and direction: [quadrupole] in --config, default from the start shape)")
     r.add_argument("--config", help="TOML configuration file (see 'fenics-membrane config')")
     r.add_argument("--out", help="output directory")
     r.add_argument("--restart", metavar="DIR", help="continue the run saved in DIR")
@@ -134,6 +138,14 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--workers", type=_number(int), default=1, help="parallel worker processes")
     k.add_argument("--max-steps", type=_number(int), help="step limit per kick (default: the run's)")
     k.add_argument("--out", help="output directory (default DIR/stability)")
+    q = sub.add_parser("profile", help="energy profile e(Q*) along the quadrupole order parameter from a converged state")
+    q.add_argument("run_dir", metavar="DIR", help="a converged run directory (summary.json, shape.vtu, checkpoint.npz)")
+    q.add_argument("--q", required=True, metavar="Q1,Q2,…",
+                   help="the held values Q*, walked in the order given (or start:stop:step, ascending)")
+    q.add_argument("--area", type=_number(float), metavar="a", help="target area (default: the run's)")
+    q.add_argument("--volume", type=_number(float), metavar="v", help="target volume (default: the run's)")
+    q.add_argument("--max-steps", type=_number(int), help="step limit per point (default: the run's)")
+    q.add_argument("--out", help="output directory (default DIR/profile)")
     s = sub.add_parser("status", help="where runs stand: ended (from summary.json) or unfinished (from the checkpoint)")
     s.add_argument("dirs", nargs="+", metavar="DIR", help="a run directory, or a sweep's: every run below it")
     s.add_argument("--json", action="store_true", help="one JSON list instead of one line per run")
@@ -174,6 +186,8 @@ def params_from_args(args):
     p = p.replace("stepper", **st) if st else p
     if args.solver:
         p = p.replace("solver", method=args.solver)
+    if args.quadrupole is not None:
+        p = p.replace("quadrupole", target=args.quadrupole)
     outd = {}
     if args.out:
         outd["out"] = args.out
@@ -249,6 +263,9 @@ def main(argv=None) -> int:
         if args.command == "stability":
             from .stability import stability_command
             return stability_command(args)
+        if args.command == "profile":
+            from .profile import profile_command
+            return profile_command(args)
         if args.command == "status":
             from .status import status_command
             return status_command(args)

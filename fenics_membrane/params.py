@@ -137,6 +137,34 @@ class ContactParams:
                f"contact.exclusion_rings must be an integer >= 1, got {self.exclusion_rings}")
 
 
+def _unit_vector_or_unset(name, value, meaning):
+    if value is None:
+        return
+    ok = (isinstance(value, (list, tuple)) and len(value) == 3
+          and all(isinstance(c, (int, float)) and math.isfinite(c) for c in value))
+    _check(ok and math.hypot(*value) > 0, f"{name} ({meaning}) must be three numbers, not all 0, got {value}")
+
+
+@dataclass(frozen=True)
+class QuadrupoleParams:
+    """The quadrupole order parameter Q = (1/4π) ∫ ((y·e₁)² − (y·e₂)²) dA about the symmetry
+    axis n̂ (y = x − the area centroid, e₂ = n̂ × e₁) held at ``target`` like A and V: the lowest
+    state at given Q, for energy profiles along the path of symmetry breaking (``order_parameter``)."""
+    target: float | None = None    # Q* (unset: Q is free); ramped from the start's Q with A and V
+    axis: list | None = None       # n̂ (unset: the start shape's symmetry axis)
+    direction: list | None = None  # e₁, made orthogonal to n̂ (unset: the start's in-plane direction of largest second moment)
+
+    def __post_init__(self):
+        _check(self.target is None or (isinstance(self.target, (int, float)) and math.isfinite(self.target)),
+               f"quadrupole.target (the held order parameter Q*) must be a number, got {self.target}")
+        _unit_vector_or_unset("quadrupole.axis", self.axis, "the symmetry axis")
+        _unit_vector_or_unset("quadrupole.direction", self.direction, "the in-plane direction e₁")
+        if self.axis is not None and self.direction is not None:
+            n, d = (math.hypot(*self.axis), math.hypot(*self.direction))
+            cos = abs(sum(a * b for a, b in zip(self.axis, self.direction))) / (n * d)
+            _check(cos < 0.99, "quadrupole.direction must not be (nearly) parallel to quadrupole.axis")
+
+
 # the fold barriers (``fold_range``, ``hinge_angle_deg``) are on wherever contact is: facing pairs
 # within the exclusion rings at 0.1 of the barrier range, and the hinge barrier beyond 150°. These
 # contact settings switch them off (``phase-diagram --no-fold-barriers``, or in a config). On the
@@ -222,6 +250,7 @@ class RunParams:
     initial: InitialParams = field(default_factory=InitialParams)
     container: ContainerParams = field(default_factory=ContainerParams)
     contact: ContactParams = field(default_factory=ContactParams)
+    quadrupole: QuadrupoleParams = field(default_factory=QuadrupoleParams)
     stepper: StepperParams = field(default_factory=StepperParams)
     solver: SolverParams = field(default_factory=SolverParams)
     output: OutputParams = field(default_factory=OutputParams)

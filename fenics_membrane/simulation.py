@@ -31,7 +31,7 @@ from mpi4py import MPI
 from scipy.optimize import brentq
 
 from . import surface
-from .analysis import measure_shape
+from .analysis import measure_shape, symmetry_axis
 from .classify import classify_shape
 from .contact import SelfContact
 from .hinge import HingeBarrier
@@ -42,6 +42,7 @@ from .io import (TrajectoryWriter, read_checkpoint, read_surface, write_checkpoi
                  write_summary, write_vtu)
 from .mesh import MembraneMesh
 from .model import DiscreteModel
+from .order_parameter import Quadrupole, principal_direction
 from .remesh import refine_uniform
 from .params import ContactParams, RunParams
 from .solver import LinearSolver
@@ -154,6 +155,20 @@ def penalty_terms(p: RunParams, contact_h: float):
     return (container, contact, hinge), on
 
 
+def held_order(p: RunParams, x, cells) -> tuple[RunParams, Quadrupole | None]:
+    """The held quadrupole order parameter (None unless ``quadrupole.target`` is set), its axis
+    and direction resolved on the start shape when unset (``analysis.symmetry_axis``; the
+    in-plane direction of largest second moment, ``order_parameter.principal_direction``) and
+    written into the returned parameters, so that a restart holds the same Q."""
+    q = p.quadrupole
+    if q.target is None:
+        return p, None
+    axis = q.axis if q.axis is not None else symmetry_axis(x, cells, container_radius=p.container.radius)[0].tolist()
+    direction = q.direction if q.direction is not None else principal_direction(x, cells, axis).tolist()
+    p = p.replace("quadrupole", axis=list(axis), direction=list(direction))
+    return p, Quadrupole(axis, direction, q.target)
+
+
 def shape_report(x, cells, container_radius: float = 1.0) -> dict:
     """The summary's shape fields: ``measurements`` (L1…h3), ``axisymmetry_deviation``,
     ``invagination``, ``shape_analysis`` (axis, profile, classification details), ``shape_class``."""
@@ -261,8 +276,9 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
                          "self-contact barrier cannot separate; start from a shape with open gaps")
     for barrier in (contact, hinge):                     # a restart goes on counting
         barrier.restore_counts(state.barrier_counts)
+    p, order = held_order(p, x, cells)
     stepper = Stepper(model, penalties, p.target, p.stepper, LinearSolver(p.solver, comm),
-                      model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
+                      model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)), order=order)
     t_setup = time.perf_counter() - t_start
     traj = TrajectoryWriter(out, restart=bool(restart)) if (p.output.trajectory_every and root) else None
     ckpt = os.path.join(out, "checkpoint.npz")
@@ -294,7 +310,7 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         write_checkpoint(ckpt, x, cells, state.to_dict(), p.to_dict())
     t_run = time.perf_counter() - t_start - t_setup
 
-    stationarity, _ = stepper.residual(x, state)
+    stationarity, lam = stepper.residual(x, state)
     kappa = model.curvature(x)
     energy_density = 0.5 * np.sum(kappa**2, 1)  # ½|κ⃗|² = 2H²
     angles = surface.triangle_angles_deg(x, cells)
@@ -326,6 +342,11 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         # a measure of how much the energies of one mesh can be trusted against another's
         "remesh_energy_jumps": state.remesh_jumps,
     }
+    if order is not None:
+        # the held Q and the profile's slope de_total/dQ* = −λ_Q/8π (λ fitted at the final shape)
+        summary["order_parameter"] = {"quadrupole": order.value(x, cells), "target": order.target,
+                                      "multiplier": float(lam[-1]), "de_total_dQ": -float(lam[-1]) / (8 * math.pi),
+                                      "axis": order.axis.tolist(), "direction": order.e1.tolist()}
     # the energy the run minimises, in the units of e_b: branches at one (a, v) are compared by
     # it (a state pressed into the soft wall pays there what a folded one pays in bending)
     summary["e_total"] = summary["e_b"] + (summary["container_energy"] + summary["contact_energy"]

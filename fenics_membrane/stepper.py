@@ -22,6 +22,8 @@ prototype found pure B1 creeps tangentially forever). BGN also hands over when i
 steps then converge to 1e-7 in 30 steps), or when the contact limiter rejects its trials
 ``LIMITER_REJECTS_TO_NORMAL`` times in a row (sheets in near contact at (1.6, 0.9)).
 Converged when the stationarity residual (``Scheme.stationarity``) is below ``tol``. Tension σ = λ_A, pressure p = −λ_V (δE + σδA − pδV = 0).
+A held order parameter (``order``, e.g. the quadrupole of ``order_parameter``) is one more
+affine multiplier λ_Q in 2.–3., ramped and projected like A and V (``held``).
 The stepper never writes files: writers are passed in as callbacks.
 """
 from __future__ import annotations
@@ -33,7 +35,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import surface
-from .acceleration import AndersonMixer, project_constraints
+from .acceleration import AndersonMixer, area_volume, project_constraints
 from .intersection import count_self_intersections
 from .remesh import frozen_mask, improve_mesh, smallest_angle_deg
 from .errors import DivergenceError, SolverError
@@ -71,6 +73,8 @@ class StepState:
     energy: float = math.nan
     area0: float = math.nan     # start of the growth ramp
     volume0: float = math.nan
+    order0: float = math.nan    # the held order parameter's ramp start (``order_parameter``; nan: none held)
+    order_multiplier: float = 0.0   # its multiplier λ_Q (dE/dQ* = −λ_Q)
     ramp_s: float = 0.0         # ramp progress in [0, 1]
     ramp_ds: float = 0.0        # current ramp increment per step (adaptive)
     rejected: int = 0
@@ -118,12 +122,14 @@ class Stepper:
     """Drives positions x (N,3, dof order) towards a constrained stationary point."""
 
     def __init__(self, model: DiscreteModel, penalties: list, target: TargetParams,
-                 params: StepperParams, solver: LinearSolver, model_factory=None):
+                 params: StepperParams, solver: LinearSolver, model_factory=None, order=None):
         """``penalties``: terms with energy, gradient and hessian_blocks(x, cells) (container,
         self-contact); a term with ``hessian_coupling(x, cells)`` adds the off-diagonal blocks
         of its Gauss–Newton matrix, one with ``max_step_fraction(x, dx, cells)`` limits the steps.
-        ``model_factory(x, cells) → DiscreteModel`` rebuilds the model after remeshing."""
-        self.penalties, self.target = list(penalties), target
+        ``model_factory(x, cells) → DiscreteModel`` rebuilds the model after remeshing.
+        ``order``: an order parameter with value, gradient(x, cells) and target
+        (``order_parameter.Quadrupole``), held like A and V with its own multiplier."""
+        self.penalties, self.target, self.order = list(penalties), target, order
         self.params, self.solver = params, solver
         self.model_factory = model_factory
         self.mixer = AndersonMixer(params.anderson_depth)
@@ -200,7 +206,7 @@ class Stepper:
             clear_normal_progress(state)
         xn, cn, rep = self.remesh_keeping_gaps(x, state.target_edge, min_angle_deg=p.remesh_min_angle_deg + 5,
                                                max_passes=3, regular_valence=stalled,
-                                               targets=self.targets(state, state.ramp_s if ramp else 1.0),
+                                               held=self.held(state, state.ramp_s if ramp else 1.0),
                                                unprojected_ok=ramp)
         if rep["splits"] + rep["collapses"] + rep["flips"] == 0 and rep["min_angle_after"] <= rep["min_angle_before"]:
             if degraded:       # nothing to gain here: BGN steps, as before
@@ -241,6 +247,8 @@ class Stepper:
         state.area0 = (A - s * self.target.area) / (1.0 - s)
         if self.target.volume is not None:
             state.volume0 = (V - s * self.target.volume) / (1.0 - s)
+        if self.order is not None:
+            state.order0 = (self.order.value(x, cells) - s * self.order.target) / (1.0 - s)
         log.info("step %d: remesh not projected onto A, V (the projection crosses sheets); the ramp is "
                  "re-anchored at the remeshed surface", state.step)
 
@@ -266,8 +274,8 @@ class Stepper:
         """A normal-only phase whose smallest angle fell below 0.6× its value at the switch."""
         return state.phase == "normal" and min_angle < 0.6 * state.switch_min_angle
 
-    def remesh_keeping_gaps(self, x, target_edge: float, targets=None, unprojected_ok: bool = False, **kw):
-        """``improve_mesh`` that closes no gap between sheets, then (``targets`` = (A, V)) the
+    def remesh_keeping_gaps(self, x, target_edge: float, held=None, unprojected_ok: bool = False, **kw):
+        """``improve_mesh`` that closes no gap between sheets, then (``held``: ``Stepper.held``) the
         projection back onto the constraints (``project_constraints``; a remesh moves A and V
         by ~1e-4 relative, and the next step's Newton restored them in one move that does not
         shrink with τ: at level-4 (1.7, 0.9), after a stall remesh, that move raised the energy
@@ -294,10 +302,10 @@ class Stepper:
             xn, cn, rep = improve_mesh(x, self.cells, target_edge=target_edge,
                                        keep_near=(keep, 2.0 * target_edge) if len(keep) else None, **kw)
             rep["projected"] = False
-            if targets is not None:   # moving only the surface away from contact: the sheets' gaps stay
+            if held is not None:   # moving only the surface away from contact: the sheets' gaps stay
                 near = [t.points_closer_than(xn, cn, 1.0) for t in gapped]
                 still = frozen_mask(xn, (np.vstack(near), target_edge)) if near else None
-                xp = project_constraints(xn, cn, *targets, mobile=None if still is None else ~still)
+                xp = project_constraints(xn, cn, held, mobile=None if still is None else ~still)
                 if not count_self_intersections(xp, cn):
                     xn, rep["projected"] = xp, True
                 elif not unprojected_ok:
@@ -342,21 +350,40 @@ class Stepper:
         V = None if self.target.volume is None else state.volume0 + s * (self.target.volume - state.volume0)
         return A, V
 
+    def order_target(self, state: StepState, s: float) -> float | None:
+        """The held order parameter's ramped target (None: none held), linear from order0 like A, V."""
+        if self.order is None:
+            return None
+        s = 1.0 if self.params.ramp_steps == 0 else min(1.0, s)
+        return state.order0 + s * (self.order.target - state.order0)
+
+    def held(self, state: StepState, s: float) -> list:
+        """[(value, gradient, target)] of every held quantity at ramp progress s: A, V (if held),
+        the order parameter (if any); the order of the multipliers λ."""
+        out = area_volume(*self.targets(state, s))
+        if self.order is not None:
+            out.append((self.order.value, self.order.gradient, self.order_target(state, s)))
+        return out
+
+    def multipliers(self, state: StepState) -> list:
+        """The last step's λ in ``held`` order (σ = λ_A, p = −λ_V, λ_Q)."""
+        return ([state.tension] + ([-state.pressure] if self.target.volume is not None else [])
+                + ([state.order_multiplier] if self.order is not None else []))
+
     def ramping(self, state) -> bool:
         """True while the targets still move (never when the start already meets them)."""
         if self.params.ramp_steps == 0 or state.ramp_s >= 1.0:
             return False
         dA = abs(self.target.area - state.area0) / self.target.area
         dV = 0.0 if self.target.volume is None else abs(self.target.volume - state.volume0) / self.target.volume
-        return max(dA, dV) > 1e-12
+        dQ = 0.0 if self.order is None else abs(self.order.target - state.order0)   # Q ~ 10⁻²: absolute
+        return max(dA, dV, dQ) > 1e-12
 
     def residual(self, x, state) -> tuple[float, np.ndarray]:
         """Stationarity of the final shape with multipliers fitted by least squares."""
         geo = self.geometry(x)
         F0 = self.base_force(geo)
-        G = [surface.area_gradient(x, self.cells)]
-        if self.target.volume is not None:
-            G.append(surface.volume_gradient(x, self.cells))
+        G = [grad(x, self.cells) for _, grad, _ in self.held(state, 1.0)]
         w = 1 / np.sqrt(geo.m)
         rows = np.stack([np.einsum("ij,ij->i", g, geo.omega) * w for g in G], 1)
         lam = np.linalg.lstsq(rows, -np.einsum("ij,ij->i", F0, geo.omega) * w, rcond=None)[0]
@@ -371,7 +398,7 @@ class Stepper:
                     if hasattr(t, "max_step_fraction")), default=1.0)
 
     # ------------------------------------------------------------------ one step
-    def _trial(self, geo, scheme, tau, F0, A_t, V_t, lam0=None):
+    def _trial(self, geo, scheme, tau, F0, held, lam0=None):
         """Solve the step for given τ; returns (x_new, lam, F_full).
 
         The force solve uses F0 + Σ lam0_j G_j (the last step's multipliers) and the Newton
@@ -379,9 +406,8 @@ class Stepper:
         cancels large multiples of the δA, δV solutions, whose solver error (a Krylov
         tolerance) would otherwise set a floor on the stationarity residual."""
         x, cells = geo.x, self.cells
-        gA = surface.area_gradient(x, cells)
-        G = [gA] if V_t is None else [gA, surface.volume_gradient(x, cells)]
-        lam0 = np.zeros(len(G)) if lam0 is None else np.asarray(lam0, float)[:len(G)]
+        G = [grad(x, cells) for _, grad, _ in held]
+        lam0 = np.zeros(len(G)) if lam0 is None else np.asarray(lam0, float)
         F0 = F0 + sum(l * g for l, g in zip(lam0, G))
         P = scheme.preconditioner(geo, tau) if self.solver.wants_preconditioner else None
         self.solver.set_matrix(scheme.matrix(geo, tau), P)
@@ -390,15 +416,13 @@ class Stepper:
         d0 = scheme.displacement(geo, z[:, 0])
         dG = [scheme.displacement(geo, z[:, j + 1]) for j in range(len(G))]
         lam = np.zeros(len(G))
-        targets = [A_t] if V_t is None else [A_t, V_t]
-        funcs = [(surface.surface_area, surface.area_gradient),
-                 (surface.enclosed_volume, surface.volume_gradient)][:len(G)]
+        scale = np.maximum(np.abs([t for _, _, t in held]), 1.0)   # relative; absolute below 1 (Q* may be 0)
         for _ in range(12):
             xn = x + d0 + sum(l * d for l, d in zip(lam, dG))
-            res = np.array([f(xn, cells) - t for (f, _), t in zip(funcs, targets)])
-            if np.all(np.abs(res) <= 1e-13 * np.abs(targets)):
+            res = np.array([f(xn, cells) - t for f, _, t in held])
+            if np.all(np.abs(res) <= 1e-13 * scale):
                 break
-            J = np.array([[np.sum(g(xn, cells) * d) for d in dG] for _, g in funcs])
+            J = np.array([[np.sum(g(xn, cells) * d) for d in dG] for _, g, _ in held])
             lam = lam - np.linalg.solve(J, res)
         xn = x + d0 + sum(l * d for l, d in zip(lam, dG))
         return xn, lam0 + lam, F0 + sum(l * g for l, g in zip(lam, G))
@@ -419,11 +443,11 @@ class Stepper:
         tau = state.tau
         rise_prev, limited, snap_prev, snapped = None, 0, None, 0
         for attempt in range(60):
-            A_t, V_t = self.targets(state, state.ramp_s + ds)
+            held = self.held(state, state.ramp_s + ds)
             try:
-                xn, lam, F = self._trial(geo, scheme, tau, F0, A_t, V_t, [state.tension, -state.pressure])
+                xn, lam, F = self._trial(geo, scheme, tau, F0, held, self.multipliers(state))
             except (SolverError, np.linalg.LinAlgError) as e:   # e.g. MUMPS on a singular step
-                xn, lam, F = np.full_like(x, np.nan), np.zeros(2), F0
+                xn, lam, F = np.full_like(x, np.nan), np.zeros(len(held)), F0
                 log.debug("step %d: %s", state.step + 1, e)
             d = xn - x
             dmax = float(np.max(np.linalg.norm(d, axis=1))) if np.all(np.isfinite(d)) else math.inf
@@ -490,7 +514,8 @@ class Stepper:
             state.ramp_s = min(1.0, state.ramp_s + ds)
             state.ramp_ds = min(2 * ds, ds_max)
         state.tension = float(lam[0])
-        state.pressure = float(-lam[1]) if len(lam) > 1 else 0.0
+        state.pressure = float(-lam[1]) if self.target.volume is not None else 0.0
+        state.order_multiplier = float(lam[-1]) if self.order is not None else 0.0
         state.energy = self.total_energy(xn)
         min_angle = float(surface.triangle_angles_deg(xn, self.cells).min())
         note_normal_progress(state, phase)
@@ -517,8 +542,7 @@ class Stepper:
         xa = self.mixer.mix(x_prev, x_step)
         if xa is None:
             return x_step
-        A_t, V_t = self.targets(state, 1.0)
-        xa = project_constraints(xa, self.cells, A_t, V_t)
+        xa = project_constraints(xa, self.cells, self.held(state, 1.0))
         ok = (np.all(np.isfinite(xa))
               and np.all(np.einsum("ij,ij->i", surface.face_area_vectors(xa, self.cells),
                                    surface.face_area_vectors(x_step, self.cells)) > 0)
@@ -538,6 +562,8 @@ class Stepper:
         if state is None:
             state = StepState(tau=p.tau0, area0=surface.surface_area(x, self.cells),
                               volume0=surface.enclosed_volume(x, self.cells))
+        if self.order is not None and not math.isfinite(state.order0):   # its ramp starts here
+            state.order0 = self.order.value(x, self.cells)
         if state.step == 0:        # a start mesh below the remesh threshold is remeshed first
             x_start, x = x, self.maybe_remesh(x, state)
             if x is not x_start:
@@ -546,6 +572,8 @@ class Stepper:
                 # ramp, targets(·, 1) ignores area0, volume0
                 state.area0 = surface.surface_area(x, self.cells)
                 state.volume0 = surface.enclosed_volume(x, self.cells)
+                if self.order is not None:
+                    state.order0 = self.order.value(x, self.cells)
                 if on_step is not None:
                     on_step(x, self.cells, state)      # the caller's copy must follow the new cells
             if p.start_phase == "normal" and state.phase == "bgn" and p.scheme != "dziuk":

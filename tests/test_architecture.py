@@ -5,8 +5,8 @@ import pathlib
 PKG = pathlib.Path(__file__).resolve().parents[1] / "fenics_membrane"
 # pipeline order; errors/params/compat may be imported by anyone
 ORDER = ["surface", "intersection", "remesh", "curvature", "slice", "analysis", "classify", "mesh", "forms",
-         "model", "container", "proximity", "contact", "hinge", "scheme", "solver", "acceleration", "stepper", "io", "plot", "figures",
-         "simulation", "parallel", "sweep", "phase_diagram", "named_states", "stability", "status", "cli"]
+         "model", "container", "proximity", "contact", "hinge", "order_parameter", "scheme", "solver", "acceleration", "stepper", "io", "plot", "figures",
+         "simulation", "parallel", "sweep", "phase_diagram", "named_states", "stability", "profile", "status", "cli"]
 FREE = {"errors", "params", "compat", "__init__"}
 
 

@@ -62,7 +62,7 @@ BAD = [
     (["run", "--solver", "cg"], "argument --solver: invalid choice: 'cg' (choose from lu, gmres-block)"),
     (["phase-diagram", "--a", "1.1", "--v", "0.8", "--ranks-per-point", "2"],
      "--ranks-per-point 2 must be a positive divisor of the number of MPI ranks (1)"),
-    (["frobnicate"], "argument command: invalid choice: 'frobnicate' (choose from run, config, check, analyse, table1, phase-diagram, fig3, stability, status)"),
+    (["frobnicate"], "argument command: invalid choice: 'frobnicate' (choose from run, config, check, analyse, table1, phase-diagram, fig3, stability, profile, status)"),
 ]
 
 

@@ -333,11 +333,11 @@ def test_projection_onto_the_constraints_moves_only_the_mobile_vertices():
     """project_constraints with a mobile mask (the upper half of an ellipsoid) reaches A and V
     off by 1e-4 (a remesh moves them by about that) to 1e-12 and leaves the other vertices
     exactly where they were."""
-    from fenics_membrane.acceleration import project_constraints
+    from fenics_membrane.acceleration import area_volume, project_constraints
     x, c = surface.ellipsoid(3, (1.0, 0.8, 1.2))
     A, V = (1 + 1e-4) * surface.surface_area(x, c), (1 - 1e-4) * surface.enclosed_volume(x, c)
     up = x[:, 2] > 0
-    y = project_constraints(x, c, A, V, mobile=up)
+    y = project_constraints(x, c, area_volume(A, V), mobile=up)
     assert surface.surface_area(y, c) == pytest.approx(A, rel=1e-12)
     assert surface.enclosed_volume(y, c) == pytest.approx(V, rel=1e-12)
     assert np.array_equal(y[~up], x[~up]) and np.abs(y[up] - x[up]).max() > 1e-5
@@ -350,6 +350,7 @@ def test_a_remeshs_projection_leaves_the_surface_in_contact_where_it_is():
     (1.5, 0.9), μ_c = 3·10³, 26 floor remeshes were thrown away for it ("its projection onto A, V
     intersects itself") before the run stopped at the angle floor."""
     from fenics_membrane.contact import SelfContact
+    from fenics_membrane.acceleration import area_volume
     from fenics_membrane.params import ContactParams
     from fenics_membrane.remesh import frozen_mask, improve_mesh
     x, c = surface.ellipsoid(3, (1.0, 1.0, 0.1))
@@ -362,7 +363,7 @@ def test_a_remeshs_projection_leaves_the_surface_in_contact_where_it_is():
                  model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)))
     x0 = st.model.mesh.x0
     raw, raw_cells, _ = improve_mesh(x0, st.cells, target_edge=h, min_angle_deg=17.0, max_passes=1)
-    y, cells, rep = st.remesh_keeping_gaps(x0, h, targets=((1 + 1e-4) * A, (1 - 1e-4) * V),
+    y, cells, rep = st.remesh_keeping_gaps(x0, h, held=area_volume((1 + 1e-4) * A, (1 - 1e-4) * V),
                                            min_angle_deg=17.0, max_passes=1)
     assert rep["projected"] and np.array_equal(cells, raw_cells)
     assert surface.surface_area(y, cells) == pytest.approx((1 + 1e-4) * A, rel=1e-12)
@@ -488,9 +489,9 @@ def _one_step_with_a_bgn_snap(snap, **params):
     calls = []
     real = st._trial
 
-    def trial(geo, scheme, tau, F0, A_t, V_t, lam0=None):
+    def trial(geo, scheme, tau, F0, held, lam0=None):
         calls.append(scheme.name)
-        xn, lam, F = real(geo, scheme, tau, F0, A_t, V_t, lam0)
+        xn, lam, F = real(geo, scheme, tau, F0, held, lam0)
         return (snap(xn, x0, st.cells) if scheme.name == "bgn" else xn), lam, F
     st._trial = trial
     state = _state_at(st, x0)

@@ -1,0 +1,37 @@
+#!/bin/bash
+# The twenty-first session's energy profiles along the quadrupole order parameter Q, level 4,
+# μ_c = 2e3 (docs/stability.md, "Twenty-first session"). Usage: docs/fig_v21/runs.sh RUNS G4
+# with G4 the level-4 ellipsoid-like (1.6, 0.7) state of docs/fig_v20/runs.sh (RUNS/L4/G4).
+# Each point holds Q = Q* (run --quadrupole, the frame of G4 fixed by [quadrupole] in a config)
+# and starts from the previous point's shape (BGN steps first, as any continuation; the
+# packaged `fenics-membrane profile` starts in normal-only steps instead). Resumable.
+# Then: python docs/fig_v21/plot_profiles.py RUNS docs/fig_v21/profiles.png
+set -e
+R=${1:?usage: runs.sh RUNS G4}; G4=${2:?usage: runs.sh RUNS G4}
+F=${F:-.venv/bin/fenics-membrane}
+PY=${PY:-.venv/bin/python}
+mkdir -p $R
+$PY -c "
+import sys
+from fenics_membrane.profile import profile_frame
+from fenics_membrane.stability import base_state
+axis, direction, q = profile_frame(sys.argv[1], base_state(sys.argv[1])[1])
+open(sys.argv[2], 'w').write(f'[quadrupole]\naxis = {axis}\ndirection = {direction}\n')
+print('Q of the start:', q)" $G4 $R/g4_frame.toml
+chain() {   # chain A V START OUT Q1 Q2 ...: at (A, V), the first point from START, each next from the previous
+  a=$1; v=$2; prev=$3; out=$4; shift 4; mkdir -p $R/$out
+  for q in "$@"; do
+    d=$R/$out/q$q
+    [ -f $d/summary.json ] || $F run --area $a --volume $v --mesh $prev/shape.vtu --keep-size --ramp-steps 10 \
+        --contact --remesh 12 --stiffness 2e3 --max-steps 3000 --quiet --no-picture \
+        --config $R/g4_frame.toml --quadrupole $q --out $d > $d.out 2>&1 || true
+    prev=$d
+  done
+}
+# the paper's metastable side, a = 1.54 (the level-4 axisymmetric state there has Q = 2e-4):
+# down from G4 forced to Q = 0.06, and up from that point (a slit-like minimum farther out?)
+chain 1.54 0.7 $G4 L4a 0.06 0.045 0.03 0.015 0.0
+chain 1.54 0.7 $R/L4a/q0.06 L4c 0.08 0.1 0.12 &
+# G4's own (a, v), G4 at Q = 0.0698 (the twenty-first session ran this one point only)
+chain 1.6 0.7 $G4 L4b 0.05
+wait
