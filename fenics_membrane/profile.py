@@ -74,7 +74,7 @@ def _row(q, s, run_dir):
 
 def profile_figure(base: dict, base_q: float, rows: list[dict], png: str) -> str:
     """e_total against Q (filled: valid points, crosses: not), each with a short segment of its
-    own slope de/dQ*; the state the walk started from as a star."""
+    own slope de/dQ*; the converged state (the walk's start) as a star."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -90,7 +90,7 @@ def profile_figure(base: dict, base_q: float, rows: list[dict], png: str) -> str
                 [r["e_total"] - dq * r["de_total_dQ"], r["e_total"] + dq * r["de_total_dQ"]], color="C3", lw=1.5)
     if bad:
         ax.plot([r["q_target"] for r in bad], [r["e_total"] for r in bad], "kx", label="not valid")
-    ax.plot([base_q], [base["e_total"]], "*", color="k", ms=10, label=f"start ({base.get('shape_class')})")
+    ax.plot([base_q], [base["e_total"]], "*", color="k", ms=10, label=f"state ({base.get('shape_class')})")
     ax.set_xlabel("Q (quadrupole order parameter)")
     ax.set_ylabel("e_total")
     ax.legend(fontsize=7)

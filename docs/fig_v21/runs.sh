@@ -5,7 +5,9 @@
 # Each point holds Q = Q* (run --quadrupole, the frame of G4 fixed by [quadrupole] in a config)
 # and starts from the previous point's shape (BGN steps first, as any continuation; the
 # packaged `fenics-membrane profile` starts in normal-only steps instead). Resumable.
-# Then: python docs/fig_v21/plot_profiles.py RUNS docs/fig_v21/profiles.png
+# Then: python docs/fig_v21/plot_profiles.py RUNS docs/fig_v21 a1.54=AXI154:L4a,L4c a1.6_v0.7=$G4:L4b \
+#         a1.6_v0.6=AXI16_06:L4d,L4e   (AXI…: the level-4 axisymmetric states of docs/fig_v20/runs.sh, RUNS/L4/ga1.54, gv0.6)
+# ≈ 2 h on 2 cores.
 set -e
 R=${1:?usage: runs.sh RUNS G4}; G4=${2:?usage: runs.sh RUNS G4}
 F=${F:-.venv/bin/fenics-membrane}
@@ -32,6 +34,9 @@ chain() {   # chain A V START OUT Q1 Q2 ...: at (A, V), the first point from STA
 # down from G4 forced to Q = 0.06, and up from that point (a slit-like minimum farther out?)
 chain 1.54 0.7 $G4 L4a 0.06 0.045 0.03 0.015 0.0
 chain 1.54 0.7 $R/L4a/q0.06 L4c 0.08 0.1 0.12 &
-# G4's own (a, v), G4 at Q = 0.0698 (the twenty-first session ran this one point only)
-chain 1.6 0.7 $G4 L4b 0.05
+# G4's own (a, v), G4 at Q = 0.0698: walked down towards the axisymmetric saddle
+chain 1.6 0.7 $G4 L4b 0.05 0.035 0.02 0.005
 wait
+# the paper's other metastable point, (1.6, 0.6): G4 forced to Q = 0.06 there, then down and up
+chain 1.6 0.6 $G4 L4d 0.06 0.04 0.02 0.0
+chain 1.6 0.6 $R/L4d/q0.06 L4e 0.08 0.1
