@@ -133,3 +133,12 @@ def test_profile_command_rejects_a_bad_walk(tmp_path, capsys):
     from fenics_membrane.cli import main
     assert main(["profile", str(tmp_path), "--q", "0.01:0.0:0.01"]) == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_hessian_refuses_a_state_held_at_q(tmp_path, capsys):
+    """validation.hessian leaves the Q multiplier out of its Lagrangian: a clear error, not a
+    second variation of the wrong problem."""
+    from validation.hessian import main
+    _held_run(tmp_path, 2, 0.01)
+    assert main([str(tmp_path / "L2_q0.01")]) == 2
+    assert "quadrupole" in capsys.readouterr().err

@@ -98,8 +98,12 @@ def _setup(run_dir: str):
     from fenics_membrane.model import DiscreteModel
     from fenics_membrane.params import RunParams
     from fenics_membrane.simulation import penalty_terms
+    from fenics_membrane.errors import InputError
     x, cells, state, params = read_checkpoint(run_dir)
     p = RunParams.from_dict(params)
+    if p.quadrupole.target is not None:   # its Lagrangian has a third multiplier, which this module leaves out
+        raise InputError(f"{run_dir} held the quadrupole order parameter (run --quadrupole): its second "
+                         "variation needs that constraint too, which validation.hessian does not include")
     mesh = MembraneMesh(x, cells)
     _, penalties = penalty_terms(p, state["contact_h"])
     return mesh.x0.copy(), mesh.cells, DiscreteModel(mesh), penalties, p
