@@ -80,3 +80,28 @@ class Quadrupole:
         u, w, q, m = self._q(x, cells)
         own = 2 * m[:, None] * (u[:, None] * self.e1 - w[:, None] * self.e2)
         return (own + surface.area_gradient(x, cells, q[cells].sum(1) / 3.0)) / FOUR_PI
+
+
+class InPlaneAnisotropy:
+    """Δ = (Q₁² + Q₂²)^½ with Q₁ = Q along e₁ and Q₂ = Q along e₁ turned by 45° about n̂ (Q₂ =
+    (1/4π) Σ_k m_k 2(y_k·e₁)(y_k·e₂)): the size of the in-plane quadrupole, unchanged by turning
+    the shape about n̂. A held Q₁ alone can be met by turning the sac instead of rounding it (a
+    level-4 (1.6, 0.7) state held at Q₁ = 0.005 kept Δ = 0.075, its sac turned by 43°).
+    ∇Δ = (Q₁∇Q₁ + Q₂∇Q₂)/Δ, undefined at Δ = 0: held targets must be > 0."""
+
+    def __init__(self, axis, direction, target: float):
+        self.along = Quadrupole(axis, direction, target)
+        self.diagonal = Quadrupole(axis, (self.along.e1 + self.along.e2) / math.sqrt(2), target)
+        self.axis, self.e1, self.target = self.along.axis, self.along.e1, float(target)
+
+    def value(self, x, cells) -> float:
+        return math.hypot(self.along.value(x, cells), self.diagonal.value(x, cells))
+
+    def gradient(self, x, cells) -> np.ndarray:
+        q1, q2 = self.along.value(x, cells), self.diagonal.value(x, cells)
+        return (q1 * self.along.gradient(x, cells) + q2 * self.diagonal.gradient(x, cells)) / math.hypot(q1, q2)
+
+
+def order_parameter(axis, direction, target: float, rotations: str = "free"):
+    """The held quantity of ``[quadrupole]``: Δ (``rotations = "free"``) or Q along e₁ ("fixed")."""
+    return (InPlaneAnisotropy if rotations == "free" else Quadrupole)(axis, direction, target)

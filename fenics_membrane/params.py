@@ -148,15 +148,20 @@ def _unit_vector_or_unset(name, value, meaning):
 @dataclass(frozen=True)
 class QuadrupoleParams:
     """The quadrupole order parameter Q = (1/4π) ∫ ((y·e₁)² − (y·e₂)²) dA about the symmetry
-    axis n̂ (y = x − the area centroid, e₂ = n̂ × e₁) held at ``target`` like A and V: the lowest
-    state at given Q, for energy profiles along the path of symmetry breaking (``order_parameter``)."""
+    axis n̂ (y = x − the area centroid, e₂ = n̂ × e₁), or its size Δ over all in-plane directions
+    (``rotations = "free"``), held at ``target`` like A and V: the lowest state at given Q, for
+    energy profiles along the path of symmetry breaking (``order_parameter``)."""
     target: float | None = None    # Q* (unset: Q is free); ramped from the start's Q with A and V
     axis: list | None = None       # n̂ (unset: the start shape's symmetry axis)
     direction: list | None = None  # e₁, made orthogonal to n̂ (unset: the start's in-plane direction of largest second moment)
+    rotations: str = "free"        # free: hold the size Δ of the in-plane quadrupole (turning the shape about n̂ leaves it); fixed: Q along e₁
 
     def __post_init__(self):
         _check(self.target is None or (isinstance(self.target, (int, float)) and math.isfinite(self.target)),
                f"quadrupole.target (the held order parameter Q*) must be a number, got {self.target}")
+        _check(self.rotations in ("free", "fixed"), f"quadrupole.rotations must be free or fixed, got {self.rotations!r}")
+        _check(self.rotations == "fixed" or self.target is None or self.target > 0,
+               f"quadrupole.target must be > 0 with rotations = free (the size Δ ≥ 0 has no gradient at 0), got {self.target}")
         _unit_vector_or_unset("quadrupole.axis", self.axis, "the symmetry axis")
         _unit_vector_or_unset("quadrupole.direction", self.direction, "the in-plane direction e₁")
         if self.axis is not None and self.direction is not None:

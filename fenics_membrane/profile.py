@@ -24,7 +24,7 @@ import os
 from .analysis import symmetry_axis
 from .errors import InputError
 from .io import read_surface
-from .order_parameter import Quadrupole, principal_direction
+from .order_parameter import order_parameter, principal_direction
 from .phase_diagram import parse_range
 from .stability import base_state
 from .sweep import invalid_reason, run_grid, write_csv
@@ -48,7 +48,7 @@ def profile_frame(run_dir: str, p) -> tuple[list, list, float]:
     q = p.quadrupole
     axis = q.axis if q.axis is not None else symmetry_axis(x, cells, container_radius=p.container.radius)[0].tolist()
     direction = q.direction if q.direction is not None else principal_direction(x, cells, axis).tolist()
-    return list(axis), list(direction), Quadrupole(axis, direction, 0.0).value(x, cells)
+    return list(axis), list(direction), order_parameter(axis, direction, 0.0, q.rotations).value(x, cells)
 
 
 def point_params(p, start_dir: str, q: float, frame, a=None, v=None, max_steps=None):

@@ -42,7 +42,7 @@ from .io import (TrajectoryWriter, read_checkpoint, read_surface, write_checkpoi
                  write_summary, write_vtu)
 from .mesh import MembraneMesh
 from .model import DiscreteModel
-from .order_parameter import Quadrupole, principal_direction
+from .order_parameter import order_parameter, principal_direction
 from .remesh import refine_uniform
 from .params import ContactParams, RunParams
 from .solver import LinearSolver
@@ -155,7 +155,7 @@ def penalty_terms(p: RunParams, contact_h: float):
     return (container, contact, hinge), on
 
 
-def held_order(p: RunParams, x, cells) -> tuple[RunParams, Quadrupole | None]:
+def held_order(p: RunParams, x, cells):
     """The held quadrupole order parameter (None unless ``quadrupole.target`` is set), its axis
     and direction resolved on the start shape when unset (``analysis.symmetry_axis``; the
     in-plane direction of largest second moment, ``order_parameter.principal_direction``) and
@@ -166,7 +166,7 @@ def held_order(p: RunParams, x, cells) -> tuple[RunParams, Quadrupole | None]:
     axis = q.axis if q.axis is not None else symmetry_axis(x, cells, container_radius=p.container.radius)[0].tolist()
     direction = q.direction if q.direction is not None else principal_direction(x, cells, axis).tolist()
     p = p.replace("quadrupole", axis=list(axis), direction=list(direction))
-    return p, Quadrupole(axis, direction, q.target)
+    return p, order_parameter(axis, direction, q.target, q.rotations)
 
 
 def shape_report(x, cells, container_radius: float = 1.0) -> dict:
@@ -346,7 +346,8 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         # the held Q and the profile's slope de_total/dQ* = −λ_Q/8π (λ fitted at the final shape)
         summary["order_parameter"] = {"quadrupole": order.value(x, cells), "target": order.target,
                                       "multiplier": float(lam[-1]), "de_total_dQ": -float(lam[-1]) / (8 * math.pi),
-                                      "axis": order.axis.tolist(), "direction": order.e1.tolist()}
+                                      "axis": order.axis.tolist(), "direction": order.e1.tolist(),
+                                      "rotations": p.quadrupole.rotations}
     # the energy the run minimises, in the units of e_b: branches at one (a, v) are compared by
     # it (a state pressed into the soft wall pays there what a folded one pays in bending)
     summary["e_total"] = summary["e_b"] + (summary["container_energy"] + summary["contact_energy"]

@@ -128,7 +128,7 @@ class Stepper:
         of its Gauss–Newton matrix, one with ``max_step_fraction(x, dx, cells)`` limits the steps.
         ``model_factory(x, cells) → DiscreteModel`` rebuilds the model after remeshing.
         ``order``: an order parameter with value, gradient(x, cells) and target
-        (``order_parameter.Quadrupole``), held like A and V with its own multiplier."""
+        (``order_parameter.order_parameter``), held like A and V with its own multiplier."""
         self.penalties, self.target, self.order = list(penalties), target, order
         self.params, self.solver = params, solver
         self.model_factory = model_factory

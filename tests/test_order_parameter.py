@@ -67,11 +67,11 @@ def test_quadrupole_params_reject_bad_frames():
         QuadrupoleParams(target=float("nan"))
 
 
-def _held_run(tmp_path, level, q_target):
+def _held_run(tmp_path, level, q_target, rotations="free"):
     from fenics_membrane.simulation import run
     p = (RunParams().replace("target", a=1.0, v=0.9).replace("container", enabled=False)
          .replace("initial", level=level, shape="prolate")
-         .replace("quadrupole", target=q_target, axis=[0.0, 0.0, 1.0], direction=[1.0, 0.0, 0.0])
+         .replace("quadrupole", target=q_target, axis=[0.0, 0.0, 1.0], direction=[1.0, 0.0, 0.0], rotations=rotations)
          .replace("stepper", ramp_steps=10, tol=1e-9)
          .replace("output", out=str(tmp_path / f"L{level}_q{q_target}"), picture=False, trajectory_every=0))
     s = run(p, progress=False)
@@ -142,3 +142,24 @@ def test_hessian_refuses_a_state_held_at_q(tmp_path, capsys):
     _held_run(tmp_path, 2, 0.01)
     assert main([str(tmp_path / "L2_q0.01")]) == 2
     assert "quadrupole" in capsys.readouterr().err
+
+
+def test_in_plane_anisotropy_is_the_rotation_free_size_of_q():
+    """Δ = (Q₁² + Q₂²)^½ does not change when the shape turns about the axis, equals Q along the
+    principal direction, and its gradient passes a Taylor test."""
+    from fenics_membrane.order_parameter import InPlaneAnisotropy
+    axis = np.array([0.3, -0.2, 1.0]) / np.linalg.norm([0.3, -0.2, 1.0])
+    x, c = surface.ellipsoid(3, (1.3, 0.8, 0.6))
+    d = InPlaneAnisotropy(axis, (1.0, 0.0, 0.0), 0.05)
+    d0 = d.value(x, c)
+    assert d0 == pytest.approx(Quadrupole(axis, principal_direction(x, c, axis), 0.0).value(x, c), rel=1e-12)
+    for theta in (0.3, 1.1):
+        assert d.value(x @ _rotation(axis, theta).T, c) == pytest.approx(d0, rel=1e-12)
+    rng = np.random.default_rng(5)
+    v = rng.standard_normal(x.shape)
+    slope = float(np.sum(d.gradient(x, c) * v))
+    errs = [abs(d.value(x + e * v, c) - d0 - e * slope) for e in (1e-3, 5e-4, 2.5e-4)]
+    assert min(math.log2(errs[i] / errs[i + 1]) for i in range(2)) > 1.9, errs
+    with pytest.raises(InputError, match="> 0 with rotations = free"):
+        QuadrupoleParams(target=0.0)
+    QuadrupoleParams(target=0.0, rotations="fixed")
