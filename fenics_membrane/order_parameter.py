@@ -29,6 +29,7 @@ import math
 import numpy as np
 
 from . import surface
+from .analysis import symmetry_axis
 
 FOUR_PI = 4 * math.pi
 
@@ -56,6 +57,14 @@ def principal_direction(x, cells, axis) -> np.ndarray:
     p = y - np.outer(y @ n, n)
     t, vec = np.linalg.eigh(np.einsum("k,ki,kj->ij", m, p, p))
     return vec[:, np.argmax(t)]
+
+
+def frame(x, cells, axis=None, direction=None, container_radius: float = 1.0) -> tuple[list, list]:
+    """(n̂, e₁) of a shape: the given ones, else its symmetry axis (``analysis.symmetry_axis``)
+    and its in-plane direction of largest second moment (``principal_direction``)."""
+    n = axis if axis is not None else symmetry_axis(x, cells, container_radius=container_radius)[0].tolist()
+    d = direction if direction is not None else principal_direction(x, cells, n).tolist()
+    return list(n), list(d)
 
 
 class Quadrupole:

@@ -21,15 +21,14 @@ import json
 import math
 import os
 
-from .analysis import symmetry_axis
 from .errors import InputError
 from .io import read_surface
-from .order_parameter import order_parameter, principal_direction
+from .order_parameter import frame, order_parameter
 from .phase_diagram import parse_range
 from .stability import base_state
 from .sweep import invalid_reason, run_grid, write_csv
 
-__all__ = ["PROFILE_COLUMNS", "profile_frame", "point_params", "profile_command"]
+__all__ = ["PROFILE_COLUMNS", "profile_frame", "point_params", "profile_row", "profile_figure", "profile_command"]
 
 PROFILE_COLUMNS = ["q_target", "quadrupole", "e_total", "de_total_dQ", "e_b", "shape_class",
                    "axisymmetry_deviation", "converged", "self_intersections", "n_steps", "wall_s",
@@ -46,14 +45,13 @@ def profile_frame(run_dir: str, p) -> tuple[list, list, float]:
     axis and in-plane principal direction — and its Q in that frame."""
     x, cells = read_surface(os.path.join(run_dir, "shape.vtu"))
     q = p.quadrupole
-    axis = q.axis if q.axis is not None else symmetry_axis(x, cells, container_radius=p.container.radius)[0].tolist()
-    direction = q.direction if q.direction is not None else principal_direction(x, cells, axis).tolist()
-    return list(axis), list(direction), order_parameter(axis, direction, 0.0, q.rotations).value(x, cells)
+    axis, direction = frame(x, cells, q.axis, q.direction, p.container.radius)
+    return axis, direction, order_parameter(axis, direction, 0.0, q.rotations).value(x, cells)
 
 
-def point_params(p, start_dir: str, q: float, frame, a=None, v=None, max_steps=None):
+def point_params(p, start_dir: str, q: float, axes, a=None, v=None, max_steps=None):
     """The state's parameters, started from ``start_dir``'s shape.vtu as it is, with Q held at q."""
-    axis, direction = frame
+    axis, direction = axes
     p = p.replace("initial", mesh=os.path.join(os.path.abspath(start_dir), "shape.vtu"), keep_size=True,
                   refine=0, shape="sphere", perturb=0.0)
     p = p.replace("quadrupole", target=q, axis=axis, direction=direction)
@@ -65,7 +63,8 @@ def point_params(p, start_dir: str, q: float, frame, a=None, v=None, max_steps=N
     return p.replace("stepper", **st).replace("output", picture=False)
 
 
-def _row(q, s, run_dir):
+def profile_row(q, s, run_dir):
+    """One profile.csv row: the point's held value, its Q, slope and summary fields."""
     op = s.get("order_parameter") or {}
     return {"q_target": q, "quadrupole": op.get("quadrupole"), "de_total_dQ": op.get("de_total_dQ"),
             "run_dir": run_dir, **{k: s.get(k) for k in PROFILE_COLUMNS
@@ -121,7 +120,7 @@ def profile_command(args) -> int:
     for q in qs:
         s = run_grid([q], lambda q_: point_params(p, start, q_, (axis, direction), args.area, args.volume,
                                                   args.max_steps), out, 1, name=point_name)[q]
-        rows.append(_row(q, s, os.path.join(out, point_name(q))))
+        rows.append(profile_row(q, s, os.path.join(out, point_name(q))))
         why = invalid_reason(s)
         if why is not None:
             print(f"profile: Q* = {q:g} did not end valid ({why}); the walk stops there")

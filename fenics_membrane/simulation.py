@@ -31,7 +31,7 @@ from mpi4py import MPI
 from scipy.optimize import brentq
 
 from . import surface
-from .analysis import measure_shape, symmetry_axis
+from .analysis import measure_shape
 from .classify import classify_shape
 from .contact import SelfContact
 from .hinge import HingeBarrier
@@ -42,7 +42,7 @@ from .io import (TrajectoryWriter, read_checkpoint, read_surface, write_checkpoi
                  write_summary, write_vtu)
 from .mesh import MembraneMesh
 from .model import DiscreteModel
-from .order_parameter import order_parameter, principal_direction
+from .order_parameter import frame, order_parameter
 from .remesh import refine_uniform
 from .params import ContactParams, RunParams
 from .solver import LinearSolver
@@ -157,15 +157,13 @@ def penalty_terms(p: RunParams, contact_h: float):
 
 def held_order(p: RunParams, x, cells):
     """The held quadrupole order parameter (None unless ``quadrupole.target`` is set), its axis
-    and direction resolved on the start shape when unset (``analysis.symmetry_axis``; the
-    in-plane direction of largest second moment, ``order_parameter.principal_direction``) and
+    and direction resolved on the start shape when unset (``order_parameter.frame``) and
     written into the returned parameters, so that a restart holds the same Q."""
     q = p.quadrupole
     if q.target is None:
         return p, None
-    axis = q.axis if q.axis is not None else symmetry_axis(x, cells, container_radius=p.container.radius)[0].tolist()
-    direction = q.direction if q.direction is not None else principal_direction(x, cells, axis).tolist()
-    p = p.replace("quadrupole", axis=list(axis), direction=list(direction))
+    axis, direction = frame(x, cells, q.axis, q.direction, p.container.radius)
+    p = p.replace("quadrupole", axis=axis, direction=direction)
     return p, order_parameter(axis, direction, q.target, q.rotations)
 
 

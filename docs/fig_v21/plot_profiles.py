@@ -11,7 +11,7 @@ import sys
 
 from fenics_membrane.io import read_surface
 from fenics_membrane.order_parameter import order_parameter
-from fenics_membrane.profile import _row, profile_figure
+from fenics_membrane.profile import profile_figure, profile_row
 
 runs, out = sys.argv[1], sys.argv[2]
 for spec in sys.argv[3:]:
@@ -24,7 +24,7 @@ for spec in sys.argv[3:]:
             if os.path.isdir(d) and os.path.exists(f):
                 with open(f) as fh:
                     s = json.load(fh)
-                rows.append(_row(s["order_parameter"]["target"], s, d))
+                rows.append(profile_row(s["order_parameter"]["target"], s, d))
                 held = s["order_parameter"]
     rows.sort(key=lambda r: r["q_target"])
     with open(os.path.join(star, "summary.json")) as fh:

@@ -7,7 +7,7 @@
 # and starts from the previous point's shape (BGN steps first, as any continuation; the
 # packaged `fenics-membrane profile` starts in normal-only steps instead). Resumable.
 # Then: python docs/fig_v21/plot_profiles.py RUNS docs/fig_v21 a1.54=AXI154:L4a,L4c \
-#         a1.6_v0.6=AXI16_06:L4d,P_gv0.6 a1.6_v0.7_fixed=$G4:L4b a1.6_v0.7=$G4:L4f   (AXI154: RUNS/L4/ga1.54)
+#         a1.6_v0.6_walks=AXI16_06:L4d,L4e a1.6_v0.7_fixed=$G4:L4b a1.6_v0.7=$G4:L4f   (AXI154: RUNS/L4/ga1.54)
 # ≈ 2 h on 2 cores.
 set -e
 R=${1:?usage: runs.sh RUNS G4 AXI16_06}; G4=${2:?usage: runs.sh RUNS G4 AXI16_06}; AXI16_06=${3:?usage: runs.sh RUNS G4 AXI16_06}
@@ -46,5 +46,7 @@ chain $F4 1.6 0.6 $G4 L4d 0.06 0.04 0.02 0.0 &
 # (1.6, 0.7) again, holding the rotation-free size Δ (the default)
 chain $R/g4_free.toml 1.6 0.7 $G4 L4f 0.05 0.035 0.02 0.01
 wait
-# the packaged walk, up from the axisymmetric (1.6, 0.6) state
+# (1.6, 0.6) on up from Q = 0.06, holding Δ; and the packaged walk, up from the axisymmetric state
+chain $R/g4_free.toml 1.6 0.6 $R/L4d/q0.06 L4e 0.08 0.1 0.12 &
 $F profile $AXI16_06 --q 0.02,0.04,0.06 --out $R/P_gv0.6
+wait
