@@ -11,10 +11,12 @@ translations, and grows as the sac flattens across e₂. With e₁ the start's i
 of largest second moment (``principal_direction``) it is the start's in-plane anisotropy
 (t₁ − t₂)/4π, t₁ ≥ t₂ the eigenvalues of Σ_k m_k (P y_k)(P y_k)ᵀ, P = I − n̂n̂ᵀ. It measures
 the whole surface: an outer sheet that left the wall unevenly counts too (an axisymmetric
-level-3 (1.5, 0.7) invagination: Q = 0.018, mostly from the outer sheet). Held as a third constraint Q(x) = Q* (``[quadrupole] target``), the flow
-finds the lowest state at that Q*: the energy profile E(Q*) along the path of symmetry
-breaking, whose local minima are the stable states along it and whose maxima are the
-barriers between them. Its multiplier is the profile's slope: at a constrained stationary
+level-3 (1.5, 0.7) invagination: Q = 0.018, mostly from the outer sheet). ``InPlaneAnisotropy``
+is its size over all in-plane directions, Δ, which turning the shape about n̂ leaves as it is.
+
+Held as a third constraint Q(x) = Q* (``[quadrupole] target``), the flow finds the lowest
+state at that Q*: the energy profile E(Q*) along the path of symmetry breaking, whose local
+minima are the stable states along it and whose maxima are the barriers between them. Its multiplier is the profile's slope: at a constrained stationary
 point δE + λ_A δA + λ_V δV + λ_Q δQ = 0, so dE/dQ* = −λ_Q (envelope theorem), an
 independent check on finite differences of E along the profile.
 

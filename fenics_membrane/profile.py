@@ -2,7 +2,7 @@
 
 A state's stability to a slit neck is a local question (``stability``, ``validation.hessian``);
 whether a second, symmetry-broken minimum exists farther away is not. This command walks the
-order parameter Q of ``order_parameter`` (the in-plane anisotropy about the symmetry axis) from
+order parameter of ``order_parameter`` (by default Δ, the in-plane anisotropy about the axis) from
 a converged state: for each Q* of ``--q``, in the order given, the lowest state with Q = Q*
 at the run's (or the given) (a, v), relaxed from the previous point's shape (the first from
 the state's), with the state's model and contact length and the frame (n̂, e₁) of the state.
@@ -11,7 +11,7 @@ the chain stops at the first point that does not converge without self-intersect
 
 Reading the profile e(Q*): its slope de_total/dQ* = −λ_Q/8π comes with every point (the
 envelope theorem; it is local to each converged state, while e_total itself carries the
-mesh-history spread of remeshed states, ≈ 10⁻³ at level 4), so a local minimum along the path
+mesh-history spread of remeshed states, up to 5·10⁻³ at level 4), so a local minimum along the path
 is a sign change of the slope from − to +, and a profile whose slope keeps one sign has no
 stable state inside the range walked. Both the slope and the energy are drawn.
 """
