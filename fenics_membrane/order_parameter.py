@@ -86,11 +86,15 @@ class Quadrupole:
         _, _, q, m = self._q(x, cells)
         return float(m @ q) / FOUR_PI
 
-    def gradient(self, x, cells) -> np.ndarray:
-        """(N,3) exact gradient of the lumped Q."""
+    def value_and_gradient(self, x, cells) -> tuple[float, np.ndarray]:
+        """Q and its (N,3) exact gradient, from one centring."""
         u, w, q, m = self._q(x, cells)
         own = 2 * m[:, None] * (u[:, None] * self.e1 - w[:, None] * self.e2)
-        return (own + surface.area_gradient(x, cells, q[cells].sum(1) / 3.0)) / FOUR_PI
+        return float(m @ q) / FOUR_PI, (own + surface.area_gradient(x, cells, q[cells].sum(1) / 3.0)) / FOUR_PI
+
+    def gradient(self, x, cells) -> np.ndarray:
+        """(N,3) exact gradient of the lumped Q."""
+        return self.value_and_gradient(x, cells)[1]
 
 
 class InPlaneAnisotropy:
@@ -109,8 +113,8 @@ class InPlaneAnisotropy:
         return math.hypot(self.along.value(x, cells), self.diagonal.value(x, cells))
 
     def gradient(self, x, cells) -> np.ndarray:
-        q1, q2 = self.along.value(x, cells), self.diagonal.value(x, cells)
-        return (q1 * self.along.gradient(x, cells) + q2 * self.diagonal.gradient(x, cells)) / math.hypot(q1, q2)
+        (q1, g1), (q2, g2) = self.along.value_and_gradient(x, cells), self.diagonal.value_and_gradient(x, cells)
+        return (q1 * g1 + q2 * g2) / math.hypot(q1, q2)
 
 
 def order_parameter(axis, direction, target: float, rotations: str = "free"):

@@ -343,26 +343,25 @@ class Stepper:
         return self.model.bending_gradient(geo.x, geo.kappa) + sum(t.gradient(geo.x, self.cells)
                                                                     for t in self.penalties)
 
+    def _ramp_progress(self, s: float) -> float:
+        """The ramp's progress s clamped to 1 (1 at once without a ramp)."""
+        return 1.0 if self.params.ramp_steps == 0 else min(1.0, s)
+
     def targets(self, state: StepState, s: float) -> tuple[float, float | None]:
         """Ramped targets at progress s: linear from (area0, volume0) to (A*, V*)."""
-        s = 1.0 if self.params.ramp_steps == 0 else min(1.0, s)
+        s = self._ramp_progress(s)
         A = state.area0 + s * (self.target.area - state.area0)
         V = None if self.target.volume is None else state.volume0 + s * (self.target.volume - state.volume0)
         return A, V
 
-    def order_target(self, state: StepState, s: float) -> float | None:
-        """The held order parameter's ramped target (None: none held), linear from order0 like A, V."""
-        if self.order is None:
-            return None
-        s = 1.0 if self.params.ramp_steps == 0 else min(1.0, s)
-        return state.order0 + s * (self.order.target - state.order0)
-
     def held(self, state: StepState, s: float) -> list:
         """[(value, gradient, target)] of every held quantity at ramp progress s: A, V (if held),
-        the order parameter (if any); the order of the multipliers λ."""
+        the order parameter (if any, ramped linearly from order0 like A, V); the order of the
+        multipliers λ."""
         out = area_volume(*self.targets(state, s))
         if self.order is not None:
-            out.append((self.order.value, self.order.gradient, self.order_target(state, s)))
+            q = state.order0 + self._ramp_progress(s) * (self.order.target - state.order0)
+            out.append((self.order.value, self.order.gradient, q))
         return out
 
     def multipliers(self, state: StepState) -> list:
