@@ -130,6 +130,7 @@ class Convergence:
     stability: dict | None = _field(
         "the final state's constrained normal Hessian: {kind 'minimum' or 'saddle', negative "
         "(its negative eigenvalues, the inertia count), eigenvalues (the 6 nearest 0, 1/R⁴), "
+        "azimuthal_modes ({m, purity} of each eigenvector about the symmetry axis), "
         "removed_rigid_modes}; A, V and the rigid normal modes removed (null unless Newton "
         "converged)",
         "",

@@ -118,3 +118,8 @@ def test_confined_newton_finish_reaches_the_flows_energy_in_fewer_steps(tmp_path
     assert s["n_steps"] + s["newton_iterations"] < 0.9 * ref["n_steps"]
     # the lowest eigenvalue with all six rigid normal modes removed, +74.6 in design/newton.md
     assert s["stability"]["eigenvalues"][0] == pytest.approx(74.6, abs=0.1)
+    # axisymmetry: the two nearly equal lowest eigenvalues are the cos and sin of one m ≥ 1
+    lowest, second = s["stability"]["azimuthal_modes"][:2]
+    assert s["stability"]["eigenvalues"][1] == pytest.approx(74.6, rel=0.1)
+    assert lowest["m"] == second["m"] >= 1
+    assert min(lowest["purity"], second["purity"]) > 0.5  # 0.94 at level 4

@@ -33,6 +33,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from .. import compat
+from ..analysis.modes import azimuthal_mode
 from ..errors import DivergenceError, InputError, SolverError
 from ..geometry import surface
 from ..geometry.remesh import smooth_tangential
@@ -445,12 +446,14 @@ class Stability:
     ``eigenvalues``: the ``count`` eigenvalues μ nearest zero of WᵀHW ψ = μ M ψ on
     {Bᵀψ = 0, Rᵀ M ψ = 0} (A, V and the rigid normal modes R removed), ascending, 1/R⁴ (κ = 1);
     ``negative``: how many eigenvalues of that reduced problem are negative (the inertia count,
-    all of them, not only those listed); ``removed``: the rigid modes removed.
+    all of them, not only those listed); ``removed``: the rigid modes removed; ``modes``: the
+    azimuthal mode number of each eigenvector about the symmetry axis (``analysis.modes``).
     """
 
     eigenvalues: list
     negative: int
     removed: int
+    modes: list = field(default_factory=list)
 
     @property
     def kind(self) -> str:
@@ -458,11 +461,12 @@ class Stability:
         return "saddle" if self.negative else "minimum"
 
     def to_json(self) -> dict:
-        """{kind, negative, eigenvalues, removed_rigid_modes} for summary.json."""
+        """{kind, negative, eigenvalues, azimuthal_modes, removed_rigid_modes} for summary.json."""
         return {
             "kind": self.kind,
             "negative": self.negative,
             "eigenvalues": self.eigenvalues,
+            "azimuthal_modes": [mode.to_json() for mode in self.modes],
             "removed_rigid_modes": self.removed,
         }
 
@@ -492,5 +496,7 @@ def constrained_stability(
 
     k = min(count, n - c - 2)
     op = sla.LinearOperator((n, n), matvec=inverse, dtype=float)
-    mu = sla.eigsh(Hn, k=k, M=sp.diags(p.m), sigma=0.0, OPinv=op, which="LM", tol=1e-10)[0]
-    return Stability(sorted(float(v) for v in mu), int(neg - c), R.shape[1])
+    mu, vec = sla.eigsh(Hn, k=k, M=sp.diags(p.m), sigma=0.0, OPinv=op, which="LM", tol=1e-10)
+    order = np.argsort(mu)
+    modes = [azimuthal_mode(vec[:, j], p.x, cells) for j in order]
+    return Stability([float(mu[j]) for j in order], int(neg - c), R.shape[1], modes)
