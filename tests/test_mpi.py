@@ -32,6 +32,20 @@ CASES = {
         "--level",
         "2",
     ],
+    # the flow hands over to Newton–KKT (serial LDLᵀ on every rank's replicated data)
+    "free-newton": [
+        "--area",
+        "1",
+        "--volume",
+        "0.9",
+        "--initial",
+        "prolate",
+        "--no-container",
+        "--level",
+        "2",
+        "--finish",
+        "newton",
+    ],
     # 60 steps of the growth protocol (not converged: the comparison is step by step)
     "confined": [
         "--area",
@@ -81,6 +95,13 @@ def test_two_ranks_give_the_serial_summary(case, tmp_path):
     for key in ("a", "v", "tension", "pressure", "max_radius"):
         assert parallel[key] == pytest.approx(serial[key], rel=1e-6, abs=1e-9)
     assert parallel["self_intersections"] == serial["self_intersections"] == 0
+    if serial["finish"] == "newton":
+        assert parallel["newton_converged"] and serial["newton_converged"]
+        assert parallel["newton_iterations"] == serial["newton_iterations"]
+        assert parallel["stability"]["kind"] == serial["stability"]["kind"]
+        assert parallel["stability"]["eigenvalues"] == pytest.approx(
+            serial["stability"]["eigenvalues"], rel=1e-8
+        )
 
 
 # ---------------------------------------------------------------- sweeps over MPI groups
