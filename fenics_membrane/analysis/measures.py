@@ -270,12 +270,8 @@ def measure_profile(
         {"invagination": bool, "reason": str | None, "measurements": {...}, "details": {...},
         "kappa": (M',) curvature, "points": (M',2) resampled polyline}.
     """
-    p = orient_ccw(drop_duplicate_points(np.asarray(rz, float)))
-    P, _ = resample_closed(p, ds=ds)
+    P, kappa = _resampled_with_curvature(rz, ds, window)
     M = len(P)
-    q = max(2, int(round(window / (np.linalg.norm(np.roll(P, -1, 0) - P, axis=1).mean()))))
-    q = min(q, (M - 1) // 2)
-    kappa = closed_polyline_curvature(P, q=q, order=2)
     r, z = P[:, 0], P[:, 1]
     out: dict[str, Any] = {
         "invagination": False,
@@ -312,32 +308,61 @@ def measure_profile(
     det["h1_wall"] = float(np.mean(zc)) if zc else None
     bp, bm = arc[: kt + 1], arc[kt:]
     levels = np.linspace(z_tip, min(z[iP], z[iM]), n_levels + 2)[1:-1]
-    w = _branch_width(r, z, bp, bm, levels)
+    reasons = [
+        _neck_widths(m, det, _branch_width(r, z, bp, bm, levels), levels, neck_tol),
+        _inflection_heights(m, det, kappa, z, (bp, bm), (zp, zm), z_tip, kappa_tol),
+    ]
+    out["reason"] = "; ".join(why for why in reasons if why) or None
+    return out
+
+
+def _resampled_with_curvature(rz, ds: float, window: float) -> tuple[np.ndarray, np.ndarray]:
+    """(P (M,2), κ (M,)): the closed polyline counter-clockwise at spacing ds, its curvature.
+
+    κ by a quadratic fit over ±q points, q the number of spacings in ``window`` (at least 2).
+    """
+    P, _ = resample_closed(orient_ccw(drop_duplicate_points(np.asarray(rz, float))), ds=ds)
+    q = max(2, int(round(window / (np.linalg.norm(np.roll(P, -1, 0) - P, axis=1).mean()))))
+    q = min(q, (len(P) - 1) // 2)
+    return P, closed_polyline_curvature(P, q=q, order=2)
+
+
+def _neck_widths(m: dict, det: dict, w: np.ndarray, levels: np.ndarray, neck_tol: float):
+    """Set L2 (width at the neck) and L3 (broadest width below it) in m; the reason if not.
+
+    The neck is the height of the largest drop of the width w(z) below its running maximum
+    from the tip up; a drop smaller than ``neck_tol`` is no neck.
+    """
     good = np.isfinite(w)
     levels, w = levels[good], w[good]
-    reasons = []
-    if len(w):
-        drop = np.maximum.accumulate(w) - w
-        kn = int(np.argmax(drop))
-        det["neck_drop"] = float(drop[kn])
-        if drop[kn] >= neck_tol:
-            kb = int(np.argmax(w[: kn + 1]))
-            m["L2"], m["L3"] = float(w[kn]), float(w[kb])
-            det.update(z_neck=float(levels[kn]), z_broadest=float(levels[kb]))
-        else:
-            reasons.append(
-                f"no neck (width drop {drop[kn]:.3g} < neck_tol {neck_tol:g}): L2, L3 undefined"
-            )
+    if not len(w):
+        return None
+    drop = np.maximum.accumulate(w) - w
+    kn = int(np.argmax(drop))
+    det["neck_drop"] = float(drop[kn])
+    if drop[kn] < neck_tol:
+        return f"no neck (width drop {drop[kn]:.3g} < neck_tol {neck_tol:g}): L2, L3 undefined"
+    kb = int(np.argmax(w[: kn + 1]))
+    m["L2"], m["L3"] = float(w[kn]), float(w[kb])
+    det.update(z_neck=float(levels[kn]), z_broadest=float(levels[kb]))
+    return None
+
+
+def _inflection_heights(m, det, kappa, z, branches, z_tops, z_tip, kappa_tol):
+    """Set h2 (top to the curvature sign change) and h3 (sign change to the tip) in m.
+
+    Averaged over the two branches of the inner arc that have a sign change; the reason if
+    neither has one.
+    """
+    bp, bm = branches
     zi = [_inflection(kappa, z, bp, kappa_tol), _inflection(kappa, z, bm[::-1], kappa_tol)]
     det["z_inflection"] = zi
-    pairs = [(zu, zz) for zu, zz in zip((zp, zm), zi, strict=True) if zz is not None]
-    if pairs:
-        m["h2"] = float(np.mean([zu - zz for zu, zz in pairs]))
-        m["h3"] = float(np.mean([zz - z_tip for _, zz in pairs]))
-    else:
-        reasons.append("no curvature sign change on the inner arc: h2, h3 undefined")
-    out["reason"] = "; ".join(reasons) or None
-    return out
+    pairs = [(zu, zz) for zu, zz in zip(z_tops, zi, strict=True) if zz is not None]
+    if not pairs:
+        return "no curvature sign change on the inner arc: h2, h3 undefined"
+    m["h2"] = float(np.mean([zu - zz for zu, zz in pairs]))
+    m["h3"] = float(np.mean([zz - z_tip for _, zz in pairs]))
+    return None
 
 
 def axisymmetry(
@@ -428,6 +453,68 @@ def _axis_through_the_neck(
     return None if best is None else best[1:]
 
 
+def _profiles_about_the_axis(x, cells, axis, info, center, n_azimuths, kw):
+    """(axis, profiles, split) about the axis sign or neck tilt whose slices show an invagination.
+
+    Both signs are tried when the axis came from the principal axes (its sign is ambiguous); with
+    no invagination either way, an axis tilted onto a narrow neck (``_axis_through_the_neck``)
+    is tried, and failing that the + sign is kept. ``info`` gains "tilt_to_neck_deg" on a tilt.
+    """
+    signs = [1.0] if info["method"] == "contact_vector_area" else [1.0, -1.0]
+    tried = []
+    for sgn in signs:
+        profs, split = _profiles(x, cells, sgn * axis, center, n_azimuths, kw)
+        tried.append((sgn * axis, profs, split))
+        if any(pr["invagination"] for pr in profs):
+            return tried[-1]
+    for a0, _, _ in tried:
+        found = _axis_through_the_neck(x, cells, a0, center, n_azimuths, kw)
+        if found is not None:
+            ax, profs, split, info["tilt_to_neck_deg"] = found
+            return ax, profs, split
+    return tried[0]
+
+
+def _mean_measures(inv: list[dict]) -> tuple[dict, dict]:
+    """({L1..h3: mean}, {L1..h3: max − min}) over the invaginated slices (None where undefined)."""
+    meas, spread = {}, {}
+    for key in MEASURES:
+        vals = [pr["measurements"][key] for pr in inv if pr["measurements"][key] is not None]
+        meas[key] = float(np.mean(vals)) if vals else None
+        spread[key] = float(np.ptp(vals)) if vals else None
+    return meas, spread
+
+
+def _horizontal_slice_height(inv: list[dict], first: dict | None):
+    """(height along the axis, which loop) of the horizontal slice of the axisymmetry check.
+
+    Through the invagination's broadest section (or midway between its mouth and tip) and its
+    inner loop; without an invagination, through the body's widest point and its longest loop.
+    """
+    if inv and "z_broadest" in inv[0]["details"]:
+        broadest = [pr["details"]["z_broadest"] for pr in inv if "z_broadest" in pr["details"]]
+        return float(np.mean(broadest)), "inner"
+    if inv:
+        details = inv[0]["details"]
+        return 0.5 * (np.mean(details["z_uppermost"]) + details["z_tip"]), "inner"
+    if first is not None:
+        P = first["points"]
+        return float(P[np.argmax(np.abs(P[:, 0])), 1]), "longest"
+    return None, None
+
+
+def _check_measure_input(x, cells, n_azimuths: int) -> tuple[np.ndarray, np.ndarray]:
+    x = np.asarray(x, float)
+    cells = np.asarray(cells, np.int64)
+    if x.ndim != 2 or x.shape[1] != 3 or cells.ndim != 2 or cells.shape[1] != 3:
+        raise InputError(
+            f"measure_shape: expected points (N,3) and cells (T,3), got {x.shape}, {cells.shape}"
+        )
+    if n_azimuths < 1:
+        raise InputError(f"measure_shape: n_azimuths must be ≥ 1, got {n_azimuths}")
+    return x, cells
+
+
 def measure_shape(
     x,
     cells,
@@ -453,20 +540,12 @@ def measure_shape(
      "axisymmetry_deviation": float | None, "axisymmetry": {...} | None, "profile": {...}}.
     None marks a quantity that is undefined for this shape; "reason" says why.
     """
-    x = np.asarray(x, float)
-    cells = np.asarray(cells, np.int64)
-    if x.ndim != 2 or x.shape[1] != 3 or cells.ndim != 2 or cells.shape[1] != 3:
-        raise InputError(
-            f"measure_shape: expected points (N,3) and cells (T,3), got {x.shape}, {cells.shape}"
-        )
-    if n_azimuths < 1:
-        raise InputError(f"measure_shape: n_azimuths must be ≥ 1, got {n_azimuths}")
+    x, cells = _check_measure_input(x, cells, n_azimuths)
     h = float(np.median(edge_lengths(x, cells)))
     ds = 0.5 * h if ds is None else ds
     window = 3.0 * h if window is None else window
     window_axisym = 6.0 * h if window_axisym is None else window_axisym
     axis, info = symmetry_axis(x, cells, center, container_radius, contact_tol)
-    signs = [1.0] if info["method"] == "contact_vector_area" else [1.0, -1.0]
     kw = dict(
         container_radius=container_radius,
         ds=ds,
@@ -475,45 +554,14 @@ def measure_shape(
         depth_tol=depth_tol,
         neck_tol=neck_tol,
     )
-    tried = []
-    for sgn in signs:
-        ax = sgn * axis
-        profs, split = _profiles(x, cells, ax, center, n_azimuths, kw)
-        tried.append((ax, profs, split))
-        if any(pr["invagination"] for pr in profs):
-            break
-    else:
-        ax, profs, split = tried[0]  # no invagination either way: keep sign +
-        for a0, _, _ in tried:  # or an axis tilted onto a narrow neck
-            found = _axis_through_the_neck(x, cells, a0, center, n_azimuths, kw)
-            if found is not None:
-                ax, profs, split, info["tilt_to_neck_deg"] = found
-                break
-    axis = ax
+    axis, profs, split = _profiles_about_the_axis(x, cells, axis, info, center, n_azimuths, kw)
     inv = [pr for pr in profs if pr["invagination"]]
-    meas, spread = {}, {}
-    for key in MEASURES:
-        vals = [pr["measurements"][key] for pr in inv if pr["measurements"][key] is not None]
-        meas[key] = float(np.mean(vals)) if vals else None
-        spread[key] = float(np.ptp(vals)) if vals else None
+    meas, spread = _mean_measures(inv)
     first = inv[0] if inv else profs[0] if profs else None
-    reason = None if first is None else first["reason"]
-    if first is None:
-        reason = "the vertical slice misses the surface"
-    details = {} if first is None else first["details"]
-    # horizontal slice for the axisymmetry check
-    if inv and "z_broadest" in inv[0]["details"]:
-        broadest = [pr["details"]["z_broadest"] for pr in inv if "z_broadest" in pr["details"]]
-        height, pick = float(np.mean(broadest)), "inner"
-    elif inv:
-        height, pick = 0.5 * (np.mean(details["z_uppermost"]) + details["z_tip"]), "inner"
-    elif first is not None:
-        P = first["points"]
-        height, pick = float(P[np.argmax(np.abs(P[:, 0])), 1]), "longest"
-    else:
-        height, pick = None, None
+    reason = "the vertical slice misses the surface" if first is None else first["reason"]
+    height, pick = _horizontal_slice_height(inv, first)
     axi = None
-    if height is not None and pick is not None:
+    if height is not None:
         axi = axisymmetry(x, cells, axis, height, center, ds=ds, window=window_axisym, pick=pick)
         if axi is not None:
             axi["slice_of"] = "invagination" if pick == "inner" else "body"
@@ -526,7 +574,7 @@ def measure_shape(
         "axis_info": info,
         "axisymmetry_deviation": None if axi is None else axi["deviation"],
         "axisymmetry": axi,
-        "profile": details,
+        "profile": {} if first is None else first["details"],
         "n_azimuths": n_azimuths,
         "split_azimuths": split,
     }
