@@ -471,6 +471,44 @@ def frozen_mask(x, keep_near) -> np.ndarray | None:
     return np.isfinite(d)
 
 
+def _remesh_pass(
+    x,
+    cells,
+    target,
+    split_factor,
+    collapse_factor,
+    max_dihedral_deg,
+    smooth_lam,
+    regular_valence,
+    keep_near,
+):
+    """One pass of ``improve_mesh`` (its arguments): (x, cells, (splits, collapses, flips, moved)).
+
+    Flips repeat (at most 5 sweeps each) until a sweep flips nothing; vertices near
+    ``keep_near`` are frozen in every operation (the mask recomputed after each, as the
+    vertex numbering changes).
+    """
+    x, cells, ns = split_edges(x, cells, target, split_factor, frozen=frozen_mask(x, keep_near))
+    x, cells, nc = collapse_edges(
+        x,
+        cells,
+        target,
+        collapse_factor,
+        split_factor,
+        max_valence=8 if regular_valence else None,
+        frozen=frozen_mask(x, keep_near),
+    )
+    nf = 0
+    for flip in (flip_edges, flip_valence) if regular_valence else (flip_edges,):
+        for _ in range(5):
+            x, cells, k = flip(x, cells, max_dihedral_deg, frozen=frozen_mask(x, keep_near))
+            nf += k
+            if not k:
+                break
+    x, cells, nm = smooth_tangential(x, cells, smooth_lam, frozen=frozen_mask(x, keep_near))
+    return x, cells, (ns, nc, nf, nm)
+
+
 def improve_mesh(
     x,
     cells,
@@ -528,24 +566,17 @@ def improve_mesh(
     }
     last = rep["min_angle_before"]
     for p in range(max_passes):
-        x, cells, ns = split_edges(x, cells, target, split_factor, frozen=frozen_mask(x, keep_near))
-        x, cells, nc = collapse_edges(
+        x, cells, (ns, nc, nf, nm) = _remesh_pass(
             x,
             cells,
             target,
-            collapse_factor,
             split_factor,
-            max_valence=8 if regular_valence else None,
-            frozen=frozen_mask(x, keep_near),
+            collapse_factor,
+            max_dihedral_deg,
+            smooth_lam,
+            regular_valence,
+            keep_near,
         )
-        nf = 0
-        for flip in (flip_edges, flip_valence) if regular_valence else (flip_edges,):
-            for _ in range(5):
-                x, cells, k = flip(x, cells, max_dihedral_deg, frozen=frozen_mask(x, keep_near))
-                nf += k
-                if not k:
-                    break
-        x, cells, nm = smooth_tangential(x, cells, smooth_lam, frozen=frozen_mask(x, keep_near))
         rep["passes"] = p + 1
         rep["splits"] += ns
         rep["collapses"] += nc

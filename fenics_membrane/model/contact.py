@@ -584,11 +584,19 @@ class SelfContact:
         reach = 2.0 * max(self._length, self.dhat) if reach is None else reach
         rho = min(2.0 * M / (1.0 - eta), reach)
         alpha = min(1.0, (1.0 - eta) * rho / (2.0 * M))
-        P = x[cells]
         sp = np.linalg.norm(dx, axis=1)
-        # a pair limits α only if (1 − η) d₀ < α u. Vertex–triangle: d₀ ≥ |x_i − c_T| − r_T and
-        # u ≤ |dx_i| + max_T |dx|, so only balls of radius α|dx_i|/(1 − η) about the vertices that
-        # overlap balls of radius r_T + α max_T|dx|/(1 − η) about the triangles can (each within ρ)
+        alpha = self._vertex_triangle_alpha(x, dx, cells, sp, alpha, eta, keys)
+        alpha = self._edge_edge_alpha(x, dx, cells, sp, alpha, eta, keys)
+        return float(alpha)
+
+    def _vertex_triangle_alpha(self, x, dx, cells, sp, alpha, eta, keys) -> float:
+        """``max_step_fraction``'s bound α ≤ … over the vertex–triangle pairs (sp = |dx| (N,)).
+
+        A pair limits α only if (1 − η) d₀ < α u. With d₀ ≥ |x_i − c_T| − r_T and
+        u ≤ |dx_i| + max_T |dx|, only balls of radius α|dx_i|/(1 − η) about the vertices that
+        overlap balls of radius r_T + α max_T|dx|/(1 − η) about the triangles can.
+        """
+        P = x[cells]
         cen, rad = bounding_spheres(P)
         st = sp[cells].max(1)
         i, t, dc = sphere_overlaps(x, alpha / (1 - eta) * sp, cen, rad + alpha / (1 - eta) * st)
@@ -596,15 +604,17 @@ class SelfContact:
         i, t, dc = i[keep], t[keep], dc[keep]
         keep = (1 - eta) * (dc - rad[t]) < alpha * (sp[i] + st[t])
         i, t = i[keep], t[keep]
-        if len(i):
-            q, _ = closest_point_triangle(x[i], P[t, 0], P[t, 1], P[t, 2])
-            d0, u = _approach(x[i] - q, dx[i][:, None], dx[cells[t]])
-            keep = (1 - eta) * d0 < alpha * u
-            i, t, d0, u = i[keep], t[keep], d0[keep], u[keep]
-            local = self.excluded(i, cells[t], n, keys)
-            alpha = min(alpha, _pair_alpha(d0, u, np.where(local, LOCAL_ETA, eta)))
-        # edge–edge pairs, the same bound with the edges' balls (midpoint, half-length) and the
-        # larger step of their two ends
+        if not len(i):
+            return alpha
+        q, _ = closest_point_triangle(x[i], P[t, 0], P[t, 1], P[t, 2])
+        d0, u = _approach(x[i] - q, dx[i][:, None], dx[cells[t]])
+        keep = (1 - eta) * d0 < alpha * u
+        i, t, d0, u = i[keep], t[keep], d0[keep], u[keep]
+        local = self.excluded(i, cells[t], len(x), keys)
+        return min(alpha, _pair_alpha(d0, u, np.where(local, LOCAL_ETA, eta)))
+
+    def _edge_edge_alpha(self, x, dx, cells, sp, alpha, eta, keys) -> float:
+        """The same bound over edge–edge pairs: balls (midpoint, half-length), larger end step."""
         e = surface.unique_edges(cells)
         mid, half = edge_balls(x, e)
         se = np.maximum(sp[e[:, 0]], sp[e[:, 1]])
@@ -614,17 +624,18 @@ class SelfContact:
         disjoint = (a0 != b0) & (a0 != b1) & (a1 != b0) & (a1 != b1)
         keep = disjoint & ((1 - eta) * (dm - half[a] - half[b]) < alpha * (se[a] + se[b]))
         ea, eb = ea[keep], eb[keep]
-        if len(ea):
-            d0, u = _approach(
-                segment_segment_offset(x[ea[:, 0]], x[ea[:, 1]], x[eb[:, 0]], x[eb[:, 1]]),
-                dx[ea],
-                dx[eb],
-            )
-            keep = (1 - eta) * d0 < alpha * u
-            ea, eb, d0, u = ea[keep], eb[keep], d0[keep], u[keep]
-            local = self.excluded(ea[:, 0], eb, n, keys) | self.excluded(ea[:, 1], eb, n, keys)
-            alpha = min(alpha, _pair_alpha(d0, u, np.where(local, LOCAL_ETA, eta)))
-        return float(alpha)
+        if not len(ea):
+            return alpha
+        d0, u = _approach(
+            segment_segment_offset(x[ea[:, 0]], x[ea[:, 1]], x[eb[:, 0]], x[eb[:, 1]]),
+            dx[ea],
+            dx[eb],
+        )
+        keep = (1 - eta) * d0 < alpha * u
+        ea, eb, d0, u = ea[keep], eb[keep], d0[keep], u[keep]
+        n = len(x)
+        local = self.excluded(ea[:, 0], eb, n, keys) | self.excluded(ea[:, 1], eb, n, keys)
+        return min(alpha, _pair_alpha(d0, u, np.where(local, LOCAL_ETA, eta)))
 
 
 def _approach(r, d1, d2):
