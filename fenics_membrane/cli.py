@@ -326,6 +326,24 @@ def add_run_parser(sub) -> None:
         const=False,
         help="skip shape.png",
     )
+    _field(
+        o,
+        "--error-bar",
+        "output.error_bar",
+        action="store_const",
+        const=True,
+        help="estimate the discretisation error of e_b and e_total: the final mesh refined "
+        "once and relaxed again (two-level; about 1-2x the run's time)",
+    )
+    _field(
+        o,
+        "--accuracy",
+        "output.accuracy",
+        type=_number(float),
+        metavar="TOL",
+        help="refine the relaxed state uniformly until the estimated error of e_total is "
+        "below TOL; the finest level is the result",
+    )
     o.add_argument("--quiet", action="store_true", help="no progress output")
 
 
@@ -789,6 +807,15 @@ def _newton_note(s: dict) -> str:
     return f" + {k} Newton iterations" + (" (not converged: the flow went on)" if failed else "")
 
 
+def _e_b_text(s: dict) -> str:
+    """e_b of a run's summary, '1.9465 ± 0.0671' with its error bar (6 decimals without)."""
+    from .analysis.error_estimate import plus_minus
+
+    if s.get("e_b_error") is None:
+        return f"{s['e_b']:.6f}"
+    return f"{plus_minus(s['e_b'], s['e_b_error'])} ({s['error_method']}, {s['error_s']:.1f} s)"
+
+
 def _cmd_run(args) -> int:
     p = params_from_args(args)
     out = p.output.out
@@ -810,7 +837,7 @@ def _cmd_run(args) -> int:
         newton = _newton_note(s)
         print(
             f"{'converged' if s['converged'] else 'NOT converged'} ({s['status']}) after "
-            f"{s['n_steps']} steps{newton}, {s['wall_s']:.1f} s: e_b = {s['e_b']:.6f}, "
+            f"{s['n_steps']} steps{newton}, {s['wall_s']:.1f} s: e_b = {_e_b_text(s)}, "
             f"a = {s['a']:.6f}, "
             f"v = {s['v']:.6f}, stationarity = {s['stationarity']:.2e} (last step "
             f"{s['step_stationarity']:.2e}, tol {s['tol']:.0e}), "

@@ -452,11 +452,17 @@ class OutputParams:
     trajectory_every: int = 10  # write the moving mesh every N accepted steps (0: never)
     checkpoint_every: int = 20
     picture: bool = True  # render shape.png
+    #: estimate the discretisation error of e_b, e_total (the final mesh refined once, relaxed)
+    error_bar: bool = False
+    #: refine (uniformly) until the estimated error of e_total is below this (unset: no)
+    accuracy: float | None = None
 
     def __post_init__(self):
         """Check the directory name and the write intervals (InputError naming the field)."""
         _check_types(self, "output")
         _check(self.out.strip() != "", "output.out (the output directory) must not be empty")
+        if self.accuracy is not None:
+            _positive("output.accuracy", self.accuracy, "the e_total error to refine to")
         for name in ("trajectory_every", "checkpoint_every"):
             value = getattr(self, name)
             _check(value >= 0, f"output.{name} must be an integer >= 0, got {value}")

@@ -57,6 +57,23 @@ class Energies:
     container_energy: float | None = _field("soft-container penalty P_c", "κ")
     contact_energy: float | None = _field("self-contact barrier P_s + P_e (0 when it is off)", "κ")
     hinge_energy: float | None = _field("hinge barrier P_h (0 when it is off)", "κ")
+    e_b_error: float | None = _field(
+        "estimated discretisation error of e_b, |e_b − e_b*| ≤ e_b_error (error_method; null: "
+        "no estimate)",
+        "8πκ",
+    )
+    e_total_error: float | None = _field(
+        "estimated discretisation error of e_total (as e_b_error)", "8πκ"
+    )
+    e_b_extrapolated: float | None = _field(
+        "Richardson value e_b* of the run and its refined level, e_{h/2} + (e_{h/2} − e_h)/3 "
+        "(null: one level)",
+        "8πκ",
+    )
+    error_method: str | None = _field(
+        "how the error bars were found: 'two-level' (the final mesh refined once and relaxed "
+        "again, docs/design/error_bars.md) or 'none: <reason>'"
+    )
 
 
 @dataclass(frozen=True)
@@ -134,6 +151,9 @@ class Convergence:
         "converged)",
         "",
         NEWTON,
+    )
+    error_s: float | None = _field(
+        "wall-clock time of the error estimate (after wall_s; 0: none)", "s"
     )
 
 

@@ -8,7 +8,7 @@ Layers, lowest first (docs/design/layout.md):
     model                    energies and constraint functionals (dolfinx starts here)
     solve                    schemes, linear solver, stepper, remesh policy
     plotting                 pictures (never imports dolfinx)
-    simulation               one run
+    simulation, accuracy     one run; its error bar (a second, refined level)
     studies                  multi-run studies
     cli                      the command line
 
@@ -33,6 +33,7 @@ LAYERS = {
     "solve": 4,
     "plotting": 5,
     "simulation": 6,
+    "accuracy": 6,
     "studies": 7,
     "cli": 8,
 }

@@ -1,0 +1,323 @@
+"""Discretisation error of a finished run's energies, from a second, finer relaxed level.
+
+Two levels: the final mesh (size h) refined once 1-to-4 at curved edge midpoints
+(``simulation.refined_start``) and relaxed again at the same A, V gives e_{h/2}. With the error
+O(h²), ``analysis.error_estimate.richardson`` gives the bounds (r = 3 for a margin below 4)
+
+    |e_h − e*| ≤ |e_h − e_{h/2}|·3/2,   |e_{h/2} − e*| ≤ |e_h − e_{h/2}|/2,
+    e* ≈ e_{h/2} + (e_{h/2} − e_h)/3                       (Richardson, order 2),
+
+for e_b and e_total alike. The refined state is relaxed by Newton–KKT (``solve.newton``) from
+the curved refinement, else from the flat one, else by the flow. ``run --accuracy TOL`` repeats
+the refinement until the finest level's e_total error is below TOL. Calibration against the
+axisymmetric reference and the cost: docs/design/error_bars.md.
+
+    est = two_level(coarse, relax_level)                # ErrorEstimate
+    rel, summary = with_error_bar(prep, rel, summary)   # a run's summary with the error fields
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from mpi4py import MPI
+
+from .analysis.error_estimate import richardson
+from .errors import DivergenceError, SolverError
+from .geometry import surface
+from .geometry.remesh import refine_uniform
+from .model.bending import DiscreteModel
+from .model.hessian import bending_energy
+from .model.mesh import MembraneMesh
+from .solve.newton import NewtonParams, newton_relax
+from .solve.solver import LinearSolver
+from .solve.stepper import Stepper, StepState
+
+log = logging.getLogger(__name__)
+
+#: stationarity to which a refined state is relaxed (κ/R³)
+FINE_TOL = 1e-6
+#: Newton–KKT iterations allowed at a refined level
+FINE_MAX_ITERATIONS = 30
+#: ``run --accuracy``: at most this many refinements beyond the run's own mesh
+MAX_REFINEMENTS = 3
+
+
+@dataclass(frozen=True)
+class Level:
+    """One relaxed level: x (N,3), cells (T,3), e_b, e_total (8πκ), multipliers, how solved.
+
+    ``solver``: "run", "newton", "newton (flat midpoints)" or "flow"; ``stationarity`` (κ/R³).
+    """
+
+    x: np.ndarray
+    cells: np.ndarray
+    e_b: float
+    e_total: float
+    multipliers: np.ndarray | None = None
+    stationarity: float = math.nan
+    solver: str = "run"
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class ErrorEstimate:
+    """The error bars of one level's e_b and e_total (8πκ) and how they were found.
+
+    ``method``: "two-level", or "none: <reason>" (then the numbers are None). ``levels``: the
+    relaxed levels, coarsest first; the bars belong to the level the estimate is of (``of``:
+    "coarse", the run's; "fine", the last of ``levels``).
+    """
+
+    method: str
+    e_b_error: float | None = None
+    e_total_error: float | None = None
+    e_b_extrapolated: float | None = None
+    e_total_extrapolated: float | None = None
+    levels: tuple = ()
+    of: str = "coarse"
+    seconds: float = 0.0
+
+    @classmethod
+    def none(cls, reason: str, seconds: float = 0.0) -> ErrorEstimate:
+        """No estimate, for ``reason``."""
+        return cls(method=f"none: {reason}", seconds=seconds)
+
+    def fields(self) -> dict:
+        """The summary.json fields (e_b_error, e_total_error, e_b_extrapolated, …)."""
+        return {
+            "e_b_error": self.e_b_error,
+            "e_total_error": self.e_total_error,
+            "e_b_extrapolated": self.e_b_extrapolated,
+            "error_method": self.method,
+            "error_s": self.seconds,
+        }
+
+
+def level_energies(x, cells, penalties) -> tuple[float, float]:
+    """(e_b, e_total) of x (N,3), cells (T,3): E_h/8π and (E_h + Σ P)/8π."""
+    e_b = bending_energy(x, cells) / (8 * math.pi)
+    return e_b, e_b + sum(t.energy(x, cells) for t in penalties) / (8 * math.pi)
+
+
+def newton_level(x, cells, area, volume, penalties, solver="newton") -> Level:
+    """The state x (N,3), cells (T,3) relaxed by Newton–KKT at A*, V* to ``FINE_TOL``.
+
+    Raises DivergenceError (not converged, or the line search failed) or SolverError.
+    """
+    t0 = time.perf_counter()
+    params = NewtonParams(tol=FINE_TOL, max_iterations=FINE_MAX_ITERATIONS)
+    res = newton_relax(x, cells, area, volume, penalties, None, params)
+    last = res.history[-1].stationarity
+    if not res.converged:
+        raise DivergenceError(f"Newton–KKT not converged (stationarity {last:.2e})")
+    e_b, e_total = level_energies(res.x, cells, penalties)
+    seconds = time.perf_counter() - t0
+    return Level(res.x, cells, e_b, e_total, res.multipliers, last, solver, seconds)
+
+
+def flow_level(x, cells, target, penalties, stepper_params, solver_params) -> Level:
+    """The state x (N,3), cells (T,3) relaxed by the run's flow (no ramp) to ``FINE_TOL``.
+
+    Raises DivergenceError if it diverges or stops at ``stepper_params.max_steps``.
+    """
+    t0 = time.perf_counter()
+    mesh = MembraneMesh(x, cells)
+    x, cells = mesh.x0, mesh.cells
+    params = dataclasses.replace(stepper_params, ramp_steps=0, tol=FINE_TOL, finish="flow")
+    stepper = Stepper(
+        DiscreteModel(mesh),
+        penalties,
+        target,
+        params,
+        LinearSolver(solver_params, MPI.COMM_SELF),
+        model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)),
+    )
+    state = StepState(
+        tau=params.tau0,
+        area0=surface.surface_area(x, cells),
+        volume0=surface.enclosed_volume(x, cells),
+    )
+    x, state = stepper.run(x, state)
+    if not state.converged:
+        raise DivergenceError(f"the flow stopped at stationarity {state.stationarity:.2e}")
+    e_b, e_total = level_energies(x, stepper.cells, penalties)
+    lam = np.array(stepper.multipliers(state))
+    seconds = time.perf_counter() - t0
+    return Level(x, stepper.cells, e_b, e_total, lam, state.stationarity, "flow", seconds)
+
+
+def relax_refined(coarse: Level, refine: Callable, newton: Callable, flow: Callable) -> Level:
+    """The level ``coarse`` refined once and relaxed: Newton from ``refine(x, cells, curved)``.
+
+    Newton–KKT from the curved refinement; if it fails, from the flat one (the coarse surface
+    itself: no vertex pushed into the wall); then the flow from the curved one.
+    ``newton(x, cells, solver_name)``, ``flow(x, cells)`` → Level; ``refine(x, cells, curved)``
+    → (x, cells).
+    """
+    tries = [
+        (True, lambda x, c: newton(x, c, "newton")),
+        (False, lambda x, c: newton(x, c, "newton (flat midpoints)")),
+        (True, flow),
+    ]
+    why = []
+    for curved, relax in tries:
+        xf, cf = refine(coarse.x, coarse.cells, curved)
+        try:
+            return relax(xf, surface.orient_outward(xf, cf))
+        except (DivergenceError, SolverError, ArithmeticError) as e:
+            why.append(str(e))
+            log.info("refined level: %s", e)
+    raise DivergenceError("; ".join(why))
+
+
+def two_level(coarse: Level, relax_level: Callable[[Level], Level]) -> ErrorEstimate:
+    """The error bars of ``coarse`` from ``relax_level(coarse)``, its refined level."""
+    t0 = time.perf_counter()
+    try:
+        fine = relax_level(coarse)
+    except (DivergenceError, SolverError, ArithmeticError) as e:
+        log.warning("no error bar: the refined state did not relax (%s)", e)
+        return ErrorEstimate.none(
+            f"the refined state did not relax ({e})", time.perf_counter() - t0
+        )
+    err_b, _, ext_b = richardson(coarse.e_b, fine.e_b)
+    err_t, _, ext_t = richardson(coarse.e_total, fine.e_total)
+    return ErrorEstimate(
+        "two-level", err_b, err_t, ext_b, ext_t, (coarse, fine), seconds=time.perf_counter() - t0
+    )
+
+
+def refine_until(
+    coarse: Level, relax_level: Callable[[Level], Level], tol: float, max_refinements: int
+) -> ErrorEstimate:
+    """Refine and relax until a level's e_total error bar is below ``tol`` (``run --accuracy``).
+
+    The run's level first (its bar |Δ|·r/(r − 1)), then each refined level (bar |Δ|/(r − 1) of
+    it and the level before); at most ``max_refinements`` refinements. The estimate is of the
+    last level (``of = "fine"``) unless the run's own bar already meets ``tol``.
+    """
+    t0 = time.perf_counter()
+    est = two_level(coarse, relax_level)
+    levels = list(est.levels)
+    while est.method == "two-level" and est.e_total_error is not None:
+        prev, fine = levels[-2], levels[-1]
+        if len(levels) == 2 and est.e_total_error < tol:
+            break  # the run's own level is accurate enough
+        _, err_t, ext_t = richardson(prev.e_total, fine.e_total)
+        _, err_b, ext_b = richardson(prev.e_b, fine.e_b)
+        est = ErrorEstimate("two-level", err_b, err_t, ext_b, ext_t, tuple(levels), "fine")
+        if err_t < tol or len(levels) > max_refinements:
+            break
+        nxt = two_level(fine, relax_level)
+        if nxt.method != "two-level":
+            log.warning("--accuracy: stopped at %d vertices (%s)", len(fine.x), nxt.method)
+            break
+        levels.append(nxt.levels[-1])
+    return dataclasses.replace(est, seconds=time.perf_counter() - t0)
+
+
+# ---------------------------------------------------------------- a run's error bar
+
+
+def refusal(p, summary) -> str | None:
+    """Why a run gets no error bar (None: it gets one): off, not converged, held Q."""
+    if not (p.output.error_bar or p.output.accuracy is not None):
+        return "off (run --error-bar or --accuracy TOL)"
+    if not summary.convergence.converged:
+        return "the run did not converge"
+    if summary.contact.self_intersections:
+        return "the final shape intersects itself"
+    if p.quadrupole.target is not None:
+        return "a held order parameter (Newton–KKT does not border it)"
+    return None
+
+
+def level_relaxer(p, run_x, run_cells, contact_h: float) -> Callable[[Level], Level]:
+    """relax_level(coarse) → its refined level, with the run's model (``simulation``).
+
+    The self-contact length h scales with the mean edge (halved per level), as for
+    ``run --mesh DIR/shape.vtu --refine 1``.
+    """
+    from . import simulation as sim
+
+    edge0 = float(surface.edge_lengths(run_x, run_cells).mean())
+
+    def terms_at(x, cells):
+        h = contact_h * float(surface.edge_lengths(x, cells).mean()) / edge0
+        return sim.penalty_terms(p, h)[1][0 if p.container.enabled else 1 :]
+
+    def refine(x, cells, curved):
+        if curved:
+            return sim.refined_start(x, cells, 1, p.contact)
+        return refine_uniform(x, cells, 1, curved=False)
+
+    def newton(x, cells, name):
+        return newton_level(x, cells, p.target.area, p.target.volume, terms_at(x, cells), name)
+
+    def flow(x, cells):
+        return flow_level(x, cells, p.target, terms_at(x, cells), p.stepper, p.solver)
+
+    return lambda coarse: relax_refined(coarse, refine, newton, flow)
+
+
+def with_error_bar(prep, rel, summary):
+    """(rel, summary) of a finished run with the error fields (``ErrorEstimate.fields``).
+
+    Plain: the bars of the run's own level. ``output.accuracy`` = TOL: refined until the
+    e_total bar is below TOL, and the finest level becomes the run's result (its shape,
+    energies, measures; the run's timings).
+    """
+    p = prep.p
+    reason = refusal(p, summary)
+    if reason is not None:
+        return rel, summary.replace(**ErrorEstimate.none(reason).fields())
+    e = summary.energies
+    coarse = Level(rel.x, rel.cells, e.e_b, e.e_total, rel.multipliers, rel.stationarity)
+    relax_level = level_relaxer(p, rel.x, rel.cells, rel.state.contact_h)
+    if p.output.accuracy is None:
+        est = two_level(coarse, relax_level)
+    else:
+        est = refine_until(coarse, relax_level, p.output.accuracy, MAX_REFINEMENTS)
+    if est.of == "coarse":
+        return rel, summary.replace(**est.fields())
+    rel, finest = finest_result(prep, rel, est.levels[-1], est.levels[0])
+    keep = {k: summary[k] for k in ("wall_s", "setup_s", "stepping_s")}
+    return rel, finest.replace(**keep, **est.fields())
+
+
+def finest_result(prep, rel, level: Level, run_level: Level):
+    """(Relaxed, Summary) of a refined ``level`` as the run's result (``simulation.summarise``)."""
+    from . import simulation as sim
+
+    mesh = MembraneMesh(level.x, level.cells)
+    x, cells = mesh.x0, mesh.cells
+    model = DiscreteModel(mesh)
+    scale = float(surface.edge_lengths(x, cells).mean())
+    scale /= float(surface.edge_lengths(run_level.x, run_level.cells).mean())
+    lam = np.asarray(level.multipliers, float)
+    state = dataclasses.replace(
+        rel.state,
+        tension=float(lam[0]),
+        pressure=-float(lam[1]) if prep.p.target.volume is not None else 0.0,
+        stationarity=level.stationarity,
+        contact_h=rel.state.contact_h * scale,
+    )
+    terms = sim.penalty_terms(prep.p, state.contact_h)[0]
+    rel = dataclasses.replace(
+        rel,
+        x=x,
+        cells=cells,
+        model=model,
+        state=state,
+        stationarity=level.stationarity,
+        multipliers=lam,
+        kappa=model.curvature(x),
+    )
+    return rel, sim.summarise(dataclasses.replace(prep, terms=terms), rel)

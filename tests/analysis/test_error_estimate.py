@@ -1,0 +1,47 @@
+"""Two-level bounds and the printed ``value ± error`` (analysis.error_estimate).
+
+The bounds are checked on sequences with a known limit: an exact Richardson sequence
+e_h = e* + C h² (whose extrapolation is e* exactly) and one with a cubic term.
+"""
+
+import math
+
+import pytest
+
+from fenics_membrane.analysis.error_estimate import BOUND_RATIO, plus_minus, richardson
+
+
+@pytest.mark.parametrize("C", [0.3, -0.05])
+def test_an_order_two_sequence_extrapolates_exactly_and_is_bounded(C):
+    limit, h = 1.9760375, 0.2
+    coarse, fine = limit + C * h**2, limit + C * (h / 2) ** 2
+    bound_coarse, bound_fine, extrapolated = richardson(coarse, fine)
+    assert extrapolated == pytest.approx(limit, abs=1e-15)
+    assert abs(coarse - limit) <= bound_coarse and abs(fine - limit) <= bound_fine
+    # the margin of r = 3 over the true ratio 4: (3/2)/(4/3) = 9/8
+    assert bound_coarse / abs(coarse - limit) == pytest.approx(9 / 8)
+
+
+def test_a_sequence_with_a_cubic_term_is_bounded_while_its_ratio_exceeds_the_bound_ratio():
+    limit = 1.3874404
+    e = lambda h: limit - 1.2 * h**2 + 0.5 * h**3  # ratio (e_h − e*)/(e_{h/2} − e*) → 4
+    for h in (0.4, 0.2, 0.1, 0.05):
+        ratio = (e(h) - limit) / (e(h / 2) - limit)
+        assert ratio > BOUND_RATIO
+        bound_coarse, bound_fine, _ = richardson(e(h), e(h / 2))
+        assert abs(e(h) - limit) <= bound_coarse and abs(e(h / 2) - limit) <= bound_fine
+
+
+def test_a_ratio_at_or_below_one_is_refused():
+    with pytest.raises(ValueError, match="> 1"):
+        richardson(1.0, 1.1, ratio=1.0)
+
+
+def test_plus_minus_rounds_the_error_up_at_its_first_significant_decimal():
+    assert plus_minus(1.97603, 0.00031) == "1.9760 ± 0.0004"
+    assert plus_minus(1.9465, 0.0671) == "1.9465 ± 0.0671"
+    assert plus_minus(1.38744043, 2.2e-6) == "1.387440 ± 0.000003"
+    assert plus_minus(1.5, None) == "1.5000" and plus_minus(1.5, math.nan) == "1.5000"
+    for error in (1e-7, 3.3e-5, 0.012, 0.5):
+        shown = float(plus_minus(1.0, error).split(" ± ")[1])
+        assert error <= shown <= error * 10

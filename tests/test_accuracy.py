@@ -1,0 +1,92 @@
+"""The two-level error bar of a run (fenics_membrane.accuracy).
+
+References: the sphere (e_b = 1 for every radius, analytic) and the free ν = 0.8 vesicle's
+axisymmetric reference e_b* = 1.3874404 (validation/axisym, N = 48, converged to < 10⁻⁹).
+The bar must hold: |e_b − e_b*| ≤ e_b_error.
+"""
+
+import json
+import math
+
+import pytest
+
+from fenics_membrane import accuracy
+from fenics_membrane.errors import DivergenceError
+from fenics_membrane.geometry import surface
+from fenics_membrane.params import RunParams
+
+FREE_NU08 = 1.3874404324438228  # validation/axisym/results.json, free-prolate ν = 0.8
+
+
+def free_run(tmp_path, level, **output):
+    from fenics_membrane.simulation import run
+
+    p = RunParams.from_dict(
+        {
+            "target": {"a": 1.0, "v": 0.8},
+            "container": {"enabled": False},
+            "initial": {"shape": "prolate", "level": level},
+            "output": {"out": str(tmp_path), "picture": False, "trajectory_every": 0, **output},
+        }
+    )
+    s = run(p, progress=False)
+    return s, json.loads((tmp_path / "summary.json").read_text())
+
+
+def test_the_two_levels_of_a_sphere_bound_its_error_and_extrapolate_to_one():
+    x, cells = surface.icosphere(2)
+    area = 4 * math.pi
+    x *= math.sqrt(area / surface.surface_area(x, cells))
+    coarse = accuracy.newton_level(x, cells, area, None, [])
+    fine = accuracy.newton_level(*surface.refine_midpoint(coarse.x, coarse.cells), area, None, [])
+    est = accuracy.two_level(coarse, lambda c: fine)
+    assert est.method == "two-level" and est.levels == (coarse, fine)
+    assert abs(coarse.e_b - 1) <= est.e_b_error
+    assert abs(est.e_b_extrapolated - 1) < 0.2 * abs(coarse.e_b - 1)
+
+
+@pytest.mark.parametrize("level", [2, 3])
+def test_the_error_bar_of_a_free_vesicle_holds_against_the_axisymmetric_reference(tmp_path, level):
+    s, written = free_run(tmp_path, level, error_bar=True)
+    assert written["error_method"] == "two-level"
+    assert abs(s["e_b"] - FREE_NU08) <= s["e_b_error"] < 2 * abs(s["e_b"] - FREE_NU08)
+    assert s["e_total_error"] == s["e_b_error"]  # no penalty terms
+    assert abs(s["e_b_extrapolated"] - FREE_NU08) < 0.1 * abs(s["e_b"] - FREE_NU08)
+    for name in ("e_b_error", "e_total_error", "e_b_extrapolated", "error_s"):
+        assert math.isfinite(written[name]) and written[name] > 0, name
+
+
+def test_accuracy_refines_until_the_bar_is_below_tol_and_reports_the_finest_level(tmp_path):
+    s, _ = free_run(tmp_path, 2, accuracy=0.02)
+    # level 2 (162): bar 0.068; one refinement: 0.023; two: 0.006 < 0.02 at 2562 vertices
+    assert s["n_vertices"] == 2562 and s["error_method"] == "two-level"
+    assert s["e_total_error"] < 0.02
+    assert abs(s["e_b"] - FREE_NU08) <= s["e_b_error"]
+    assert s["converged"] and s["valid"] and s["a"] == pytest.approx(1.0, abs=1e-10)
+
+
+def test_a_run_without_an_error_bar_says_why(tmp_path):
+    s, written = free_run(tmp_path, 2)
+    assert written["error_method"].startswith("none: off")
+    assert written["e_b_error"] is None and written["e_b_extrapolated"] is None
+
+
+def test_the_refined_level_falls_back_from_curved_newton_to_flat_newton_to_the_flow():
+    calls = []
+
+    def refine(x, cells, curved):
+        calls.append("curved" if curved else "flat")
+        return surface.refine_midpoint(x, cells)
+
+    def newton(x, cells, name):
+        calls.append(name)
+        raise DivergenceError("no")
+
+    def flow(x, cells):
+        calls.append("flow")
+        return accuracy.Level(x, cells, 1.0, 1.0, solver="flow")
+
+    coarse = accuracy.Level(*surface.icosphere(1), 1.1, 1.1)
+    fine = accuracy.relax_refined(coarse, refine, newton, flow)
+    assert fine.solver == "flow"
+    assert calls == ["curved", "newton", "flat", "newton (flat midpoints)", "curved", "flow"]
