@@ -14,6 +14,7 @@ import logging
 import os
 from typing import Any
 
+from ..analysis.error_estimate import plus_minus
 from ..analysis.measures import MEASURES
 from ..summary import Summary
 from . import parallel
@@ -52,13 +53,14 @@ TABLE1_COLUMNS = (
     ["a", "v"]
     + list(TABLE1_QUANTITIES)
     + [f"{q}_paper" for q in TABLE1_QUANTITIES]
-    + ["converged", "self_intersections"]
+    + ["converged", "self_intersections", "e_b_error", "e_total", "e_total_error"]
 )
 PAPER_ERROR = 0.05  # the paper's stated measurement error
 # growth protocol for the six cases (fields of RunParams sections)
 TABLE1_PROTOCOL = {
     "initial": {"seed_depth": 0.2},
     "stepper": {"ramp_steps": 100, "max_steps": 3000},
+    "output": {"error_bar": True},  # e_b ± its two-level error (docs/design/error_bars.md)
 }
 
 
@@ -80,7 +82,13 @@ def _table1_row(a: float, v: float, s: Summary | None) -> dict:
     reason = invalid_reason(s)
     s = s or Summary()
     meas = s.shape.measurements or {}
-    row: dict[str, Any] = {"a": a, "v": v, "e_b": finite_number(s.energies.e_b)}
+    e = s.energies
+    row: dict[str, Any] = {"a": a, "v": v, "e_b": finite_number(e.e_b)}
+    row.update(
+        e_b_error=finite_number(e.e_b_error),
+        e_total=finite_number(e.e_total),
+        e_total_error=finite_number(e.e_total_error),
+    )
     row.update({k: finite_number(meas.get(k)) for k in MEASURES})
     paper = PAPER_TABLE1.get((a, v), {})
     row.update({f"{q}_paper": paper.get(q) for q in TABLE1_QUANTITIES})
@@ -102,14 +110,15 @@ def write_table1_csv(rows: list[dict], path: str) -> None:
     write_csv(rows, path, TABLE1_COLUMNS)
 
 
-def _cell(ours, paper, tol):
+def _cell(ours, paper, tol, error=None):
     if ours is None:
         return "— / " + (f"{paper:.2f}" if paper is not None else "—")
+    shown = f"{ours:.3f}" if error is None else plus_minus(ours, error)
     if paper is None:
-        return f"{ours:.3f}"
+        return shown
     d = ours - paper
     mark = "" if abs(d) <= tol else " ✗"
-    return f"{ours:.3f} / {paper:.2f} ({d:+.3f}){mark}"
+    return f"{shown} / {paper:.2f} ({d:+.3f}){mark}"
 
 
 def write_table1_md(
@@ -125,8 +134,10 @@ def write_table1_md(
         f"# {title}",
         "",
         "Cells: this tool / paper (difference). ✗ marks |Δ| > 0.05 for e_b and > 0.1 for the "
-        "lengths (the paper states ±0.05 for every entry). Cases that did not converge or whose "
-        "final shape intersects itself are **invalid** and shown without values.",
+        "lengths (the paper states ±0.05 for every entry). e_b ± its estimated discretisation "
+        "error (two-level, e_b_error of summary.json; the lengths have none). Cases that did not "
+        "converge or whose final shape intersects itself are **invalid** and shown without "
+        "values.",
         "",
     ]
     if notes:
@@ -140,7 +151,9 @@ def write_table1_md(
             L.append(f"| {name} | **invalid**: {r['reason']} |" + " |" * (len(head) - 2))
             continue
         cells = [
-            _cell(r[q], r[f"{q}_paper"], PAPER_ERROR if q == "e_b" else 2 * PAPER_ERROR)
+            _cell(r[q], r[f"{q}_paper"], 2 * PAPER_ERROR)
+            if q != "e_b"
+            else _cell(r[q], r[f"{q}_paper"], PAPER_ERROR, r.get("e_b_error"))
             for q in TABLE1_QUANTITIES
         ]
         wall = f"{r['wall_s']:.0f}" if r.get("wall_s") is not None else ""

@@ -98,6 +98,9 @@ def test_table1_csv_and_md(tmp_path):
         "h3_paper",
         "converged",
         "self_intersections",
+        "e_b_error",
+        "e_total",
+        "e_total_error",
     ]
     assert len(table) == 7
     by = {(float(r[0]), float(r[1])): dict(zip(table[0], r, strict=True)) for r in table[1:]}
@@ -127,6 +130,12 @@ def test_table1_csv_and_md(tmp_path):
     line = next(l for l in md2.splitlines() if l.startswith("| (1.2, 0.8)"))
     assert "2.050 / 1.98 (+0.070) ✗" in line  # e_b: |Δ| > 0.05
     assert "0.830 / 0.76 (+0.070) |" in line  # L1: |Δ| ≤ 0.1
+    # with an error bar e_b is value ± error (rounded up), the lengths stay as they are
+    with_bar = dict(synthetic_summary(1.2, 0.8, shift=0.02), e_b_error=3.1e-4)
+    rows3 = table1.table1_rows({(1.2, 0.8): Summary.from_json(with_bar)})
+    table1.write_table1_md(rows3, str(tmp_path / "t3.md"), pictures=False)
+    line = next(l for l in (tmp_path / "t3.md").read_text().splitlines() if "| (1.2" in l)
+    assert "| 2.0000 ± 0.0004 / 1.98 (+0.020) |" in line and "0.970 / 0.95 (+0.020)" in line
 
 
 def test_table1_on_finished_cases_runs_nothing_and_writes_the_tables(
