@@ -143,10 +143,11 @@ class Crossing:
     e_before: float
     e_after: float = math.nan  # e_total after stepping off (nan: no step-off)
     switched: bool = False
+    bracket: tuple = field(default=(), repr=False)  # the two ``State``s (not in the JSON)
 
     def to_json(self) -> dict:
-        """All fields, for summary.json."""
-        return asdict(self)
+        """All fields but the bracket, for summary.json."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "bracket"}
 
 
 @dataclass
@@ -369,7 +370,7 @@ class Continuation:
         """
         failures = 0
         for _ in range(self.params.bisections):
-            mid = self.advance(lo, 0.5 * (hi.s - lo.s), extra=1)
+            mid = self.advance(lo, 0.5 * (hi.s - lo.s), extra=hi.negative - lo.negative)
             if mid is None:
                 failures += 1
                 break
@@ -480,6 +481,7 @@ class Continuation:
             m,
             ph.e_total,
         )
+        c.bracket = (lo, hi)
         res.crossings.append(c)
         res.points += [pl, ph]
         log.info(
