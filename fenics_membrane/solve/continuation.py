@@ -97,8 +97,9 @@ class PathPoint:
     """One accepted point of a path.
 
     s, the reduced a, v, e_total, e_b, tension λ_A, pressure −λ_V, the reduced negative count,
-    the lowest eigenvalues (1/R⁴), the corrector's iterations, the LDLᵀ factorisations so far,
-    and the branch (0, then +1 at every step-off).
+    the eigenvalues nearest zero, ascending (1/R⁴; the lowest ones while the count is small),
+    the corrector's iterations, the LDLᵀ factorisations so far, and the branch (0, then +1 at
+    every step-off).
     """
 
     s: float
