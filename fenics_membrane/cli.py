@@ -211,6 +211,14 @@ def add_run_parser(sub) -> None:
     )
     _field(
         s,
+        "--from",
+        "initial.from_run",
+        metavar="RUN_DIR",
+        help="start from the final state of the run in RUN_DIR (its checkpoint.npz, as it is): "
+        "area and volume go from its values to the targets (--growth)",
+    )
+    _field(
+        s,
         "--perturb",
         "initial.perturb",
         type=_number(float),
@@ -300,6 +308,15 @@ def add_run_parser(sub) -> None:
         type=_number(float),
         help="--finish newton: the flow's stationarity at which Newton takes over; default "
         f"{StepperParams.newton_from:g}",
+    )
+    _field(
+        n,
+        "--growth",
+        "stepper.growth",
+        choices=["ramp", "continuation"],
+        help="ramp: the flow with the growth ramp; continuation (needs --from): Newton–KKT "
+        "continuation in area and volume to the targets, the flow's ramp from the last good "
+        f"point if it fails; default {StepperParams.growth}",
     )
     _field(
         n,

@@ -137,6 +137,9 @@ class InitialParams:
     #: a mesh start as it is, not scaled to the target area: the ramp moves
     #: A and V from the mesh's to the targets (continuation from a neighbouring (a, v))
     keep_size: bool = False
+    #: a run directory: start from its final state (checkpoint.npz: shape, multipliers,
+    #: contact length) as it is, not scaled; the growth carries A and V to the targets
+    from_run: str | None = None
     #: > 0: a smooth normal displacement of this largest size applied to the start
     perturb: float = 0.0
     perturb_seed: int = 1  # ... its random mode coefficients (surface.smooth_normal_perturbation)
@@ -182,6 +185,10 @@ class InitialParams:
         )
         _check(
             not self.keep_size or self.mesh, "keep_size applies to a mesh start only (give --mesh)"
+        )
+        _check(
+            not (self.from_run and self.mesh),
+            "initial.from_run and initial.mesh are two starts: give one of --from and --mesh",
         )
         _check(
             isinstance(self.perturb, (int, float))
@@ -360,6 +367,9 @@ class StepperParams:
     #: finish newton: Newton's iteration cap (not converged in it: the flow goes on from the
     #: hand-over state)
     newton_max_iterations: int = 20
+    #: ramp | continuation: from initial.from_run, Newton–KKT continuation in (A*, V*) to the
+    #: targets (solve.continuation), the flow's ramp from the last good point if it fails
+    growth: str = "ramp"
 
     def __post_init__(self):
         """Check every field against its range (InputError naming it)."""
@@ -367,6 +377,15 @@ class StepperParams:
         _check(
             self.finish in ("flow", "newton"),
             f"stepper.finish must be flow or newton, got {self.finish!r}",
+        )
+        _check(
+            self.growth in ("ramp", "continuation"),
+            f"stepper.growth must be ramp or continuation, got {self.growth!r}",
+        )
+        _check(
+            self.growth == "ramp" or self.scheme == "bgn",
+            "stepper.growth continuation needs stepper.scheme bgn (Newton's fixed point), "
+            f"got scheme {self.scheme!r}",
         )
         _positive("stepper.newton_from", self.newton_from, "hand-over stationarity")
         _check(
@@ -486,7 +505,8 @@ class RunParams:
 
         A confined volume V = v·4π/3 beyond the container's 4πR³/3 (v > R³): no shape inside
         the container holds it. (An area beyond the container's can still fold inside it.)
-        The Newton finish with a held order parameter (its Hessian is not bordered).
+        The Newton finish with a held order parameter (its Hessian is not bordered); the
+        continuation growth without a run to start from, or with a held order parameter.
         """
         t, c = self.target, self.container
         if c.enabled and t.v is not None:
@@ -499,6 +519,14 @@ class RunParams:
             self.stepper.finish == "flow" or self.quadrupole.target is None,
             "stepper.finish newton cannot hold the order parameter (quadrupole.target): "
             "use finish flow",
+        )
+        _check(
+            self.stepper.growth == "ramp" or self.initial.from_run,
+            "stepper.growth continuation starts from a converged run: give --from RUN_DIR",
+        )
+        _check(
+            self.stepper.growth == "ramp" or self.quadrupole.target is None,
+            "stepper.growth continuation cannot hold the order parameter (quadrupole.target)",
         )
 
     def replace(self, section: str, **changes) -> RunParams:

@@ -362,6 +362,8 @@ class NewtonFinish:
     converged: bool = False
     seconds: float = 0.0
     stability: dict | None = None
+    #: ``stepper.growth = "continuation"``: the path's summary fields (``route.path_fields``)
+    path: dict | None = None
 
     @classmethod
     def of(cls, res: NewtonResult) -> NewtonFinish:
@@ -437,6 +439,10 @@ def start(p: RunParams, restart: str | None):
         state = StepState(**state_d)
         contact_h = state.contact_h or float(surface.edge_lengths(x, cells).mean())  # older ckpt
         return x, cells, state, contact_h
+    if p.initial.from_run:  # a converged neighbour, as it is (its model's contact length)
+        x, cells, state_d, _ = read_checkpoint(p.initial.from_run)
+        mean_edge = float(surface.edge_lengths(x, cells).mean())
+        return x, cells, None, p.contact.length or state_d.get("contact_h") or mean_edge
     x, cells = initial_surface(p)
     if p.initial.mesh:
         check_start_mesh(p, x, cells)
@@ -615,6 +621,10 @@ def flow_and_finish(prep: Prepared, state: StepState, on_step, show):
     alone would, so the run never ends worse than the flow.
     """
     p, stepper = prep.p, prep.stepper
+    if p.stepper.growth == "continuation":
+        from .route import continuation_growth  # imports this module
+
+        return continuation_growth(prep, state, on_step, show)
     if p.stepper.finish == "flow":
         return (*stepper.run(prep.x, state, on_step=on_step, on_progress=show), None)
     stepper.params = dataclasses.replace(p.stepper, tol=max(p.stepper.newton_from, p.stepper.tol))
@@ -651,7 +661,7 @@ def relax(prep: Prepared, restart: str | None = None, progress: bool = True) -> 
     except (DivergenceError, SolverError) as e:
         status = f"diverged: {e}"
         x = last_good["x"]
-    if newton is None and p.stepper.finish == "newton":  # stopped before Newton's end
+    if newton is None and (p.stepper.finish == "newton" or p.stepper.growth != "ramp"):
         newton = NewtonFinish()
     model, cells = stepper.model, stepper.cells  # remeshing happens before on_step: consistent
     state.barrier_counts = {**contact.counts(), **hinge.counts()}
@@ -748,6 +758,7 @@ def convergence_record(prep: Prepared, rel: Relaxed) -> Convergence:
         setup_s=prep.t_setup,
         stepping_s=rel.t_run,
         finish=p.stepper.finish,
+        growth=p.stepper.growth,
     )
 
 
@@ -756,12 +767,19 @@ NEWTON_FIELDS = frozenset(
     {"newton_iterations", "newton_factorisations", "newton_history", "newton_converged"}
     | {"newton_s", "stability"}
 )
+#: the summary fields of a continuation path, left out of a ramp run's summary
+PATH_FIELDS = frozenset(
+    {"continuation_points", "continuation_factorisations", "continuation_s", "bifurcations"}
+    | {"continuation_fallback"}
+)
 
 
 def newton_record(convergence: Convergence, newton: NewtonFinish | None):
-    """(convergence with the Newton finish's fields, the fields left out: all without one)."""
+    """(convergence with the Newton finish's and the path's fields, the fields left out)."""
     if newton is None:
-        return convergence, NEWTON_FIELDS
+        return convergence, NEWTON_FIELDS | PATH_FIELDS
+    if newton.path is not None:
+        convergence = dataclasses.replace(convergence, **newton.path)
     filled = dataclasses.replace(
         convergence,
         newton_iterations=newton.iterations,
@@ -771,7 +789,7 @@ def newton_record(convergence: Convergence, newton: NewtonFinish | None):
         newton_s=newton.seconds,
         stability=newton.stability,
     )
-    return filled, frozenset()
+    return filled, frozenset() if newton.path is not None else PATH_FIELDS
 
 
 def summarise(prep: Prepared, rel: Relaxed) -> Summary | None:

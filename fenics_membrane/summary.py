@@ -41,7 +41,8 @@ def _field(doc: str, unit: str = "", written: str = "") -> Any:
 
 CONFINED = "confined runs (container on)"
 HELD_Q = "runs holding the order parameter (quadrupole.target)"
-NEWTON = "runs with stepper.finish newton"
+NEWTON = "runs with stepper.finish newton or stepper.growth continuation"
+CONTINUATION = "runs with stepper.growth continuation"
 
 
 @dataclass(frozen=True)
@@ -152,6 +153,36 @@ class Convergence:
         "converged)",
         "",
         NEWTON,
+    )
+    growth: str | None = _field(
+        "stepper.growth: 'ramp' (the flow with the growth ramp) or 'continuation' (Newton–KKT "
+        "continuation in A*, V* from initial.from_run, docs/design/continuation.md)"
+    )
+    continuation_points: int | None = _field(
+        "accepted points of the continuation path (path.csv's rows)", "", CONTINUATION
+    )
+    continuation_factorisations: int | None = _field(
+        "LDLᵀ factorisations of the path (correctors, tangents, spectra, bisections, snaps)",
+        "",
+        CONTINUATION,
+    )
+    continuation_s: float | None = _field(
+        "path parameter reached (1: the targets; below: the flow took over there)",
+        "1",
+        CONTINUATION,
+    )
+    bifurcations: list | None = _field(
+        "changes of the path's branch: [{s, a, v, eigenvalue_before, eigenvalue_after, kind "
+        "('bifurcation', 'fold' or 'snap'), m (azimuthal number of the critical mode), "
+        "negative_before, negative_after, e_before, e_after, switched}]",
+        "",
+        CONTINUATION,
+    )
+    continuation_fallback: str | None = _field(
+        "why the flow's ramp finished the run from the last good path point (null: the path "
+        "reached the targets)",
+        "",
+        CONTINUATION,
     )
     error_s: float | None = _field(
         "wall-clock time of the error estimate (after wall_s; 0: none)", "s"

@@ -8,7 +8,8 @@ Layers, lowest first (docs/design/layout.md):
     model                    energies and constraint functionals (dolfinx starts here)
     solve                    schemes, linear solver, stepper, remesh policy
     plotting                 pictures (never imports dolfinx)
-    simulation, accuracy     one run; its error bar (a second, refined level)
+    simulation, accuracy,    one run; its error bar (a second, refined level); growth by
+    route                    continuation from a converged neighbour
     studies                  multi-run studies
     cli                      the command line
 
@@ -34,6 +35,7 @@ LAYERS = {
     "plotting": 5,
     "simulation": 6,
     "accuracy": 6,
+    "route": 6,
     "studies": 7,
     "cli": 8,
 }

@@ -59,9 +59,14 @@ class ContinuationParams:
     kick: float = 0.5  # the kick's largest vertex move, in mean edges
     descent_iterations: int = 200  # Newton iterations of the descent after the kick
     max_points: int = 400
+    #: > 0: when Δs falls below this after a failed corrector, snap through the stall (a
+    #: Newton descent at the targets of the failed step from the last state; 0: stop)
+    snap_below: float = 0.0
 
     def __post_init__(self):
         """Check every field (InputError naming it)."""
+        if not self.snap_below >= 0:
+            raise InputError(f"continuation.snap_below must be >= 0, got {self.snap_below}")
         for name in ("ds_first", "ds_min", "ds_max", "tol", "kick"):
             if not getattr(self, name) > 0:
                 raise InputError(f"continuation.{name} must be > 0, got {getattr(self, name)}")
@@ -127,8 +132,11 @@ class Crossing:
 
     ``kind``: 'bifurcation' when the branch continues past it with the count changed (the
     corrector converged there), 'fold' when no nearby state exists beyond it (the corrector
-    failed at every bisection step above s_before). ``mode_m``: the azimuthal number about
-    z of the critical eigenvector; ``e_before``, ``e_after``: e_total there.
+    failed at every bisection step above s_before), 'snap' when the corrector stalled at
+    s_before with the count unchanged and a descent at s_after found another state
+    (``ContinuationParams.snap_below``). ``mode_m``: the azimuthal number about z of the
+    critical eigenvector (the lowest one's, for a snap); ``e_before``, ``e_after``: e_total
+    there.
     """
 
     s_before: float
@@ -163,6 +171,9 @@ class PathResult:
     factorisations: int = 0
     seconds: float = 0.0
     s: float = 0.0
+    #: (s, x, λ) of the last accepted point without a negative direction (None: none)
+    last_minimum: tuple | None = None
+    stationarity: float = math.nan  # the corrector's at the end (nan: the end is a snap's)
 
 
 @dataclass
@@ -176,6 +187,7 @@ class State:
     eigenvalues: np.ndarray
     vectors: np.ndarray
     iterations: int = 0
+    stationarity: float = math.nan  # the corrector's last (κ/R³; nan: not from a corrector)
 
 
 class CorrectorKKT(NewtonKKT):
@@ -275,7 +287,8 @@ class Continuation:
             return None
         if not res.converged:
             return None
-        return res.x, np.r_[res.multipliers, np.zeros(2)][:2], len(res.history) - 1
+        lam = np.r_[res.multipliers, np.zeros(2)][:2]
+        return res.x, lam, len(res.history) - 1, res.history[-1].stationarity
 
     def tangent(self, st: State) -> tuple[np.ndarray, np.ndarray]:
         """(dX/ds (N,3), dλ/ds (2,)) at a converged state: one LDLᵀ, rhs (0, dA*/ds, dV*/ds)."""
@@ -315,10 +328,10 @@ class Continuation:
         order = np.argsort(mu)
         return int(neg - c), mu[order], vec[:, order]
 
-    def state(self, s: float, x, lam, iterations: int = 0) -> State:
+    def state(self, s: float, x, lam, iterations: int = 0, stationarity=math.nan) -> State:
         """The ``State`` of a converged (x, λ) at s, with its spectrum."""
         neg, mu, vec = self.spectrum(s, x, lam)
-        return State(s, x, lam, neg, mu, vec, iterations)
+        return State(s, x, lam, neg, mu, vec, iterations, stationarity)
 
     def point(self, st: State, branch: int) -> PathPoint:
         """The ``PathPoint`` record of a state."""
@@ -424,14 +437,23 @@ class Continuation:
         res = PathResult(x=st.x, multipliers=st.lam, reached=False)
         branch, ds = 0, prm.ds_first
         res.points.append(self.point(st, branch))
-        direction = 1.0 if s1 >= s0 else -1.0
+        last_minimum, direction = None, 1.0 if s1 >= s0 else -1.0
         while direction * (s1 - st.s) > 1e-12 and len(res.points) < prm.max_points:
+            if st.negative == 0:
+                last_minimum = (st.s, st.x, st.lam)
             ds = min(ds, direction * (s1 - st.s))
             nxt = self.advance(st, direction * ds)
             if nxt is None:  # a second chance past a loss of stability: one more negative
                 nxt = self.advance(st, direction * ds, extra=1)
             if nxt is None:
                 ds *= 0.5
+                if 0 < ds < prm.snap_below:
+                    new, branch = self.snap(st, direction * 2 * ds, res, branch)
+                    if new is None:
+                        break
+                    st, ds = new, prm.ds_first
+                    res.points.append(self.point(st, branch))
+                    continue
                 if ds < prm.ds_min:
                     log.warning("continuation stalled at s = %.6f", st.s)
                     break
@@ -455,10 +477,58 @@ class Continuation:
                 st.eigenvalues[0],
                 st.iterations,
             )
-        res.x, res.multipliers, res.s = st.x, st.lam, st.s
+        res.x, res.multipliers, res.s, res.stationarity = st.x, st.lam, st.s, st.stationarity
+        res.last_minimum = last_minimum if st.negative else (st.s, st.x, st.lam)
         res.reached = abs(st.s - s1) <= 1e-12
         res.factorisations, res.seconds = self.factorisations, time.perf_counter() - self.t0
         return res
+
+    def snap(self, st: State, ds: float, res: PathResult, branch: int):
+        """Past a stall at st.s: descend at the targets of st.s + ds from st, record a 'snap'.
+
+        The new state must not intersect itself nor have more negative directions than st
+        (else (None, branch), logged). Returns (state, branch + 1).
+        """
+        s = st.s + ds
+        try:
+            x, lam = self.descend(st.x, st.lam, self.path.at(s))
+            crossings = count_self_intersections(x, self.cells)
+            if crossings:
+                raise DivergenceError(f"the descent ends intersecting itself ({crossings} pairs)")
+            new = self.state(s, x, lam)
+        except (DivergenceError, SolverError, np.linalg.LinAlgError) as e:
+            log.warning("continuation stalled at s = %.6f; no snap to s = %.6f: %s", st.s, s, e)
+            return None, branch
+        if new.negative > st.negative:
+            log.warning("the snap to s = %.6f ends on a saddle (%d negative)", s, new.negative)
+            return None, branch
+        before, after = self.point(st, branch), self.point(new, branch + 1)
+        m = azimuthal_number(st.x, st.vectors[:, 0], surface.lumped_masses(st.x, self.cells))
+        res.crossings.append(
+            Crossing(
+                st.s,
+                s,
+                after.a,
+                after.v,
+                before.lowest,
+                after.lowest,
+                st.negative,
+                new.negative,
+                "snap",
+                m,
+                before.e_total,
+                after.e_total,
+                True,
+            )
+        )
+        log.info(
+            "snap from s = %.6f to %.6f: e_total %.8f → %.8f",
+            st.s,
+            s,
+            before.e_total,
+            after.e_total,
+        )
+        return new, branch + 1
 
     def step_factor(self, iterations: int) -> float:
         """Δs ← Δs × target/iterations, clamped to [½, 2]."""
