@@ -6,11 +6,13 @@ move along the straight line from its (A, V) to (A*, V*),
     (A*, V*)(s) = (A₀, V₀) + s (A* − A₀, V* − V₀),   s ∈ [0, 1],
 
 by ``solve.continuation`` (tangent predictor, Newton–KKT corrector, losses of stability
-located, a stalled corrector passed by a snap: a descent a step further), and the path ends
-converged to ``stepper.tol`` at the targets. If it does not reach them as a minimum (a stall
-without a snap, a crossing without a step-off, an end with a negative direction), the flow's
-ramp takes the run from the path's last minimum to the targets, then the Newton finish, and
-``continuation_fallback`` says why. path.csv and path.png go into the run directory.
+located, a stalled corrector passed by a snap: a descent a step further) to the targets;
+then the flow at the targets, whose BGN tangential motion redistributes the vertices that
+Newton's normal steps dragged along, and the Newton finish. If the path does not reach the
+targets as a minimum (a stall without a snap, a crossing without a step-off, a surface that
+intersects itself, an end with a negative direction), the flow's ramp takes the run from the
+path's last minimum, and ``continuation_fallback`` says why. path.csv and path.png go into
+the run directory.
 Why and the measurements: docs/design/continuation.md#a-run-route-from-a-neighbour.
 
     fenics-membrane run --from results/a1.2_v0.8 --area 1.3 --volume 0.8 --growth continuation
@@ -22,7 +24,6 @@ import dataclasses
 import logging
 import math
 import os
-import time
 
 import numpy as np
 
@@ -37,7 +38,6 @@ from .solve.continuation import (
     continue_path,
     write_path_csv,
 )
-from .solve.newton import constrained_stability
 from .solve.stepper import StepState
 
 log = logging.getLogger(__name__)
@@ -69,10 +69,7 @@ def failure(res: PathResult | None, error: str | None) -> str | None:
     assert res is not None
     end = res.points[-1]
     if not res.reached:
-        crossed = [c for c in res.crossings if not c.switched]
-        if crossed:
-            return f"stability lost at s = {crossed[-1].s_after:.4f}, no step-off"
-        return f"the corrector stalled at s = {res.s:.4f}"
+        return f"the path stopped at s = {res.s:.4f} ({res.stopped})"
     if end.negative:
         return f"the path ends on a saddle ({end.negative} negative directions)"
     return None
@@ -108,7 +105,7 @@ def crossing_record(c) -> dict:
 def follow(prep: Prepared, state: StepState, terms) -> tuple[PathResult | None, str | None]:
     """``continue_path`` from the start to the targets: (result or None, error or None)."""
     p = prep.p
-    params = ContinuationParams(tol=p.stepper.tol, snap_below=SNAP_BELOW)
+    params = ContinuationParams(tol=p.stepper.tol, snap_below=SNAP_BELOW, check_intersections=True)
     lam = start_multipliers(prep, state)
     try:
         return continue_path(prep.x, prep.cells, target_path(prep), terms, lam, params=params), None
@@ -116,25 +113,14 @@ def follow(prep: Prepared, state: StepState, terms) -> tuple[PathResult | None, 
         return None, f"no converged start: {e}"
 
 
-def stability_of(prep: Prepared, terms, x, lam) -> dict | None:
-    """``constrained_stability`` at the path's end (None, logged, if it fails)."""
-    t = prep.p.target
-    try:
-        held = lam[: 1 + (t.volume is not None)]
-        st = constrained_stability(x, prep.cells, t.area, t.volume, terms, held)
-    except (SolverError, ArithmeticError, RuntimeError) as e:  # ARPACK: RuntimeError
-        log.warning("no stability of the final state: %s", e)
-        return None
-    return st.to_json()
-
-
 def continuation_growth(prep: Prepared, state: StepState, on_step, show):
-    """(x, state, record): the path to the targets, else the flow's ramp from its last minimum.
+    """(x, state, record): the path to the targets, then the flow there and Newton.
 
-    The record is a ``NewtonFinish`` whose ``path`` holds the summary's continuation fields;
-    on the path's success its iterations are the correctors', its stability the end's.
+    The flow starts on the path's end, or on its last minimum when the path failed (then with
+    the ramp from that point's area and volume); the record is the flow's ``NewtonFinish``
+    with the summary's continuation fields in ``path``.
     """
-    p, stepper, t0 = prep.p, prep.stepper, time.perf_counter()
+    p, stepper = prep.p, prep.stepper
     container = prep.terms[0]
     terms = [t for t in stepper.penalties if t is not container or p.container.enabled]
     res, error = follow(prep, state, terms)
@@ -143,29 +129,17 @@ def continuation_growth(prep: Prepared, state: StepState, on_step, show):
         write_path(res, p.output.out)
     if why is None:
         assert res is not None
-        record = NewtonFinish(
-            iterations=sum(q.iterations for q in res.points),
-            factorisations=res.factorisations,
-            converged=True,
-            seconds=time.perf_counter() - t0,
-            stability=stability_of(prep, terms, res.x, res.multipliers),
-            path=path_fields(res, None),
-        )
-        end = res.points[-1]
-        state.tension, state.pressure = end.tension, end.pressure
-        state.stationarity = res.stationarity
-        if not math.isfinite(res.stationarity):  # the end is a snap's descent: measure it
-            state.stationarity = float(stepper.residual(res.x, state)[0])
-        state.converged = state.stationarity < p.stepper.tol
-        state.energy = stepper.total_energy(res.x)
-        return res.x, state, record
-    return fallback(prep, state, res, why, on_step, show)
+        x = res.x
+    else:
+        s, x, _ = res.last_minimum if res and res.last_minimum else (0.0, prep.x, None)
+        log.warning("continuation: %s; the flow's ramp from s = %.4f to the targets", why, s)
+    x, state, record = flow_from(prep, state, x, on_step, show)
+    record.path = path_fields(res, why)
+    return x, state, record
 
 
-def fallback(prep: Prepared, state: StepState, res, why: str, on_step, show):
-    """The flow's ramp from the path's last minimum to the targets, then Newton (``why``)."""
-    s, x, _ = res.last_minimum if res and res.last_minimum else (0.0, prep.x, None)
-    log.warning("continuation: %s; the flow's ramp from s = %.4f to the targets", why, s)
+def flow_from(prep: Prepared, state: StepState, x, on_step, show):
+    """The flow (its ramp from x's A, V; none on the targets) and the Newton finish, from x."""
     p = prep.p.replace("stepper", growth="ramp", finish="newton")
     fresh = StepState(
         tau=p.stepper.tau0,
@@ -175,9 +149,7 @@ def fallback(prep: Prepared, state: StepState, res, why: str, on_step, show):
         barrier_counts=state.barrier_counts,
     )
     x, fresh, record = flow_and_finish(dataclasses.replace(prep, p=p, x=x), fresh, on_step, show)
-    record = record or NewtonFinish()
-    record.path = path_fields(res, why)
-    return x, fresh, record
+    return x, fresh, record or NewtonFinish()
 
 
 def write_path(res: PathResult, out: str) -> None:

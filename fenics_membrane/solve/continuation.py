@@ -36,6 +36,7 @@ import scipy.sparse.linalg as sla
 from ..errors import DivergenceError, InputError, SolverError
 from ..geometry import surface
 from ..geometry.intersection import count_self_intersections
+from ..geometry.remesh import smooth_tangential
 from ..model import hessian as hs
 from .kkt import SymmetricFactor
 from .newton import NewtonKKT, NewtonParams, Point, rigid_normal_modes
@@ -62,6 +63,11 @@ class ContinuationParams:
     #: > 0: when Δs falls below this after a failed corrector, snap through the stall (a
     #: Newton descent at the targets of the failed step from the last state; 0: stop)
     snap_below: float = 0.0
+    #: tangential smoothing passes (``remesh.smooth_tangential``) after each accepted point,
+    #: then the corrector again at its s (0: none; Newton keeps the vertex distribution)
+    smooth: int = 0
+    #: stop before the first accepted point whose surface intersects itself
+    check_intersections: bool = False
 
     def __post_init__(self):
         """Check every field (InputError naming it)."""
@@ -174,6 +180,9 @@ class PathResult:
     #: (s, x, λ) of the last accepted point without a negative direction (None: none)
     last_minimum: tuple | None = None
     stationarity: float = math.nan  # the corrector's at the end (nan: the end is a snap's)
+    #: why the path stopped before s1: 'stalled', 'no snap', 'no step-off', 'point limit',
+    #: 'self-intersection'
+    stopped: str = ""
 
 
 @dataclass
@@ -450,23 +459,30 @@ class Continuation:
                 if 0 < ds < prm.snap_below:
                     new, branch = self.snap(st, direction * 2 * ds, res, branch)
                     if new is None:
+                        res.stopped = "no snap"
                         break
                     st, ds = new, prm.ds_first
                     res.points.append(self.point(st, branch))
                     continue
                 if ds < prm.ds_min:
                     log.warning("continuation stalled at s = %.6f", st.s)
+                    res.stopped = "stalled"
                     break
                 continue
             if nxt.negative > st.negative:
                 new, branch = self.cross(st, nxt, res, branch)
                 if new is None:
+                    res.stopped = "no step-off"
                     break
                 st = new
                 res.points.append(self.point(st, branch))
                 ds = prm.ds_first
                 continue
-            st = nxt
+            if prm.check_intersections and count_self_intersections(nxt.x, self.cells):
+                log.warning("the path's state at s = %.6f intersects itself", nxt.s)
+                res.stopped = "self-intersection"
+                break
+            st = self.redistributed(nxt) if prm.smooth else nxt
             res.points.append(self.point(st, branch))
             ds = min(prm.ds_max, ds * self.step_factor(st.iterations))
             log.info(
@@ -480,8 +496,25 @@ class Continuation:
         res.x, res.multipliers, res.s, res.stationarity = st.x, st.lam, st.s, st.stationarity
         res.last_minimum = last_minimum if st.negative else (st.s, st.x, st.lam)
         res.reached = abs(st.s - s1) <= 1e-12
+        if not (res.reached or res.stopped):
+            res.stopped = "point limit"
         res.factorisations, res.seconds = self.factorisations, time.perf_counter() - self.t0
         return res
+
+    def redistributed(self, st: State) -> State:
+        """The state st after ``smooth`` tangential smoothing passes and the corrector at its s.
+
+        The smoothing moves the discrete fixed point by O(h³) (docs/design/newton.md); st
+        itself if the corrector fails there.
+        """
+        x = st.x
+        for _ in range(self.params.smooth):
+            x = smooth_tangential(x, self.cells)[0]
+        out = self.correct(x, st.lam, st.s, st.negative)
+        if out is None:
+            log.info("no corrector after smoothing at s = %.6f; the unsmoothed point kept", st.s)
+            return st
+        return self.state(st.s, *out)
 
     def snap(self, st: State, ds: float, res: PathResult, branch: int):
         """Past a stall at st.s: descend at the targets of st.s + ds from st, record a 'snap'.

@@ -66,7 +66,7 @@ def test_the_tangent_equals_a_difference_of_converged_states(free_start):
     tangent = np.einsum("ij,ij->i", dx, omega)
     errors = []
     for eps in (2e-3, 1e-3):
-        xe, le, _ = cont.correct(x, lam, eps, allowed=0)
+        xe, le, *_ = cont.correct(x, lam, eps, allowed=0)
         fd = np.einsum("ij,ij->i", xe - x, omega) / eps
         errors.append(np.abs(fd - tangent).max() / np.abs(tangent).max())
         assert np.allclose((le - lam) / eps, dlam, rtol=20 * eps)
