@@ -521,7 +521,7 @@ class RunParams:
             "use finish flow",
         )
         _check(
-            self.stepper.growth == "ramp" or self.initial.from_run,
+            self.stepper.growth == "ramp" or bool(self.initial.from_run),
             "stepper.growth continuation starts from a converged run: give --from RUN_DIR",
         )
         _check(

@@ -27,7 +27,9 @@ SHAPE = {"measurements", "axisymmetry_deviation", "invagination", "shape_analysi
 NEWTON = {"newton_iterations", "newton_factorisations", "newton_history", "newton_converged"}
 NEWTON |= {"newton_s", "stability"}
 ERROR_BAR = {"e_b_error", "e_total_error", "e_b_extrapolated", "error_method", "error_s"}
-ADDED = {"finish"} | NEWTON | ERROR_BAR  # declared after the pin (every run writes finish)
+PATH = {"continuation_points", "continuation_factorisations", "continuation_s", "bifurcations"}
+PATH |= {"continuation_fallback"}
+ADDED = {"finish", "growth"} | NEWTON | ERROR_BAR | PATH  # after the pin (all runs: finish, growth)
 INTERFACE = set(GOLDEN["summary"]) | {"order_parameter"} | ADDED  # + the held-Q runs' field
 
 
@@ -172,7 +174,7 @@ def test_a_free_run_writes_every_field_but_the_confined_and_held_ones(tmp_path):
         container={"enabled": False},
         initial={"shape": "prolate", "level": 2},
     )
-    assert set(written) == INTERFACE - SHAPE - {"order_parameter"} - NEWTON
+    assert set(written) == INTERFACE - SHAPE - {"order_parameter"} - NEWTON - PATH
     assert written == as_written(ret, tmp_path)  # the returned dict is the file's
     assert written["finish"] == "flow"
     assert math.isinf(ret["min_gap"]) and written["min_gap"] is None
@@ -183,7 +185,7 @@ def test_a_confined_run_writes_the_shape_fields_too(tmp_path):
     ret, written = _run(
         tmp_path, target={"a": 1.2, "v": 0.8}, initial={"level": 2}, stepper={"max_steps": 5}
     )
-    assert set(written) == INTERFACE - {"order_parameter"} - NEWTON
+    assert set(written) == INTERFACE - {"order_parameter"} - NEWTON - PATH
     assert written == as_written(ret, tmp_path) and written["status"] == "finished"
     assert not written["converged"] and not written["valid"]  # 5 steps: not converged
 
@@ -210,6 +212,7 @@ def test_the_default_run_writes_the_pinned_summary(tmp_path):
         pytest.skip(f"no pinned summary for processor {processor_model()!r}")
     ret, written = _run(tmp_path, target={"a": 1.2, "v": 0.8}, initial={"level": 3})
     before = GOLDEN["summary"]
-    assert set(written) == set(before) | {"finish"} | ERROR_BAR and written["finish"] == "flow"
+    assert set(written) == set(before) | {"finish", "growth"} | ERROR_BAR
+    assert written["finish"] == "flow" and written["growth"] == "ramp"
     differ = [k for k in before if k not in TIMINGS and written[k] != before[k]]
     assert not differ, {k: (before[k], written[k]) for k in differ}
