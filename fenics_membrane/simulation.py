@@ -440,6 +440,9 @@ def start(p: RunParams, restart: str | None):
         contact_h = state.contact_h or float(surface.edge_lengths(x, cells).mean())  # older ckpt
         return x, cells, state, contact_h
     if p.initial.from_run:  # a converged neighbour, as it is (its model's contact length)
+        source = p.initial.from_run
+        if not os.path.exists(os.path.join(source, "checkpoint.npz")):
+            raise InputError(f"--from {source}: no checkpoint.npz (not a run directory)")
         x, cells, state_d, _ = read_checkpoint(p.initial.from_run)
         mean_edge = float(surface.edge_lengths(x, cells).mean())
         return x, cells, None, p.contact.length or state_d.get("contact_h") or mean_edge
