@@ -12,6 +12,7 @@
   fenics-membrane stability DIR      kick a converged state N times (and once not), relax each:
                                      does it come back?
   fenics-membrane profile DIR --q …  the energy profile along the quadrupole order parameter Q
+  fenics-membrane movie DIR          a run's growth off-screen to an animated GIF (or MP4)
   fenics-membrane validate CMD …     the independent references (= python -m validation CMD …)
   fenics-membrane hessian DIR        second variation at a run's state (= python -m
                                      validation.hessian)
@@ -570,6 +571,17 @@ def add_status_parser(sub) -> None:
     )
 
 
+def add_movie_parser(sub) -> None:
+    """``movie RUN_DIR [--out FILE] [--fps N] [--every K] [--size WxH]``."""
+    m = sub.add_parser("movie", help="render a run's trajectory to an animated GIF (or MP4)")
+    m.set_defaults(func=_cmd_movie)
+    m.add_argument("run_dir", metavar="RUN_DIR", help="a run's (or a study point's) directory")
+    m.add_argument("--out", help="FILE.gif or FILE.mp4 (default RUN_DIR/growth.gif)")
+    m.add_argument("--fps", type=_number(float), default=8.0, help="default %(default)s")
+    m.add_argument("--every", type=_number(int), default=1, help="every K-th frame")
+    m.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (default %(default)s)")
+
+
 def add_validate_parser(sub) -> None:
     """``validate CMD …``: its arguments go to ``python -m validation`` as they are."""
     v = sub.add_parser(
@@ -609,6 +621,7 @@ def build_parser() -> argparse.ArgumentParser:
         add_stability_parser,
         add_profile_parser,
         add_status_parser,
+        add_movie_parser,
         add_validate_parser,
         add_hessian_parser,
     ):
@@ -905,6 +918,18 @@ def _cmd_status(args) -> int:
     from .studies.status import status
 
     return _finish(status(_options(StatusOptions, args)))
+
+
+def _cmd_movie(args) -> int:
+    from .plotting.movie import RenderError, make_movie, parse_size
+
+    try:
+        path = make_movie(args.run_dir, args.out, args.fps, args.every, parse_size(args.size))
+    except RenderError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 1
+    print(path)
+    return 0
 
 
 def _validation(module: str, command: str):

@@ -87,7 +87,7 @@ def trajectory_frames(run_dir: str) -> list[tuple[int, str]]:
     if not have:
         raise InputError(
             f"{run_dir} has no trajectory frames (trajectory.pvd, traj/frame_*.vtu): a run "
-            "writes them every --trajectory-every accepted steps (0: none)"
+            "writes one every trajectory_every accepted steps ([output] of --config; 0: none)"
         )
     return have
 
@@ -202,15 +202,14 @@ def make_movie(
     Raises:
         InputError: no trajectory, or a bad option; RenderError: no window, or ffmpeg failed.
     """
-    out = out or os.path.join(run_dir, "growth.gif")
-    ext = _check_options(out, fps, every)
     from ..io import read_summary
 
+    listed = trajectory_frames(run_dir)
+    out = out or os.path.join(run_dir, "growth.gif")
+    ext = _check_options(out, fps, every)
     final = os.path.join(run_dir, "shape.vtu")
     n_steps = read_summary(run_dir).get("n_steps") if os.path.exists(final) else None
-    frames = choose_frames(
-        trajectory_frames(run_dir), every, final if os.path.exists(final) else None, n_steps
-    )
+    frames = choose_frames(listed, every, final if os.path.exists(final) else None, n_steps)
     radius = container_radius(run_dir)
     x, cells, _ = _read_frame(frames[-1][1])
     e, _, _ = render.view_frame(x, cells, radius or 1.0)

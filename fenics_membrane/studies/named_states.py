@@ -268,18 +268,21 @@ def cuts_figure(run_dir: str, png: str, container_radius: float = 1.0) -> str:
 
 
 def _pictures(run_dir: str) -> None:
-    """shape.png (if the run did not render it) and cuts.png of a run."""
+    """shape.png (cut across the slit, from the summary's axis) and cuts.png of a run."""
+    from ..plotting.figures import load_run, run_title
     from ..plotting.render import render_shape
 
     vtu = os.path.join(run_dir, "shape.vtu")
     if not os.path.exists(vtu):
         return
-    if not os.path.exists(os.path.join(run_dir, "shape.png")):
-        render_shape(vtu, os.path.join(run_dir, "shape.png"), 1.0)
-    try:
+    try:  # a picture must not lose the table
+        run = load_run(run_dir)
+        axis, az = Summary.from_json(run["summary"]).shape.axis, slit_azimuth(run)
+        png = os.path.join(run_dir, "shape.png")
+        render_shape(vtu, png, 1.0, run_title(run["summary"]), axis=axis, azimuth=az)
         cuts_figure(run_dir, os.path.join(run_dir, "cuts.png"))
-    except Exception as e:  # a picture must not lose the table
-        log.warning("%s: cuts.png not drawn: %s", run_dir, e)
+    except Exception as e:
+        log.warning("%s: shape.png or cuts.png not drawn: %s", run_dir, e)
 
 
 def _fmt(x, f=".4f"):
