@@ -263,17 +263,33 @@ def _render_frames(spec: dict, spec_path: str) -> None:
 
 
 def _write_gif(pngs: list[str], path: str, fps: float) -> None:
-    """Join the PNGs into a looping GIF, each frame on its own 255-colour palette."""
+    """Join the PNGs into a looping GIF on one 255-colour palette (first, middle, last frame).
+
+    One palette for all frames: the shading of a surface does not flicker from frame to frame.
+    The last frame is held for at least 1.5 s.
+    """
     from PIL import Image
 
-    def frame(p):
+    def rgb(p):
         with Image.open(p) as im:
-            return im.convert("RGB").quantize(colors=255, dither=Image.Dither.NONE)
+            return im.convert("RGB")
 
-    first, rest = frame(pngs[0]), [frame(p) for p in pngs[1:]]
+    keys = [rgb(pngs[k]) for k in sorted({0, len(pngs) // 2, len(pngs) - 1})]
+    w, h = keys[0].size
+    strip = Image.new("RGB", (w, h * len(keys)))
+    for i, im in enumerate(keys):
+        strip.paste(im, (0, h * i))
+    palette = strip.quantize(colors=255, dither=Image.Dither.NONE)
+    frames = [rgb(p).quantize(palette=palette, dither=Image.Dither.NONE) for p in pngs]
     hold = [round(1000 / fps)] * (len(pngs) - 1) + [max(1500, round(1000 / fps))]
-    first.save(
-        path, format="GIF", save_all=True, append_images=rest, duration=hold, loop=0, optimize=True
+    frames[0].save(
+        path,
+        format="GIF",
+        save_all=True,
+        append_images=frames[1:],
+        duration=hold,
+        loop=0,
+        optimize=True,
     )
 
 
