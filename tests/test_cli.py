@@ -102,7 +102,7 @@ BAD = [
     (
         ["frobnicate"],
         "argument command: invalid choice: 'frobnicate' (choose from run, config, "
-        "check, analyse, table1, phase-diagram, fig3, stability, profile, status, "
+        "check, analyse, table1, phase-diagram, fig3, stability, profile, status, movie, "
         "validate, hessian)",
     ),
     (["table1", "--bogus"], "unrecognized arguments: --bogus"),
