@@ -203,7 +203,15 @@ def load_run(run_dir: str) -> dict:
 
 LOCK_NAME = ".fenics-membrane.lock"
 #: the files a run writes into its directory (removed when another case overwrites it)
-RUN_FILES = ("summary.json", "checkpoint.npz", "shape.vtu", "shape.png", "trajectory.pvd", "traj")
+RUN_FILES = (
+    "summary.json",
+    "checkpoint.npz",
+    "shape.vtu",
+    "shape.png",
+    "trajectory.pvd",
+    "traj",
+    "growth.gif",
+)
 
 
 def make_run_dir(out: str) -> None:

@@ -521,7 +521,7 @@ class RunParams:
         defaults = cls()
         kinds = {f.name: type(getattr(defaults, f.name)) for f in dataclasses.fields(cls)}
         unknown = set(d) - set(kinds)
-        _check(not unknown, f"unknown config section(s): {', '.join(sorted(unknown))}")
+        _check(not unknown, f"unknown config section(s): {', '.join(map(repr, sorted(unknown)))}")
         sections = {}
         for name, kind in kinds.items():
             sec = d.get(name, {})
@@ -531,7 +531,7 @@ class RunParams:
                 log.warning("[%s] %s is no longer used: %s", name, key, RETIRED[name][key])
                 sec = {k: v for k, v in sec.items() if k != key}
             bad = set(sec) - known
-            _check(not bad, f"unknown option(s) in [{name}]: {', '.join(sorted(bad))}")
+            _check(not bad, f"unknown option(s) in [{name}]: {', '.join(map(repr, sorted(bad)))}")
             try:
                 sections[name] = kind(**{**dataclasses.asdict(kind()), **sec})
             except TypeError as e:

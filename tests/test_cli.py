@@ -184,7 +184,7 @@ def test_config_prints_valid_commented_defaults(tmp_path):
     code, _, err = cli("run", "--config", str(cfg))
     assert (
         code == 2
-        and error_line(err) == "fenics-membrane: error: unknown option(s) in [stepper]: max_stepz"
+        and error_line(err) == "fenics-membrane: error: unknown option(s) in [stepper]: 'max_stepz'"
     )
 
 
