@@ -1,70 +1,64 @@
 #!/usr/bin/env python3
-r"""Surface Evolver vs fenics_membrane on the same problem.
+r"""Surface Evolver vs fenics_membrane on the same two problems, in one run.
 
-Problem: closed free vesicle, area A = 4π (a = 1), volume V = 0.8·4π/3 (reduced volume 0.8),
-prolate branch, Helfrich bending with C0 = 0. e_b = E/8π with E = ∫2H² dA (sphere: 1).
+Problems (e_b = E/8π with E = ∫2H² dA, C0 = 0; e_total adds the wall, both /8π):
+
+* ``free``: closed vesicle, area 4π (a = 1), volume 0.8·4π/3 (ν = 0.8), prolate branch, no
+  container. Reference e_b* = 1.3874404324, the axisymmetric generating-curve minimiser
+  (validation/axisym, 48 modes, recomputed here in ~2 s).
+* ``confined``: (a, v) = (1.2, 0.8) in the unit sphere with the soft wall μ_c = 10³, one
+  axisymmetric invagination. Reference: validation/axisym/results.json, the same wall, N = 160
+  modes (e_b* = 1.97603747, e_total* = 1.97604631; converged to < 10⁻⁸ in N).
 
     apt-get install -y evolver-nox        # binaries: /usr/bin/evolver-nox-{d,ld,q}
     export XDG_CACHE_HOME=$PWD/.cache OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
     B=benchmarks/bench_evolver.py
-    .venv/bin/python $B                                # Evolver to 2562, 10242; fenics levels 4, 5
-    .venv/bin/python $B --fenics-json results/free.json   # reuse bench_free.py results
-    .venv/bin/python $B --protocol direct --targets 2562  # same start mesh as fenics
-    .venv/bin/python $B --write-only DIR                  # just write vesicle.fe + relax.cmd
+    nice -n 5 .venv/bin/python $B --json results/evolver.json   # both cases, ~15 min CPU
+    .venv/bin/python $B --cases free --fenics-levels 4 5 --targets 2562 10242
+    .venv/bin/python $B --report results/evolver.json           # the tables again
+    .venv/bin/python $B --write-only DIR                         # datafiles + scripts only
 
-Evolver datafile (``vesicle.fe``, written by ``write_datafile``)
----------------------------------------------------------------
-* vertices/edges/faces: fenics_membrane's own starting surface
-  (``simulation.initial_surface``: icosphere of level ``L`` mapped to the ν = 0.8 prolate
-  spheroid and scaled to area 4π), faces with ``tension 0`` (no surface-tension energy);
-* ``quantity bend energy method star_perp_sq_mean_curvature global``: Σ_v H_v² A_v with
-  H_v = (curvature vector·normal)/2 from the vertex star — this approximates ∫H² dA, so
-  e_b = bend/(4π). Checked on a unit icosphere of level 3 (642 vertices): bend/(4π) = 1.0032
-  (``sq_mean_curvature``: 0.9956), i.e. → 1 for a sphere as e_b should;
-* ``quantity farea fixed = 4π method facet_area global``: the area constraint;
-* ``bodies: 1 <all faces> volume 0.8·4π/3``: the volume constraint.
-Both constraints are Lagrange-multiplier projections inside Evolver (as the multipliers in
-fenics_membrane).
+The model in Evolver (``evolver_files.py``): ``bend`` = ``star_perp_sq_mean_curvature`` =
+∫H² dA = E/2; the wall a ``facet_scalar_integral`` of max(0, |x| − 1)² with modulus μ_c/4,
+i.e. P_c/2; so Evolver's total is (E + P_c)/2 and e_total = total/4π. Area fixed by a
+``facet_area`` quantity, volume by the body. Before anything is relaxed, ``wall_check`` puts
+both codes' wall energy on the same fixed meshes (icospheres of radius 1.05) beside the
+continuum value: both converge to it at O(h²) (Evolver's facet quadrature from below, since
+flat facets lie inside the sphere; fenics_membrane's vertex-lumped wall is exact on the sphere's
+vertices).
 
-Evolver relaxation script (``relax.cmd``)
------------------------------------------
-    eb    := { printf "V=%d e_b=%.10f ... clock=%.3f\n", vertex_count, bend.value/(4*pi), ... }
-    hconv := { repeat hessian_seek until |Δe_b| < etol (1e-8), at most 40 times; eb }
-    quiet on; U                           // conjugate gradient on
-    g 20; V 2; u; hconv                   // coarse start: 20 CG steps, 2× vertex averaging,
-                                          // equiangulation, Hessian line-search steps to
-                                          // convergence
-    r; V 2; u; hconv                      // refine (×4 faces), regularise, converge again
-    ...                                   // until the target vertex count
-    g 100; eb; hconv                      // full (tangential + normal) CG relaxation, then
-                                          // hessian_seek to |Δe_b| < 1e-8 again
-Protocol ``cascade`` (default, the usual Evolver practice) starts at level 2 (162 vertices) and
-refines; ``direct`` starts from the same level-L mesh as fenics_membrane (no ``r``).
-Stopping rule and its tolerance, as measured with this script:
-* plain ``hessian`` (Newton) steps diverge here: the Hessian is indefinite ("Hessian not positive
-  definite", index 1–9: rigid-motion/tangential near-null modes), so only the line-searched
-  ``hessian_seek`` is used;
-* ``hessian_seek`` moves vertices along the normals only (``hessian_normal``, the default), so
-  |Δe_b| < 1e-8 between seeks is NOT convergence of the discrete energy in all vertex degrees
-  of freedom: at 10242 vertices it stopped at e_b = 1.388160, and 100 CG steps (tangential
-  motion) + seeks then lowered it to 1.387715 — hence the final ``g 100; hconv``. A further
-  ``g 300; hconv`` moved e_b by only 1.2e-6 more (CPU +80 s), which is the stated tolerance of
-  the Evolver numbers at 10242 vertices (smaller at 2562);
-* the mesh operations ``V``/``u`` change the discrete problem (another mesh), not only the
-  iterate: one more ``V 2; u; hconv`` at the end raises e_b by ~1e-4 at 10242 vertices. The
-  reported e_b is the value on the mesh left by the script above.
-Each target vertex count is a separate Evolver run (wall time and CPU time from the child's
-rusage; Evolver's own ``clock`` is its CPU time; peak RSS from /usr/bin/time).
+Protocols
+---------
+Evolver (``evolver_files.script_text``): ``g 20; V 2; u; hconv`` at the start mesh, then
+``r; V 2; u; hconv`` per refinement (×4 faces) up to the target, then ``g 100; hconv``;
+``hconv`` repeats ``hessian_seek`` until |Δe_total| < 10⁻⁸ (at most 40). Plain ``hessian``
+steps diverge here (indefinite: rigid and tangential near-null modes), and ``hessian_seek``
+moves vertices along normals only, hence the final conjugate-gradient steps. Each target is
+a separate Evolver process. Start meshes:
 
-Accuracy: every result is compared with the axisymmetric spectral reference
-(validation/axisym/curve.py + axisym/solve.py, generating-curve minimiser, converged to 1e-12 in
-the number of modes), and with Richardson extrapolations e* ≈ (4 e(N) − e(N/4))/3 of both codes
-(both are O(h²), h ~ N^-1/2).
-"Same accuracy" compares each Evolver result with the cheapest fenics_membrane level whose
-|e_b − e*| is at most 10 % larger (levels are a factor 4 apart in N, i.e. in error).
-"Both extrapolated" compares Evolver's Richardson value from its two targets with the cheapest
-pair of successive fenics_membrane levels whose Richardson value is as accurate, each
-extrapolation costing both of its runs (whole-process times).
+* free ``cascade`` (default): fenics_membrane's level-2 prolate start (162 vertices),
+  refined; ``direct``: its level-L start, no refinement;
+* confined: fenics_membrane's own converged level-3 state (642 vertices; the ``flow`` run at
+  level 3 of this benchmark), refined, so that both codes are on the same branch. Its cost is
+  listed with the fenics row and not charged to Evolver.
+
+fenics_membrane: ``fenics-membrane run`` in a subprocess, from the sphere with the default
+seed and growth ramp (confined) or from the ν = 0.8 prolate spheroid (free), stationarity
+10⁻⁶; ``--finish flow`` (the default gradient flow) and ``--finish newton`` (the flow to 10⁻²,
+then Newton–KKT).
+
+Timing: CPU seconds of the whole child process (user + system, from its rusage), imports and
+JIT-cache loading (~1.5 s) included for fenics_membrane, the ~0.1 s start for Evolver; wall
+times and the load average beside them. Run one process at a time.
+
+Accuracy and cost
+-----------------
+err = |e_b/e_b* − 1| for every row. "Equal accuracy": each code's (err, CPU) points sorted by
+err, joined piecewise linearly in log–log; at every measured err of either code the other
+code's CPU is read off that line (``extrap`` where the err lies outside its measured range: the
+end segment is extended). Ratio = CPU_Evolver / CPU_fenics (> 1: fenics_membrane cheaper).
+"Richardson": e* ≈ (4 e(N) − e(N/4))/3 from each code's two finest resolutions (both O(h²),
+h ~ N^-1/2), costing both runs.
 """
 
 from __future__ import annotations
@@ -73,7 +67,6 @@ import argparse
 import json
 import math
 import os
-import re
 import resource
 import shutil
 import subprocess
@@ -83,151 +76,24 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-sys.path.insert(0, ROOT)
+sys.path[:0] = [HERE, ROOT]
 
-NU = 0.8
-ETOL = 1e-8
-ACC_SLACK = 1.1  # "same accuracy": fenics error at most 10 % above Evolver's
+import evolver_files as ef  # noqa: E402
 
-HEADER_CMD = (
-    r'eb := {printf "V=%d e_b=%.10f A=%.10f vol=%.10f clock=%.3f\n", '
-    r"vertex_count, bend.value/(4*pi), total_area, body[1].volume, clock}"
-    "\n"
-    r"""hconv := { olde := 1e30; hcnt := 0;
-  while (abs(bend.value/(4*pi) - olde) > etol && hcnt < 40) do
-  { olde := bend.value/(4*pi); hessian_seek; hcnt := hcnt + 1; };
-  printf "hessian_seek x%d: ", hcnt; eb }
-quiet on
-U
-"""
-)
+CASES = {
+    "free": dict(a=1.0, v=0.8, stiffness=None),
+    "confined": dict(a=1.2, v=0.8, stiffness=1e3),
+}
+CONFINED_START_LEVEL = 3
+AXISYM_RESULTS = os.path.join(ROOT, "validation", "axisym", "results.json")
 
 
-def level_of(n):
-    """Icosphere level L of a vertex count N = 10·4^L + 2."""
-    return int(round(math.log((n - 2) / 10, 4)))
+# ---------------------------------------------------------------------------------------------
+# references
 
 
-def write_datafile(path, level):
-    """Write the Evolver datafile of the free vesicle from fenics_membrane's level-L start."""
-    import numpy as np
-
-    from fenics_membrane.params import RunParams
-    from fenics_membrane.simulation import initial_surface
-
-    p = (
-        RunParams()
-        .replace("target", a=1.0, v=NU)
-        .replace("initial", shape="prolate", level=level)
-        .replace("container", enabled=False)
-    )
-    x, cells = initial_surface(p)
-    edges, E = {}, []
-
-    def eid(a, b):
-        if (b, a) in edges:
-            return -edges[(b, a)]
-        E.append((a, b))
-        edges[(a, b)] = len(E)
-        return len(E)
-
-    F = [[eid(t[0], t[1]), eid(t[1], t[2]), eid(t[2], t[0])] for t in cells]
-    with open(path, "w") as f:
-        f.write(
-            f"// free vesicle: area 4pi, volume {NU}*4pi/3; "
-            f"start: fenics_membrane level-{level} prolate\n"
-        )
-        f.write(f"parameter etol = {ETOL}\n")
-        f.write("quantity bend energy method star_perp_sq_mean_curvature global\n")
-        f.write(f"quantity farea fixed = {4 * np.pi:.17g} method facet_area global\n")
-        f.write("vertices\n")
-        for i, q in enumerate(x):
-            f.write(f"{i + 1} {q[0]:.17g} {q[1]:.17g} {q[2]:.17g}\n")
-        f.write("edges\n")
-        for i, (a, b) in enumerate(E):
-            f.write(f"{i + 1} {a + 1} {b + 1}\n")
-        f.write("faces\n")
-        for i, t in enumerate(F):
-            f.write(f"{i + 1} {t[0]} {t[1]} {t[2]} tension 0\n")
-        f.write(
-            "bodies\n1 "
-            + " ".join(str(i + 1) for i in range(len(F)))
-            + f" volume {NU * 4 * np.pi / 3:.17g}\n"
-        )
-
-
-def write_script(path, start_level, target_level, cg_steps=100):
-    """Write relax.cmd: converge at ``start_level``, refine to ``target_level``, final CG steps."""
-    lines = [HEADER_CMD, "g 20; V 2; u; hconv"]
-    lines += ["r; V 2; u; hconv"] * (target_level - start_level)
-    lines += [f"g {cg_steps}; eb; hconv", "q", ""]
-    with open(path, "w") as f:
-        f.write("\n".join(lines))
-
-
-def find_evolver():
-    """Path of a Surface Evolver executable on PATH, None if there is none."""
-    for name in ("evolver-nox-d", "evolver", "evolver-ogl-d"):
-        p = shutil.which(name)
-        if p:
-            return p
-    return None
-
-
-def run_evolver(exe, workdir, start_level, target_level, cg_steps=100):
-    """One Evolver run in ``workdir``: its e_b per stage, wall and CPU time, peak memory."""
-    os.makedirs(workdir, exist_ok=True)
-    fe, cmd = os.path.join(workdir, "vesicle.fe"), os.path.join(workdir, "relax.cmd")
-    write_datafile(fe, start_level)
-    write_script(cmd, start_level, target_level, cg_steps)
-    load0 = os.getloadavg()
-    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t = time.perf_counter()
-    timer = ["/usr/bin/time", "-f", "MAXRSS_KB %M"] if os.path.exists("/usr/bin/time") else []
-    pr = subprocess.run(
-        timer + [exe, "-x", "-f", cmd, fe],
-        capture_output=True,
-        text=True,
-        stdin=subprocess.DEVNULL,
-        timeout=7200,
-    )
-    wall = time.perf_counter() - t
-    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    with open(os.path.join(workdir, "evolver.log"), "w") as f:
-        f.write(pr.stdout + pr.stderr)
-    stages = [
-        dict(n=int(m[0]), e_b=float(m[1]), area=float(m[2]), vol=float(m[3]), clock=float(m[4]))
-        for m in re.findall(r"V=(\d+) e_b=(\S+) A=(\S+) vol=(\S+) clock=(\S+)", pr.stdout)
-    ]
-    hs = [int(h) for h in re.findall(r"hessian_seek x(\d+)", pr.stdout)]
-    warn = len(re.findall(r"WARNING 1825", pr.stdout))
-    if not stages:
-        raise RuntimeError(f"evolver produced no result (rc {pr.returncode}):\n{pr.stdout[-2000:]}")
-    last = stages[-1]
-    m = re.search(r"MAXRSS_KB (\d+)", pr.stderr)
-    # the child's own peak (RUSAGE_CHILDREN counts the fork)
-    maxrss = int(m[1]) / 1024 if m else math.nan
-    return dict(
-        code="evolver",
-        n_vertices=last["n"],
-        e_b=last["e_b"],
-        wall=wall,
-        cpu=(r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime),
-        clock=last["clock"],
-        maxrss_mb=maxrss,
-        stages=stages,
-        hessian_seeks=hs,
-        indefinite_warnings=warn,
-        load_before=load0,
-        load_after=os.getloadavg(),
-        area_err=last["area"] / (4 * math.pi) - 1,
-        vol_err=last["vol"] / (NU * 4 * math.pi / 3) - 1,
-        rc=pr.returncode,
-    )
-
-
-def axisym_reference(n_modes=48):
-    """(e_b*, converged) of the axisymmetric prolate at ν = 0.8 by continuation from 0.99."""
+def free_reference(n_modes: int = 48) -> dict:
+    """e_b* of the axisymmetric prolate at ν = 0.8, by continuation from 0.99."""
     import numpy as np
 
     from validation.axisym import curve as ac
@@ -237,219 +103,495 @@ def axisym_reference(n_modes=48):
     b = np.zeros(len(disc.k))
     b[list(disc.k).index(2)] = 0.3
     x = disc.pack(np.pi, b, 0.0)
-    for nu in (0.99, 0.95, 0.9, 0.85, NU):
+    for nu in (0.99, 0.95, 0.9, 0.85, CASES["free"]["v"]):
         x, info = minimise(Problem(disc, 1.0, nu), x)
     E, _ = ac.bending_energy(ac.evaluate_curve(disc, x))
-    return float(E / EIGHT_PI), bool(info.converged)
+    e_b = float(E / EIGHT_PI)
+    return dict(e_b=e_b, e_total=e_b, source=f"axisym, {n_modes} modes", converged=info.converged)
 
 
-def run_fenics(levels):
-    """The ``bench_free.py --worker`` result rows of fenics_membrane at each level."""
+def confined_reference() -> dict:
+    """e_b*, e_total* of (1.2, 0.8), μ_c = 10³: the finest axisymmetric record on file."""
+    with open(AXISYM_RESULTS) as f:
+        recs = [
+            r for r in json.load(f)["records"] if r["case"] == "confined(a=1.2,v=0.8,mu_c=1000)"
+        ]
+    r = max(recs, key=lambda r: r["resolution"])
+    return dict(
+        e_b=r["e_b"],
+        e_total=r["e_total"],
+        source=f"axisym N = {r['resolution']}",
+        converged=r["converged"],
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# processes
+
+
+def run_timed(cmd: list[str], log_path: str, cwd: str | None = None) -> dict:
+    """Run ``cmd`` to completion: its output, wall and CPU seconds, peak RSS, load before/after."""
+    timer = ["/usr/bin/time", "-f", "MAXRSS_KB %M"] if os.path.exists("/usr/bin/time") else []
+    load0 = os.getloadavg()
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    pr = subprocess.run(
+        timer + cmd, capture_output=True, text=True, stdin=subprocess.DEVNULL, cwd=cwd, timeout=7200
+    )
+    wall = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    with open(log_path, "w") as f:
+        f.write(pr.stdout + pr.stderr)
+    rss = [ln.split()[1] for ln in pr.stderr.splitlines() if ln.startswith("MAXRSS_KB ")]
+    return dict(
+        stdout=pr.stdout,
+        stderr=pr.stderr,
+        rc=pr.returncode,
+        wall=wall,
+        cpu=(r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime),
+        maxrss_mb=int(rss[-1]) / 1024 if rss else math.nan,
+        load_before=load0[0],
+        load_after=os.getloadavg()[0],
+    )
+
+
+def fenics_command(case: str, level: int, finish: str, out: str) -> list[str]:
+    """``fenics-membrane run`` arguments for a case at an icosphere level."""
+    c = CASES[case]
+    cmd = [
+        sys.executable,
+        "-m",
+        "fenics_membrane.cli",
+        "run",
+        "--area",
+        str(c["a"]),
+        "--volume",
+        str(c["v"]),
+        "--level",
+        str(level),
+        "--finish",
+        finish,
+        "--out",
+        out,
+        "--no-picture",
+        "--quiet",
+        "--overwrite",
+    ]
+    if c["stiffness"] is None:
+        cmd += ["--initial", "prolate", "--no-container"]
+    else:
+        cmd += ["--stiffness", str(c["stiffness"])]
+    return cmd
+
+
+def run_fenics(case: str, level: int, finish: str, workdir: str) -> dict:
+    """One fenics_membrane run: its summary's energies and counts, CPU and wall of the process."""
+    out = os.path.join(workdir, f"fenics_{case}_L{level}_{finish}")
+    os.makedirs(out, exist_ok=True)
+    env_path = os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    os.environ["PYTHONPATH"] = env_path
+    t = run_timed(fenics_command(case, level, finish, out), os.path.join(out, "run.log"))
+    if t["rc"] != 0:
+        raise RuntimeError(f"fenics {case} L{level} {finish} failed:\n{t['stderr'][-2000:]}")
+    with open(os.path.join(out, "summary.json")) as f:
+        s = json.load(f)
+    keys = (
+        "n_vertices",
+        "e_b",
+        "e_total",
+        "converged",
+        "stationarity",
+        "n_steps",
+        "newton_iterations",
+        "wall_s",
+        "stepping_s",
+        "max_radius",
+    )
+    row = {k: s.get(k) for k in keys}
+    row.update(
+        code="fenics",
+        variant=finish,
+        level=level,
+        out=out,
+        **{k: t[k] for k in ("wall", "cpu", "maxrss_mb", "load_before", "load_after")},
+    )
+    return row
+
+
+def find_evolver() -> str | None:
+    """Path of a Surface Evolver executable on PATH, None if there is none."""
+    for name in ("evolver-nox-d", "evolver", "evolver-ogl-d"):
+        p = shutil.which(name)
+        if p:
+            return p
+    return None
+
+
+def level_of(n: int) -> int:
+    """Icosphere level L of a vertex count N = 10·4^L + 2."""
+    return int(round(math.log((n - 2) / 10, 4)))
+
+
+def free_start(level: int):
+    """(x, cells): fenics_membrane's prolate ν = 0.8 start mesh of icosphere level L."""
+    from fenics_membrane.params import RunParams
+    from fenics_membrane.simulation import initial_surface
+
+    p = (
+        RunParams()
+        .replace("target", a=1.0, v=CASES["free"]["v"])
+        .replace("initial", shape="prolate", level=level)
+        .replace("container", enabled=False)
+    )
+    return initial_surface(p)
+
+
+def confined_start(run_dir: str):
+    """(x, cells) of a converged fenics_membrane run (its checkpoint.npz)."""
+    from fenics_membrane.io import read_checkpoint
+
+    x, cells, _, _ = read_checkpoint(os.path.join(run_dir, "checkpoint.npz"))
+    return x, cells
+
+
+def write_evolver_inputs(case, x, cells, n_refine, workdir, cg_steps, comment):
+    """Write vesicle.fe and relax.cmd into ``workdir``; their paths."""
+    c = CASES[case]
+    os.makedirs(workdir, exist_ok=True)
+    fe, cmd = os.path.join(workdir, "vesicle.fe"), os.path.join(workdir, "relax.cmd")
+    with open(fe, "w") as f:
+        f.write(ef.datafile_text(x, cells, c["a"], c["v"], c["stiffness"], comment=comment))
+    with open(cmd, "w") as f:
+        f.write(ef.script_text(n_refine, cg_steps))
+    return fe, cmd
+
+
+def run_evolver(exe, case, x, cells, n_refine, workdir, cg_steps, comment) -> dict:
+    """One Evolver process: its last stage's e_b, e_total, vertices, hessian_seek counts, CPU."""
+    fe, cmd = write_evolver_inputs(case, x, cells, n_refine, workdir, cg_steps, comment)
+    t = run_timed([exe, "-x", "-f", cmd, fe], os.path.join(workdir, "evolver.log"))
+    stages = ef.parse_stages(t["stdout"])
+    if not stages:
+        raise RuntimeError(f"evolver produced no result (rc {t['rc']}):\n{t['stdout'][-2000:]}")
+    last = stages[-1]
+    c = CASES[case]
+    return dict(
+        code="evolver",
+        variant=comment,
+        n_vertices=last["n"],
+        e_b=last["e_b"],
+        e_total=last["e_total"],
+        clock=last["clock"],
+        stages=stages,
+        hessian_seeks=[int(h) for h in ef.HSEEK_RE.findall(t["stdout"])],
+        indefinite_warnings=t["stdout"].count("WARNING 1825"),
+        area_err=last["area"] / (c["a"] * 4 * math.pi) - 1,
+        vol_err=last["vol"] / (c["v"] * 4 * math.pi / 3) - 1,
+        **{k: t[k] for k in ("wall", "cpu", "maxrss_mb", "load_before", "load_after", "rc")},
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# the wall on a fixed mesh
+
+
+def wall_check(exe: str, workdir: str, levels=(3, 4, 5), radius: float = 1.05) -> list[dict]:
+    """Both codes' wall energy P_c on icospheres of radius 1.05 (no relaxation) and the continuum.
+
+    fenics_membrane: ``model.container.Container.energy``; Evolver: 2 × ``wall.value`` (its
+    modulus is μ_c/4 = P_c/2); continuum: (μ_c/2)(R − 1)² 4πR².
+    """
+    import numpy as np
+
+    from fenics_membrane.geometry import surface
+    from fenics_membrane.model.container import Container
+    from fenics_membrane.params import ContainerParams
+
+    cont = Container(ContainerParams())
+    mu = cont.params.stiffness
+    exact = 0.5 * mu * (radius - 1) ** 2 * 4 * math.pi * radius**2
+    os.makedirs(workdir, exist_ok=True)
     rows = []
     for L in levels:
-        pr = subprocess.run(
-            [
-                sys.executable,
-                os.path.join(HERE, "bench_free.py"),
-                "--worker",
-                str(L),
-                "--out",
-                os.path.join(tempfile.gettempdir(), f"bench_evolver_fenics_L{L}"),
-            ],
-            capture_output=True,
-            text=True,
+        x, cells = surface.icosphere(L)
+        x = radius * x / np.linalg.norm(x, axis=1)[:, None]
+        fe, cmd = os.path.join(workdir, f"sphere_L{L}.fe"), os.path.join(workdir, "energy.cmd")
+        with open(fe, "w") as f:
+            f.write(ef.datafile_text(x, cells, 1.0, 1.0, mu, comment=f"sphere R={radius}"))
+        with open(cmd, "w") as f:
+            f.write(ef.energy_script_text(wall=True))
+        out = subprocess.run(
+            [exe, "-x", "-f", cmd, fe], capture_output=True, text=True, stdin=subprocess.DEVNULL
+        ).stdout
+        w = float(ef.WALL_RE.findall(out)[-1])
+        rows.append(
+            dict(
+                level=L,
+                n_vertices=len(x),
+                fenics=cont.energy(x, cells),
+                evolver=2 * w,
+                continuum=exact,
+            )
         )
-        line = [l for l in pr.stdout.splitlines() if l.startswith("RESULT ")]
-        if not line:
-            raise RuntimeError(f"fenics level {L} failed:\n{pr.stderr[-2000:]}")
-        rows.append(json.loads(line[0][7:]))
     return rows
 
 
-def main():
-    """Run both codes, print the comparison table and the cost ratios; optionally write JSON."""
+# ---------------------------------------------------------------------------------------------
+# one case
+
+
+def run_case(case, a, exe, workdir) -> dict:
+    """Reference, fenics_membrane rows (levels × finishes), Evolver rows (targets) of one case."""
+    ref = free_reference() if case == "free" else confined_reference()
+    print(
+        f"\n## {case}: reference e_b* = {ref['e_b']:.10f}, e_total* = {ref['e_total']:.10f} "
+        f"({ref['source']}, converged {ref['converged']})",
+        flush=True,
+    )
+    fen = []
+    for L in a.fenics_levels:
+        for finish in a.finish:
+            r = run_fenics(case, L, finish, workdir)
+            fen.append(r)
+            print(
+                f"  fenics L{L} {finish}: N {r['n_vertices']} e_b {r['e_b']:.8f} "
+                f"cpu {r['cpu']:.1f}s wall {r['wall']:.1f}s load {r['load_after']:.1f}",
+                flush=True,
+            )
+    evo = []
+    if exe is not None:
+        start_dir = None
+        if case == "confined":
+            start = [
+                r for r in fen if r["level"] == CONFINED_START_LEVEL and r["variant"] == "flow"
+            ]
+            start_dir = (
+                start[0] if start else run_fenics(case, CONFINED_START_LEVEL, "flow", workdir)
+            )["out"]
+        for n in a.targets:
+            L = level_of(n)
+            if case == "confined":
+                x, cells = confined_start(start_dir)
+                n_ref, tag = L - CONFINED_START_LEVEL, f"from fenics L{CONFINED_START_LEVEL} state"
+            else:
+                L0 = 2 if a.protocol == "cascade" else L
+                x, cells = free_start(L0)
+                n_ref, tag = L - L0, f"{a.protocol} from L{L0} prolate"
+            if n_ref < 0:
+                continue
+            r = run_evolver(
+                exe,
+                case,
+                x,
+                cells,
+                n_ref,
+                os.path.join(workdir, f"evolver_{case}_{n}"),
+                a.cg_steps,
+                tag,
+            )
+            evo.append(r)
+            print(
+                f"  evolver -> {r['n_vertices']}: e_b {r['e_b']:.8f} cpu {r['cpu']:.1f}s "
+                f"wall {r['wall']:.1f}s seeks {r['hessian_seeks']} load {r['load_after']:.1f}",
+                flush=True,
+            )
+    return dict(reference=ref, fenics=fen, evolver=evo)
+
+
+# ---------------------------------------------------------------------------------------------
+# tables
+
+
+def rel_err(row: dict, ref: dict, key: str = "e_b") -> float:
+    """|e/e* − 1| of a row against the reference."""
+    return abs(row[key] / ref[key] - 1)
+
+
+def loglog_at(points: list[tuple[float, float]], err: float) -> tuple[float, bool]:
+    """CPU at ``err`` on the piecewise-linear log–log line through (err, CPU) points; extrap?"""
+    pts = sorted(points)
+    if len(pts) == 1:
+        return pts[0][1], err != pts[0][0]
+    lx = [math.log(p[0]) for p in pts]
+    ly = [math.log(p[1]) for p in pts]
+    e = math.log(err)
+    i = (
+        0
+        if e <= lx[0]
+        else len(pts) - 2
+        if e >= lx[-1]
+        else next(k for k in range(len(pts) - 1) if lx[k] <= e <= lx[k + 1])
+    )
+    s = (ly[i + 1] - ly[i]) / (lx[i + 1] - lx[i]) if lx[i + 1] != lx[i] else 0.0
+    return math.exp(ly[i] + s * (e - lx[i])), not (lx[0] <= e <= lx[-1])
+
+
+def richardson(rows: list[dict], ref: dict) -> dict | None:
+    """(4 e_fine − e_coarse)/3 from the two finest rows if N differs by 4×; its err and CPU."""
+    rows = sorted(rows, key=lambda r: r["n_vertices"])
+    if len(rows) < 2 or level_of(rows[-1]["n_vertices"]) != level_of(rows[-2]["n_vertices"]) + 1:
+        return None
+    c, f = rows[-2], rows[-1]
+    e = (4 * f["e_b"] - c["e_b"]) / 3
+    return dict(
+        e_b=e,
+        err=abs(e / ref["e_b"] - 1),
+        cpu=c["cpu"] + f["cpu"],
+        n=(c["n_vertices"], f["n_vertices"]),
+    )
+
+
+def print_case(case: str, res: dict) -> None:
+    """Markdown tables of one case: rows, equal-accuracy ratios, Richardson."""
+    ref, fen, evo = res["reference"], res["fenics"], res["evolver"]
+    print(f"\n### {case}: e_b* = {ref['e_b']:.8f}, e_total* = {ref['e_total']:.8f}\n")
+    print("| code | N | e_b | Δe_b rel. | Δe_total rel. | CPU s | wall s | load | notes |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in evo:
+        note = f"hessian_seek {'+'.join(map(str, r['hessian_seeks']))}"
+        print(
+            f"| Evolver | {r['n_vertices']} | {r['e_b']:.6f} | {r['e_b'] / ref['e_b'] - 1:+.2e} "
+            f"| {r['e_total'] / ref['e_total'] - 1:+.2e} | {r['cpu']:.1f} | {r['wall']:.1f} "
+            f"| {r['load_after']:.1f} | {note} |"
+        )
+    for r in fen:
+        it = f" + {r['newton_iterations']} Newton" if r.get("newton_iterations") else ""
+        print(
+            f"| fenics {r['variant']} L{r['level']} | {r['n_vertices']} | {r['e_b']:.6f} "
+            f"| {r['e_b'] / ref['e_b'] - 1:+.2e} | {r['e_total'] / ref['e_total'] - 1:+.2e} "
+            f"| {r['cpu']:.1f} | {r['wall']:.1f} | {r['load_after']:.1f} "
+            f"| {r['n_steps']} steps{it} |"
+        )
+    if not evo:
+        return
+    ev_pts = [(rel_err(r, ref), r["cpu"]) for r in evo]
+    print("\nEqual accuracy (CPU on the log–log line of each code; ratio > 1: fenics cheaper):\n")
+    print(
+        "| err | Evolver CPU s | "
+        + " | ".join(f"fenics {v} CPU s | ratio" for v in _variants(fen))
+        + " |"
+    )
+    print("|---|---|" + "---|---|" * len(_variants(fen)))
+    errs = sorted({round(e, 12) for e, _ in ev_pts} | {round(rel_err(r, ref), 12) for r in fen})
+    for e in errs:
+        ce, xe = loglog_at(ev_pts, e)
+        cells = [f"{e:.1e}", f"{ce:.1f}{' (extrap)' if xe else ''}"]
+        for v in _variants(fen):
+            pts = [(rel_err(r, ref), r["cpu"]) for r in fen if r["variant"] == v]
+            cf, xf = loglog_at(pts, e)
+            cells += [f"{cf:.1f}{' (extrap)' if xf else ''}", f"{ce / cf:.2f}"]
+        print("| " + " | ".join(cells) + " |")
+    print()
+    re_ = richardson(evo, ref)
+    for v in _variants(fen):
+        rf = richardson([r for r in fen if r["variant"] == v], ref)
+        if re_ and rf:
+            print(
+                f"Richardson: Evolver {re_['n']} err {re_['err']:.1e} in {re_['cpu']:.1f} s CPU; "
+                f"fenics {v} {rf['n']} err {rf['err']:.1e} in {rf['cpu']:.1f} s; "
+                f"CPU ratio {re_['cpu'] / rf['cpu']:.2f}"
+            )
+
+
+def _variants(fen: list[dict]) -> list[str]:
+    return list(dict.fromkeys(r["variant"] for r in fen))
+
+
+def print_wall_check(rows: list[dict]) -> None:
+    """The fixed-mesh wall table."""
+    print("\n### wall energy P_c on icospheres of radius 1.05 (no relaxation)\n")
+    print("| N | fenics | Evolver (2 × wall) | continuum | fenics − cont. | Evolver − cont. |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['n_vertices']} | {r['fenics']:.6f} | {r['evolver']:.6f} | {r['continuum']:.6f} "
+            f"| {r['fenics'] - r['continuum']:+.2e} | {r['evolver'] - r['continuum']:+.2e} |"
+        )
+
+
+def report(data: dict) -> None:
+    """Every table of a result (from this run or a --json file)."""
+    print(
+        f"\n# bench_evolver: load {data['load_start']:.2f} at start, {data['load_end']:.2f} "
+        f"at end; {data['cores']} cores; code {data.get('commit')}"
+    )
+    if data.get("wall_check"):
+        print_wall_check(data["wall_check"])
+    for case, res in data["cases"].items():
+        print_case(case, res)
+
+
+def commit() -> str | None:
+    """Short git HEAD of this checkout."""
+    pr = subprocess.run(
+        ["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    )
+    return pr.stdout.strip() or None
+
+
+def parse_args(argv=None):
+    """Command-line options."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", nargs="+", choices=tuple(CASES), default=list(CASES))
     ap.add_argument(
-        "--targets", type=int, nargs="+", default=[2562, 10242], help="Evolver vertex counts"
-    )
-    ap.add_argument("--protocol", choices=("cascade", "direct"), default="cascade")
-    ap.add_argument(
-        "--cg-steps", type=int, default=100, help="final conjugate-gradient steps (g N)"
-    )
-    ap.add_argument("--fenics-levels", type=int, nargs="+", default=[4, 5])
-    ap.add_argument(
-        "--fenics-json", help="bench_free.py --json output to reuse instead of running fenics"
+        "--targets", type=int, nargs="+", default=[642, 2562, 10242], help="Evolver vertex counts"
     )
     ap.add_argument(
-        "--workdir",
-        default=os.path.join(tempfile.gettempdir(), "bench_evolver"),
-        help="Evolver runs go here (default: bench_evolver in the temporary directory)",
+        "--protocol",
+        choices=("cascade", "direct"),
+        default="cascade",
+        help="free case: refine from level 2, or start at the target level",
     )
-    ap.add_argument("--json")
+    ap.add_argument("--cg-steps", type=int, default=100, help="final conjugate-gradient steps")
+    ap.add_argument("--fenics-levels", type=int, nargs="+", default=[3, 4, 5])
+    ap.add_argument(
+        "--finish",
+        nargs="+",
+        choices=("flow", "newton"),
+        default=["flow", "newton"],
+        help="fenics_membrane --finish variants",
+    )
+    ap.add_argument("--workdir", default=os.path.join(tempfile.gettempdir(), "bench_evolver"))
+    ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--report", metavar="JSON", help="print the tables of a --json file")
     ap.add_argument(
         "--write-only",
         metavar="DIR",
-        help="write vesicle.fe and relax.cmd (level 2 -> 10242) and exit",
+        help="write the free case's datafile and script (level 2 -> 10242) and exit",
     )
-    a = ap.parse_args()
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    """Run both codes on the chosen cases, print the tables, optionally write JSON."""
+    a = parse_args(argv)
+    if a.report:
+        with open(a.report) as f:
+            report(json.load(f))
+        return 0
     if a.write_only:
-        os.makedirs(a.write_only, exist_ok=True)
-        write_datafile(os.path.join(a.write_only, "vesicle.fe"), 2)
-        write_script(os.path.join(a.write_only, "relax.cmd"), 2, 5, a.cg_steps)
+        x, cells = free_start(2)
+        write_evolver_inputs("free", x, cells, 3, a.write_only, a.cg_steps, "free, L2 prolate")
         print(
             f"wrote {a.write_only}/vesicle.fe and relax.cmd; "
             "run: evolver-nox-d -f relax.cmd vesicle.fe"
         )
         return 0
-    print(
-        f"# bench_evolver: nu={NU} free prolate; {os.cpu_count()} cores; load at start "
-        f"{tuple(round(x, 2) for x in os.getloadavg())}",
-        flush=True,
-    )
-    e_ref, ok = axisym_reference()
-    print(
-        f"reference (axisymmetric spectral, 48 modes, converged={ok}): e_b* = {e_ref:.10f}",
-        flush=True,
-    )
-
+    data = dict(load_start=os.getloadavg()[0], cores=os.cpu_count(), commit=commit(), cases={})
     exe = find_evolver()
-    evo = []
     if exe is None:
-        print(
-            "Surface Evolver not found (apt-get install -y evolver-nox); skipping its runs. "
-            "Use --write-only DIR to get the datafile and script."
-        )
+        print("Surface Evolver not found (apt-get install -y evolver-nox): fenics_membrane only.")
     else:
-        for n in a.targets:
-            L = level_of(n)
-            start = 2 if a.protocol == "cascade" else L
-            r = run_evolver(exe, os.path.join(a.workdir, f"{a.protocol}_{n}"), start, L, a.cg_steps)
-            r["protocol"] = a.protocol
-            evo.append(r)
-            print(
-                f"  evolver {a.protocol} -> {r['n_vertices']}: e_b {r['e_b']:.8f} "
-                f"wall {r['wall']:.1f}s cpu {r['cpu']:.1f}s load {r['load_after'][0]:.1f}",
-                flush=True,
-            )
-
-    if a.fenics_json:
-        with open(a.fenics_json) as f:
-            fen = json.load(f)
-    else:
-        fen = run_fenics(a.fenics_levels)
-    fen = sorted(fen, key=lambda r: r["n_vertices"])
-    fen = [r for r in fen if r["level"] in a.fenics_levels or a.fenics_json]
-
-    # Richardson (O(h^2), h ~ N^-1/2): e* = (4 e_fine - e_coarse)/3 for N ratio 4
-    def richardson(c, f):
-        return (4 * f["e_b"] - c["e_b"]) / 3
-
-    def rich(rows):
-        rows = [r for r in rows if r["n_vertices"] >= 2000]
-        return richardson(rows[-2], rows[-1]) if len(rows) >= 2 else None
-
-    rf, re_ = rich(fen), rich(evo)
-    print()
-    if rf is not None:
-        print(
-            f"Richardson fenics ({fen[-2]['n_vertices']},{fen[-1]['n_vertices']}): {rf:.8f}  "
-            f"(vs e_b* {rf - e_ref:+.2e})"
-        )
-    if re_ is not None:
-        print(
-            f"Richardson evolver ({evo[-2]['n_vertices']},{evo[-1]['n_vertices']}): {re_:.8f}  "
-            f"(vs e_b* {re_ - e_ref:+.2e})"
-        )
-    print()
-    print(
-        "| code | N | e_b | e_b − e* | wall s (whole run) | CPU s (whole run) "
-        "| relaxation only: wall / CPU s | peak MB | load1 |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|")
-    for r in evo:
-        print(
-            f"| Evolver ({r['protocol']}) | {r['n_vertices']} | {r['e_b']:.6f} "
-            f"| {r['e_b'] - e_ref:+.2e} | {r['wall']:.1f} | {r['cpu']:.1f} "
-            f"| – / {r['clock']:.1f} (Evolver clock) | {r['maxrss_mb']:.0f} "
-            f"| {r['load_before'][0]:.1f}/{r['load_after'][0]:.1f} |"
-        )
-    for r in fen:
-        print(
-            f"| fenics_membrane L{r['level']} | {r['n_vertices']} | {r['e_b']:.6f} "
-            f"| {r['e_b'] - e_ref:+.2e} | {r['wall_total']:.1f} | {r['cpu_total']:.1f} "
-            f"| {r['t_conv']:.1f} / {r['cpu_conv']:.1f} "
-            f"(e_b±1e-8: {r.get('t_eb', math.nan):.1f} / {r.get('cpu_eb', math.nan):.1f}) "
-            f"| {r['maxrss_mb']:.0f} | {r['load_before'][0]:.1f}/{r['load_after'][0]:.1f} |"
-        )
-    print()
-    print("ratios (Evolver / fenics_membrane; >1 means fenics_membrane is faster):")
-    byn = {r["n_vertices"]: r for r in fen}
-    for r in evo:
-        f = byn.get(r["n_vertices"])
-        if f:
-            print(
-                f"  same N = {r['n_vertices']}: wall {r['wall'] / f['wall_total']:.2f}, "
-                f"CPU {r['cpu'] / f['cpu_total']:.2f}"
-                f"  (errors: Evolver {abs(r['e_b'] - e_ref):.1e}, "
-                f"fenics {abs(f['e_b'] - e_ref):.1e})"
-            )
-        good = [g for g in fen if abs(g["e_b"] - e_ref) <= ACC_SLACK * abs(r["e_b"] - e_ref)]
-        if good:
-            g = good[0]
-            print(
-                f"  same accuracy (|err| <= {ACC_SLACK:g} x {abs(r['e_b'] - e_ref):.1e}): "
-                f"Evolver N={r['n_vertices']} vs fenics "
-                f"L{g['level']} (N={g['n_vertices']}, err {abs(g['e_b'] - e_ref):.1e}): "
-                f"wall {r['wall'] / g['wall_total']:.2f}, CPU {r['cpu'] / g['cpu_total']:.2f}; "
-                f"relaxation CPU (Evolver clock / fenics to e_b±1e-8) "
-                f"{r['clock'] / g.get('cpu_eb', g['cpu_conv']):.2f}"
-            )
-        else:
-            print(
-                "  same accuracy: no fenics level run reaches Evolver's "
-                f"{abs(r['e_b'] - e_ref):.1e} at N={r['n_vertices']}"
-            )
-    if re_ is not None:
-        # each extrapolation costs both of its runs (same rule for both codes); fenics: the
-        # cheapest pair of successive levels whose extrapolated error is at most ACC_SLACK x
-        # Evolver's
-        ev_wall, ev_cpu = sum(r["wall"] for r in evo[-2:]), sum(r["cpu"] for r in evo[-2:])
-        pairs = [
-            (c, f, richardson(c, f))
-            for c, f in zip(fen, fen[1:], strict=False)
-            if c["n_vertices"] >= 2000
-        ]
-        good = [p for p in pairs if abs(p[2] - e_ref) <= ACC_SLACK * abs(re_ - e_ref)]
-        if good:
-            c, f, e = good[0]
-            wall, cpu = c["wall_total"] + f["wall_total"], c["cpu_total"] + f["cpu_total"]
-            print(
-                "  both extrapolated (Richardson, each costing both its runs): "
-                f"Evolver ({evo[-2]['n_vertices']},"
-                f"{evo[-1]['n_vertices']}) err {abs(re_ - e_ref):.1e} in {ev_wall:.1f} s wall / "
-                f"{ev_cpu:.1f} s CPU; "
-                f"fenics L{c['level']}+L{f['level']} err {abs(e - e_ref):.1e} in {wall:.1f} / "
-                f"{cpu:.1f} s: "
-                f"wall {ev_wall / wall:.2f}, CPU {ev_cpu / cpu:.2f}"
-            )
-        else:
-            print(
-                "  both extrapolated: no fenics level pair reaches Evolver's extrapolated "
-                f"{abs(re_ - e_ref):.1e}"
-            )
+        data["wall_check"] = wall_check(exe, os.path.join(a.workdir, "wall_check"))
+        print_wall_check(data["wall_check"])
+    for case in a.cases:
+        data["cases"][case] = run_case(case, a, exe, a.workdir)
+    data["load_end"] = os.getloadavg()[0]
+    report(data)
     if a.json:
+        os.makedirs(os.path.dirname(os.path.abspath(a.json)), exist_ok=True)
         with open(a.json, "w") as f:
-            json.dump(
-                {
-                    "e_ref": e_ref,
-                    "evolver": evo,
-                    "fenics": fen,
-                    "richardson_fenics": rf,
-                    "richardson_evolver": re_,
-                },
-                f,
-                indent=1,
-            )
+            json.dump(data, f, indent=1)
     return 0
 
 
