@@ -53,10 +53,12 @@ times and the load average beside them. Run one process at a time.
 
 Accuracy and cost
 -----------------
-err = |e_b/e_b* − 1| for every row. "Equal accuracy": each code's (err, CPU) points sorted by
-err, joined piecewise linearly in log–log; at every measured err of either code the other
-code's CPU is read off that line (``extrap`` where the err lies outside its measured range: the
-end segment is extended). Ratio = CPU_Evolver / CPU_fenics (> 1: fenics_membrane cheaper).
+err = |e_b/e_b* − 1| for every row. "Equal accuracy": each code's (err, CPU) points, reduced
+to their Pareto front (a run that a cheaper run beats in err is dropped: an error that crosses
+zero between resolutions is luck, not accuracy), joined piecewise linearly in log–log; at every
+measured err of either code the other code's CPU is read off that line (``extrap`` where the
+err lies outside the front's range: the end segment is extended). Ratio = CPU_Evolver /
+CPU_fenics (> 1: fenics_membrane cheaper).
 "Richardson": e* ≈ (4 e(N) − e(N/4))/3 from each code's two finest resolutions (both O(h²),
 h ~ N^-1/2), costing both runs.
 """
@@ -85,6 +87,7 @@ CASES = {
     "confined": dict(a=1.2, v=0.8, stiffness=1e3),
 }
 CONFINED_START_LEVEL = 3
+MAX_EXTRAP = 4.0  # equal accuracy: err at most this factor outside a code's measured range
 AXISYM_RESULTS = os.path.join(ROOT, "validation", "axisym", "results.json")
 
 
@@ -407,11 +410,32 @@ def rel_err(row: dict, ref: dict, key: str = "e_b") -> float:
     return abs(row[key] / ref[key] - 1)
 
 
+def asymptotic_points(rows: list[dict], ref: dict) -> list[tuple[float, float]]:
+    """(err, CPU) of the finest run and of each coarser one while err grows with the same sign.
+
+    The monotone tail of the convergence: a coarser run whose error is smaller than a finer
+    one's, or of the other sign (the error crossed zero in between), is pre-asymptotic luck.
+    """
+    rows = sorted(rows, key=lambda r: -r["n_vertices"])
+    keep = rows[:1]
+    for r in rows[1:]:
+        d, d_prev = r["e_b"] - ref["e_b"], keep[-1]["e_b"] - ref["e_b"]
+        if abs(d) <= abs(d_prev) or d * d_prev <= 0:
+            break
+        keep.append(r)
+    return sorted((rel_err(r, ref), r["cpu"]) for r in keep)
+
+
 def loglog_at(points: list[tuple[float, float]], err: float) -> tuple[float, bool]:
-    """CPU at ``err`` on the piecewise-linear log–log line through (err, CPU) points; extrap?"""
+    """CPU at ``err`` on the log–log line through (err, CPU) points; how far outside their range.
+
+    Returns:
+        (CPU, factor): factor 1 inside the range of ``points``, else the ratio of ``err`` to the
+        nearest end (≥ 1), the end segment being extended.
+    """
     pts = sorted(points)
     if len(pts) == 1:
-        return pts[0][1], err != pts[0][0]
+        return pts[0][1], max(err / pts[0][0], pts[0][0] / err)
     lx = [math.log(p[0]) for p in pts]
     ly = [math.log(p[1]) for p in pts]
     e = math.log(err)
@@ -423,7 +447,8 @@ def loglog_at(points: list[tuple[float, float]], err: float) -> tuple[float, boo
         else next(k for k in range(len(pts) - 1) if lx[k] <= e <= lx[k + 1])
     )
     s = (ly[i + 1] - ly[i]) / (lx[i + 1] - lx[i]) if lx[i + 1] != lx[i] else 0.0
-    return math.exp(ly[i] + s * (e - lx[i])), not (lx[0] <= e <= lx[-1])
+    outside = max(1.0, pts[0][0] / err, err / pts[-1][0])
+    return math.exp(ly[i] + s * (e - lx[i])), outside
 
 
 def richardson(rows: list[dict], ref: dict) -> dict | None:
@@ -464,22 +489,23 @@ def print_case(case: str, res: dict) -> None:
         )
     if not evo:
         return
-    ev_pts = [(rel_err(r, ref), r["cpu"]) for r in evo]
-    print("\nEqual accuracy (CPU on the log–log line of each code; ratio > 1: fenics cheaper):\n")
     print(
-        "| err | Evolver CPU s | "
-        + " | ".join(f"fenics {v} CPU s | ratio" for v in _variants(fen))
-        + " |"
+        "\nEqual accuracy (CPU read off each code's log–log line through its asymptotic runs; "
+        f"extrapolated at most {MAX_EXTRAP:g}× in err, marked ×f; ratio > 1: fenics cheaper):\n"
     )
-    print("|---|---|" + "---|---|" * len(_variants(fen)))
-    errs = sorted({round(e, 12) for e, _ in ev_pts} | {round(rel_err(r, ref), 12) for r in fen})
-    for e in errs:
-        ce, xe = loglog_at(ev_pts, e)
-        cells = [f"{e:.1e}", f"{ce:.1f}{' (extrap)' if xe else ''}"]
-        for v in _variants(fen):
-            pts = [(rel_err(r, ref), r["cpu"]) for r in fen if r["variant"] == v]
-            cf, xf = loglog_at(pts, e)
-            cells += [f"{cf:.1f}{' (extrap)' if xf else ''}", f"{ce / cf:.2f}"]
+    variants = _variants(fen)
+    print("| err | Evolver CPU s | " + "".join(f"fenics {v} CPU s | ratio | " for v in variants))
+    print("|---|---|" + "---|---|" * len(variants))
+    lines = {"Evolver": asymptotic_points(evo, ref)}
+    lines |= {v: asymptotic_points([r for r in fen if r["variant"] == v], ref) for v in variants}
+    errs = {f"{e:.2e}": e for pts in lines.values() for e, _ in pts}
+    for e in sorted(errs.values()):
+        ce, xe = loglog_at(lines["Evolver"], e)
+        cells = [f"{e:.1e}", _cpu_cell(ce, xe)]
+        for v in variants:
+            cf, xf = loglog_at(lines[v], e)
+            ok = xe <= MAX_EXTRAP and xf <= MAX_EXTRAP
+            cells += [_cpu_cell(cf, xf), f"{ce / cf:.2f}" if ok else "—"]
         print("| " + " | ".join(cells) + " |")
     print()
     re_ = richardson(evo, ref)
@@ -491,6 +517,12 @@ def print_case(case: str, res: dict) -> None:
                 f"fenics {v} {rf['n']} err {rf['err']:.1e} in {rf['cpu']:.1f} s; "
                 f"CPU ratio {re_['cpu'] / rf['cpu']:.2f}"
             )
+
+
+def _cpu_cell(cpu: float, outside: float) -> str:
+    if outside > MAX_EXTRAP:
+        return "—"
+    return f"{cpu:.1f}" + (f" (×{outside:.1f})" if outside > 1.05 else "")
 
 
 def _variants(fen: list[dict]) -> list[str]:
