@@ -8,12 +8,12 @@ Problems (e_b = E/8π with E = ∫2H² dA, C0 = 0; e_total adds the wall, both /
   (validation/axisym, 48 modes, recomputed here in ~2 s).
 * ``confined``: (a, v) = (1.2, 0.8) in the unit sphere with the soft wall μ_c = 10³, one
   axisymmetric invagination. Reference: validation/axisym/results.json, the same wall, N = 160
-  modes (e_b* = 1.97603747, e_total* = 1.97604631; converged to < 10⁻⁸ in N).
+  modes (e_b* = 1.97603747, e_total* = 1.97604631; N = 128 and 160 agree to 3·10⁻⁸).
 
     apt-get install -y evolver-nox        # binaries: /usr/bin/evolver-nox-{d,ld,q}
     export XDG_CACHE_HOME=$PWD/.cache OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
     B=benchmarks/bench_evolver.py
-    nice -n 5 .venv/bin/python $B --json results/evolver.json   # both cases, ~15 min CPU
+    nice -n 5 .venv/bin/python $B --json results/evolver.json   # both cases, ~10 min CPU
     .venv/bin/python $B --cases free --fenics-levels 4 5 --targets 2562 10242
     .venv/bin/python $B --report results/evolver.json           # the tables again
     .venv/bin/python $B --write-only DIR                         # datafiles + scripts only
