@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from mpi4py import MPI
 
+from .analysis import indicator
 from .analysis.error_estimate import richardson
 from .errors import DivergenceError, SolverError
 from .geometry import surface
@@ -36,6 +37,7 @@ from .model.bending import DiscreteModel
 from .model.hessian import bending_energy
 from .model.mesh import MembraneMesh
 from .solve.newton import NewtonParams, newton_relax
+from .solve.remesh_policy import RemeshParams, RemeshPolicy
 from .solve.solver import LinearSolver
 from .solve.stepper import Stepper, StepState
 
@@ -47,6 +49,8 @@ FINE_TOL = 1e-6
 FINE_MAX_ITERATIONS = 30
 #: ``run --accuracy``: at most this many refinements beyond the run's own mesh
 MAX_REFINEMENTS = 3
+#: ``run --adapt``: smallest angle the adapted mesh aims at, remesh passes per cycle (degrees, 1)
+ADAPT_MIN_ANGLE_DEG, ADAPT_PASSES = 25.0, 12
 
 
 @dataclass(frozen=True)
@@ -321,3 +325,109 @@ def finest_result(prep, rel, level: Level, run_level: Level):
         kappa=model.curvature(x),
     )
     return rel, sim.summarise(dataclasses.replace(prep, terms=terms), rel)
+
+
+# ---------------------------------------------------------------- adaptive meshes
+
+
+def adapt_mesh(x, cells, n_vertices: int, policy: RemeshPolicy):
+    """(x, cells) remeshed towards the curvature indicator's size field at ``n_vertices``.
+
+    h_k from ``indicator.size_field`` (equidistributed |∇κ|² + β|κ|⁴), nearest-vertex
+    interpolated; split / collapse / flip / smoothing by ``improve_mesh`` through
+    ``policy.remesh_keeping_gaps`` (no new self-intersection, no closed gap between sheets).
+    """
+    density = indicator.vertex_density(x, cells, indicator.curvature_density(x, cells))
+    h = indicator.size_field(x, cells, density, n_vertices)
+    xn, cn, rep = policy.remesh_keeping_gaps(
+        x,
+        cells,
+        float(h.min()),
+        size=indicator.nearest_size(x, h),
+        min_angle_deg=ADAPT_MIN_ANGLE_DEG,
+        max_passes=ADAPT_PASSES,
+    )
+    log.info(
+        "adapted mesh: %d → %d vertices (budget %d), smallest angle %.1f°",
+        len(x),
+        len(xn),
+        n_vertices,
+        rep["min_angle_after"],
+    )
+    return xn, surface.orient_outward(xn, cn)
+
+
+def adapt_levels(coarse: Level, cycles: int, n_vertices: int, adapt, relax) -> list[Level]:
+    """``cycles`` adapt–relax cycles from ``coarse``, budgets n₀ (n/n₀)^(k/cycles), k = 1…cycles.
+
+    ``adapt(x, cells, budget)`` → (x, cells); ``relax(x, cells)`` → Level. Stops at the first
+    cycle whose state does not relax (then the levels so far are returned).
+    """
+    levels = [coarse]
+    n0 = len(coarse.x)
+    for k in range(1, cycles + 1):
+        budget = round(n0 * (n_vertices / n0) ** (k / cycles))
+        xa, ca = adapt(levels[-1].x, levels[-1].cells, budget)
+        try:
+            levels.append(relax(xa, ca))
+        except (DivergenceError, SolverError, ArithmeticError) as e:
+            log.warning("--adapt: cycle %d did not relax (%s); kept %d cycles", k, e, k - 1)
+            break
+    return levels
+
+
+def adapt_relaxer(p, run_x, run_cells, contact_h: float) -> Callable:
+    """A relaxer (x, cells) → Level: Newton–KKT, else the flow, with the run's model."""
+    from . import simulation as sim
+
+    edge0 = float(surface.edge_lengths(run_x, run_cells).mean())
+
+    def terms_at(x, cells):
+        h = contact_h * float(surface.edge_lengths(x, cells).mean()) / edge0
+        return sim.penalty_terms(p, h)[1][0 if p.container.enabled else 1 :]
+
+    def relax(x, cells):
+        terms = terms_at(x, cells)
+        try:
+            return newton_level(x, cells, p.target.area, p.target.volume, terms)
+        except (DivergenceError, SolverError, ArithmeticError) as e:
+            log.info("adapted level: %s; the flow", e)
+            return flow_level(x, cells, p.target, terms, p.stepper, p.solver)
+
+    return relax
+
+
+def with_adaptation(prep, rel, summary):
+    """(rel, summary) of a finished run after ``output.adapt`` adapt–relax cycles.
+
+    The last relaxed adapted level becomes the run's result (``finest_result``: its shape,
+    energies, measures; the run's timings), with ``adapt_cycles`` and ``adapt_s``.
+    """
+    p = prep.p
+    if p.output.adapt == 0 or not summary.convergence.converged:
+        return rel, summary
+    t0 = time.perf_counter()
+    e = summary.energies
+    coarse = Level(rel.x, rel.cells, e.e_b, e.e_total, rel.multipliers, rel.stationarity)
+    budget = p.output.adapt_vertices or 4 * len(rel.x)
+    _, terms = _run_terms(p, rel.state.contact_h)
+    policy = RemeshPolicy(RemeshParams(), p.stepper, terms)
+    levels = adapt_levels(
+        coarse,
+        p.output.adapt,
+        budget,
+        lambda x, c, n: adapt_mesh(x, c, n, policy),
+        adapt_relaxer(p, rel.x, rel.cells, rel.state.contact_h),
+    )
+    if len(levels) == 1:
+        return rel, summary.replace(adapt_cycles=0, adapt_s=time.perf_counter() - t0)
+    keep = {k: summary[k] for k in ("wall_s", "setup_s", "stepping_s")}
+    rel, last = finest_result(prep, rel, levels[-1], levels[0])
+    return rel, last.replace(**keep, adapt_cycles=len(levels) - 1, adapt_s=time.perf_counter() - t0)
+
+
+def _run_terms(p, contact_h: float):
+    """The run's penalty terms (``simulation.penalty_terms``)."""
+    from . import simulation as sim
+
+    return sim.penalty_terms(p, contact_h)

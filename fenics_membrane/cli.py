@@ -344,6 +344,23 @@ def add_run_parser(sub) -> None:
         help="refine the relaxed state uniformly until the estimated error of e_total is "
         "below TOL; the finest level is the result",
     )
+    _field(
+        o,
+        "--adapt",
+        "output.adapt",
+        type=_number(int),
+        metavar="N",
+        help="N adapt-relax cycles after the run: remesh graded by the curvature error "
+        "indicator, relax by Newton-KKT; the adapted mesh is the result",
+    )
+    _field(
+        o,
+        "--adapt-vertices",
+        "output.adapt_vertices",
+        type=_number(int),
+        metavar="M",
+        help="vertex budget of --adapt (default: 4x the run's vertices)",
+    )
     o.add_argument("--quiet", action="store_true", help="no progress output")
 
 

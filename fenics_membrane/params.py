@@ -456,6 +456,10 @@ class OutputParams:
     error_bar: bool = False
     #: refine (uniformly) until the estimated error of e_total is below this (unset: no)
     accuracy: float | None = None
+    #: adapt–relax cycles after the run: the mesh graded by the curvature indicator (0: none)
+    adapt: int = 0
+    #: vertex budget of the adapted mesh (unset: 4 × the run's vertices)
+    adapt_vertices: int | None = None
 
     def __post_init__(self):
         """Check the directory name and the write intervals (InputError naming the field)."""
@@ -463,9 +467,15 @@ class OutputParams:
         _check(self.out.strip() != "", "output.out (the output directory) must not be empty")
         if self.accuracy is not None:
             _positive("output.accuracy", self.accuracy, "the e_total error to refine to")
-        for name in ("trajectory_every", "checkpoint_every"):
+        for name in ("trajectory_every", "checkpoint_every", "adapt"):
             value = getattr(self, name)
             _check(value >= 0, f"output.{name} must be an integer >= 0, got {value}")
+        if self.adapt_vertices is not None:
+            _check(
+                self.adapt_vertices >= 12,
+                f"output.adapt_vertices (the adapted mesh's vertex budget) must be an integer "
+                f">= 12, got {self.adapt_vertices}",
+            )
 
 
 @dataclass(frozen=True)

@@ -868,8 +868,9 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         summary = summarise(prep, rel)
         if summary is None:
             return comm.bcast(None, root=0)
-        from .accuracy import with_error_bar  # imports this module
+        from .accuracy import with_adaptation, with_error_bar  # imports this module
 
+        rel, summary = with_adaptation(prep, rel, summary)
         rel, summary = with_error_bar(prep, rel, summary)
         write(prep.p, rel, summary)
         return comm.bcast(summary.to_json(), root=0)

@@ -156,6 +156,10 @@ class Convergence:
     error_s: float | None = _field(
         "wall-clock time of the error estimate (after wall_s; 0: none)", "s"
     )
+    adapt_cycles: int | None = _field(
+        "adapt–relax cycles done (output.adapt; the result is the last adapted mesh)"
+    )
+    adapt_s: float | None = _field("wall-clock time of the adapt–relax cycles (after wall_s)", "s")
 
 
 @dataclass(frozen=True)

@@ -253,8 +253,24 @@ def flip_valence(
     return _flip(x, cells, top, cand[np.lexsort((-new_min[cand], -gain[cand]))])
 
 
-def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0, frozen=None):
+def _edge_target(target, a, b):
+    """The target length of edges ab: ``target`` itself, or the mean of (N,) per-vertex ones."""
+    if np.ndim(target) == 0:
+        return target
+    return 0.5 * (target[a] + target[b])
+
+
+def _fan_target(target, k, nbrs, a, b):
+    """Target length of the new edges p–nbrs of collapsing edge k = ab (scalar or per edge)."""
+    if np.ndim(target) == 0:
+        return target
+    return 0.5 * (0.5 * (target[a[k]] + target[b[k]]) + target[nbrs])
+
+
+def split_edges(x, cells, target, factor: float = 4.0 / 3.0, frozen=None):
     """Split edges longer than factor·target at the curved midpoint (one batch, longest first).
+
+    ``target``: one edge length, or (N,) per vertex (an edge's is the mean of its ends').
 
     A split that would lower the pair's smallest angle below min(its old value, 20°) is skipped:
     the midpoint's lift off a sharply curved pair can make thin triangles
@@ -265,7 +281,7 @@ def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0, frozen=None)
     top = edge_topology(cells, len(x))
     (a, b), c, d = top["e"].T, top["c"], top["d"]
     L = np.linalg.norm(x[a] - x[b], axis=1)
-    long = L > factor * target
+    long = L > factor * _edge_target(target, a, b)
     if frozen is not None:
         long &= ~(frozen[a] | frozen[b] | frozen[c] | frozen[d])  # nor the triangles at them
     cand = np.flatnonzero(long)
@@ -298,7 +314,7 @@ def split_edges(x, cells, target: float, factor: float = 4.0 / 3.0, frozen=None)
 def collapse_edges(
     x,
     cells,
-    target: float,
+    target,
     factor: float = 0.8,
     split_factor: float = 4.0 / 3.0,
     max_normal_turn_deg: float = 30.0,
@@ -306,6 +322,8 @@ def collapse_edges(
     frozen=None,
 ):
     """Collapse edges shorter than factor·target to the curved midpoint (one batch, shortest first).
+
+    ``target``: one edge length, or (N,) per vertex (an edge's is the mean of its ends').
 
     With the link condition and fold / quality / long-edge checks; with ``max_valence`` the
     merged vertex keeps valence ≤ it: collapses at a narrow neck make valence-9/10 vertices that
@@ -317,7 +335,7 @@ def collapse_edges(
     top = edge_topology(cells, n)
     (a, b), c, d = top["e"].T, top["c"], top["d"]
     L = np.linalg.norm(x[a] - x[b], axis=1)
-    cand = np.flatnonzero(L < factor * target)
+    cand = np.flatnonzero(L < factor * _edge_target(target, a, b))
     if not len(cand) or n <= 4:
         return x, cells, 0
     cand = cand[np.argsort(L[cand])]
@@ -359,7 +377,8 @@ def collapse_edges(
         if amin_new < min(amin_old, np.radians(20.0)):
             continue
         nbrs = np.array(sorted((Na | Nb) - {ia, ib}))
-        if np.linalg.norm(x[nbrs] - p, axis=1).max() > split_factor * target:
+        reach = split_factor * _fan_target(target, k, nbrs, a, b)
+        if np.any(np.linalg.norm(x[nbrs] - p, axis=1) > reach):
             continue
         taken[ring] = True
         ops.append(
@@ -368,20 +387,25 @@ def collapse_edges(
     return _apply(x, cells, ops)
 
 
-def smooth_tangential(x, cells, lam: float = 0.5, max_normal_turn_deg: float = 30.0, frozen=None):
+def smooth_tangential(
+    x, cells, lam: float = 0.5, max_normal_turn_deg: float = 30.0, frozen=None, target=None
+):
     """One tangential smoothing step towards area-weighted centroids.
 
-    x_i += λ (I − ω_iω_iᵀ)(c_i − x_i) (module docstring). Moves that fold a triangle, turn its
-    normal by more than ``max_normal_turn_deg``, shrink an angle below min(its old value, 1°) or
-    create an intersection are undone vertex-wise, for up to 20 rounds (then nothing moves).
-    Returns (x, cells, number of moved vertices).
+    x_i += λ (I − ω_iω_iᵀ)(c_i − x_i) (module docstring). With ``target`` (N,) per-vertex edge
+    lengths t, the centroids are weighted by |T|/t_T³ (t_T the mean at T's corners), which
+    balances ℓ/t rather than ℓ: a graded mesh keeps its grading. Moves that fold a triangle,
+    turn its normal by more than ``max_normal_turn_deg``, shrink an angle below min(its old
+    value, 1°) or create an intersection are undone vertex-wise, for up to 20 rounds (then
+    nothing moves). Returns (x, cells, number of moved vertices).
     """
     n = len(x)
     fa = surface.face_area_vectors(x, cells)
     A = np.linalg.norm(fa, axis=1)
     cen = x[cells].mean(1)
-    wsum = surface.scatter_to_vertices(cells, A, n)
-    cbar = surface.scatter_to_vertices(cells, A[:, None] * cen, n) / wsum[:, None]
+    w = A if target is None else A / target[cells].mean(1) ** 3
+    wsum = surface.scatter_to_vertices(cells, w, n)
+    cbar = surface.scatter_to_vertices(cells, w[:, None] * cen, n) / wsum[:, None]
     om = surface.vertex_normals(x, cells)
     dv = cbar - x
     dv -= np.einsum("ij,ij->i", dv, om)[:, None] * om
@@ -481,18 +505,24 @@ def _remesh_pass(
     smooth_lam,
     regular_valence,
     keep_near,
+    size=None,
 ):
     """One pass of ``improve_mesh`` (its arguments): (x, cells, (splits, collapses, flips, moved)).
 
     Flips repeat (at most 5 sweeps each) until a sweep flips nothing; vertices near
     ``keep_near`` are frozen in every operation (the mask recomputed after each, as the
-    vertex numbering changes).
+    vertex numbering changes). With ``size`` the per-vertex targets size(x) replace ``target``
+    (re-evaluated after each operation, for the same reason).
     """
-    x, cells, ns = split_edges(x, cells, target, split_factor, frozen=frozen_mask(x, keep_near))
+
+    def at(x):
+        return target if size is None else np.asarray(size(x), float)
+
+    x, cells, ns = split_edges(x, cells, at(x), split_factor, frozen=frozen_mask(x, keep_near))
     x, cells, nc = collapse_edges(
         x,
         cells,
-        target,
+        at(x),
         collapse_factor,
         split_factor,
         max_valence=8 if regular_valence else None,
@@ -505,7 +535,10 @@ def _remesh_pass(
             nf += k
             if not k:
                 break
-    x, cells, nm = smooth_tangential(x, cells, smooth_lam, frozen=frozen_mask(x, keep_near))
+    t = None if size is None else at(x)
+    x, cells, nm = smooth_tangential(
+        x, cells, smooth_lam, frozen=frozen_mask(x, keep_near), target=t
+    )
     return x, cells, (ns, nc, nf, nm)
 
 
@@ -522,6 +555,7 @@ def improve_mesh(
     check: bool = True,
     regular_valence: bool = False,
     keep_near=None,
+    size=None,
 ):
     """Passes of split → collapse → flip → tangential smoothing until the mesh is good.
 
@@ -545,6 +579,8 @@ def improve_mesh(
         keep_near: None or (points (M,3), radius): vertices within radius of a point are frozen
             in every operation (the stepper's remesh keeps the surface as it is where a change
             would close a gap between sheets).
+        size: None, or a size field: (M,3) points → (M,) target edge lengths there, which
+            replaces ``target_edge`` (adaptive meshes, docs/design/adaptivity.md).
 
     Returns:
         (x, cells, report) with report = {passes, splits, collapses, flips, smoothed,
@@ -576,6 +612,7 @@ def improve_mesh(
             smooth_lam,
             regular_valence,
             keep_near,
+            size,
         )
         rep["passes"] = p + 1
         rep["splits"] += ns
