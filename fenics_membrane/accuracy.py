@@ -49,8 +49,9 @@ FINE_TOL = 1e-6
 FINE_MAX_ITERATIONS = 30
 #: ``run --accuracy``: at most this many refinements beyond the run's own mesh
 MAX_REFINEMENTS = 3
-#: ``run --adapt``: smallest angle the adapted mesh aims at, remesh passes per cycle (degrees, 1)
-ADAPT_MIN_ANGLE_DEG, ADAPT_PASSES = 25.0, 12
+#: ``run --adapt``: smallest angle the adapted mesh aims at (degrees), remesh passes per cycle,
+#: largest dihedral angle of a flip (degrees; 15 in the stepper's remeshes leaves 8–12° angles)
+ADAPT_MIN_ANGLE_DEG, ADAPT_PASSES, ADAPT_FLIP_DIHEDRAL_DEG = 25.0, 16, 30.0
 
 
 @dataclass(frozen=True)
@@ -346,6 +347,7 @@ def adapt_mesh(x, cells, n_vertices: int, policy: RemeshPolicy):
         size=indicator.nearest_size(x, h),
         min_angle_deg=ADAPT_MIN_ANGLE_DEG,
         max_passes=ADAPT_PASSES,
+        max_dihedral_deg=ADAPT_FLIP_DIHEDRAL_DEG,
     )
     log.info(
         "adapted mesh: %d → %d vertices (budget %d), smallest angle %.1f°",
@@ -373,6 +375,16 @@ def adapt_levels(coarse: Level, cycles: int, n_vertices: int, adapt, relax) -> l
         except (DivergenceError, SolverError, ArithmeticError) as e:
             log.warning("--adapt: cycle %d did not relax (%s); kept %d cycles", k, e, k - 1)
             break
+        new = levels[-1]
+        log.info(
+            "adapt cycle %d: %d vertices, e_b %.6f, e_total %.6f (%s, %.1f s)",
+            k,
+            len(new.x),
+            new.e_b,
+            new.e_total,
+            new.solver,
+            new.seconds,
+        )
     return levels
 
 

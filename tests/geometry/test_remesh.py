@@ -222,3 +222,28 @@ def test_frozen_vertices_are_left_as_they_are(bad):
     )
     kept = {tuple(sorted(t)) for t in d.tolist()}
     assert all(tuple(sorted(new_id[t])) in kept for t in c[inside[c].all(1)])
+
+
+def test_a_constant_per_vertex_target_splits_and_collapses_as_the_scalar_one(bad):
+    x, c, t = bad
+    flat = np.full(len(x), t)
+    for op in (remesh.split_edges, remesh.collapse_edges):
+        xs, cs, ns = op(x, c, t)
+        xv, cv, nv = op(x, c, flat)
+        assert ns == nv > 0 and np.array_equal(cs, cv) and np.array_equal(xs, xv)
+
+
+def test_a_size_field_grades_the_mesh_towards_it():
+    # target edges 0.1 on the upper half of the unit sphere, 0.3 on the lower
+    x, c = surface.icosphere(3)
+    size = lambda y: np.where(y[:, 2] > 0, 0.1, 0.3)  # noqa: E731
+    xn, cn, rep = remesh.improve_mesh(x, c, 0.1, max_passes=20, size=size, max_dihedral_deg=30)
+    assert_valid(xn, cn)
+    a, b = surface.unique_edges(cn).T
+    length = np.linalg.norm(xn[a] - xn[b], axis=1)
+    zmid = 0.5 * (xn[a, 2] + xn[b, 2])
+    up, down = np.median(length[zmid > 0.3]), np.median(length[zmid < -0.3])
+    assert 0.08 < up < 0.13 and 0.22 < down < 0.36, (up, down)
+    assert rep["min_angle_after"] > 20
+    # still the sphere: within the sag h²/8 = 0.011 of the 0.3 edges (curved midpoints)
+    assert np.abs(np.linalg.norm(xn, axis=1) - 1).max() < 0.3**2 / 8 * 1.5
