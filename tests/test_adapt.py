@@ -1,0 +1,37 @@
+"""Adaptive meshes (fenics_membrane.accuracy.with_adaptation, ``run --adapt``).
+
+Reference: the axisymmetric solution of Table 1's (1.2, 0.8) with the same soft wall,
+e_b* = 1.976037 (validation/axisym/results.json, N = 160, converged to 10⁻⁶). The graded mesh
+must beat the uniform one of as many vertices: the run's level-3 state refined 1-to-4 and
+relaxed by Newton–KKT (accuracy's refined level, itself closer to e_b* than a level-4 run).
+"""
+
+import json
+
+import pytest
+
+from fenics_membrane import accuracy
+from fenics_membrane.io import load_run
+from fenics_membrane.studies.table1 import table1_params
+
+REF_12_08 = 1.9760375  # validation/axisym/results.json, (1.2, 0.8), μ_c = 10³, N = 160
+
+
+@pytest.mark.slow
+def test_an_adapted_mesh_beats_the_uniform_one_of_as_many_vertices(tmp_path):
+    from fenics_membrane.simulation import run
+
+    base = table1_params(3)((1.2, 0.8)).replace("output", picture=False, trajectory_every=0)
+    uni = base.replace("output", out=str(tmp_path / "uniform"), error_bar=True)
+    run(uni, progress=False)
+    s = json.loads((tmp_path / "uniform" / "summary.json").read_text())
+    # the refined level's e_b, from e_b_extrapolated = fine + (fine − e_b)/3
+    fine = (3 * s["e_b_extrapolated"] + s["e_b"]) / 4
+    n_uniform = 4 * s["n_vertices"] - 6  # 1-to-4: V + E = 4V − 6 on a sphere
+    ada = base.replace("output", out=str(tmp_path / "adapted"), adapt=2, adapt_vertices=n_uniform)
+    a = run(ada, progress=False)
+    assert a["adapt_cycles"] == 2 and a["converged"]
+    assert a["n_vertices"] <= n_uniform
+    assert abs(a["e_b"] - REF_12_08) < 0.6 * abs(fine - REF_12_08), (a["e_b"], fine)
+    assert load_run(str(tmp_path / "adapted"))["x"].shape == (a["n_vertices"], 3)
+    assert accuracy.ADAPT_MIN_ANGLE_DEG <= a["min_angle_deg"] + 5
