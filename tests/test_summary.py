@@ -27,7 +27,8 @@ SHAPE = {"measurements", "axisymmetry_deviation", "invagination", "shape_analysi
 NEWTON = {"newton_iterations", "newton_factorisations", "newton_history", "newton_converged"}
 NEWTON |= {"newton_s", "stability"}
 ERROR_BAR = {"e_b_error", "e_total_error", "e_b_extrapolated", "error_method", "error_s"}
-ADDED = {"finish"} | NEWTON | ERROR_BAR  # declared after the pin (every run writes finish)
+ADAPT = {"adapt_cycles", "adapt_s"}
+ADDED = {"finish"} | NEWTON | ERROR_BAR | ADAPT  # declared after the pin (every run writes finish)
 INTERFACE = set(GOLDEN["summary"]) | {"order_parameter"} | ADDED  # + the held-Q runs' field
 
 
@@ -210,6 +211,7 @@ def test_the_default_run_writes_the_pinned_summary(tmp_path):
         pytest.skip(f"no pinned summary for processor {processor_model()!r}")
     ret, written = _run(tmp_path, target={"a": 1.2, "v": 0.8}, initial={"level": 3})
     before = GOLDEN["summary"]
-    assert set(written) == set(before) | {"finish"} | ERROR_BAR and written["finish"] == "flow"
+    assert set(written) == set(before) | {"finish"} | ERROR_BAR | ADAPT
+    assert written["finish"] == "flow"
     differ = [k for k in before if k not in TIMINGS and written[k] != before[k]]
     assert not differ, {k: (before[k], written[k]) for k in differ}
