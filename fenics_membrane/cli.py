@@ -447,6 +447,12 @@ def add_table1_parser(sub) -> None:
     _add_workers(t)
     _add_ranks_per_point(t, "case")
     t.add_argument("--max-steps", type=_number(int), help="step limit per case")
+    t.add_argument(
+        "--adapt",
+        type=_number(int),
+        help="adapt-relax cycles after each case (run --adapt; default %(default)s: uniform mesh)",
+    )
+    t.add_argument("--adapt-vertices", type=_number(int), help="vertex budget of --adapt (as run)")
     t.add_argument("--out", help="output directory (default %(default)s)")
 
 

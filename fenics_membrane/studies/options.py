@@ -129,12 +129,22 @@ class Table1Options:
     workers: int = 1  # parallel worker processes
     ranks_per_point: int = 1  # under mpirun -n N: N/K groups of K ranks, a case per group
     max_steps: int | None = None  # step limit per case (None: the protocol's)
+    adapt: int = 0  # adapt-relax cycles after each case's run (run --adapt)
+    adapt_vertices: int | None = None  # their vertex budget (None: the run default)
     out: str = "results/table1"  # output directory
 
     def __post_init__(self):
         """Raise InputError naming the first bad option."""
         check_workers(self.workers)
         _check_run_fields(self.level, self.stiffness, self.max_steps)
+        if not (isinstance(self.adapt, int) and self.adapt >= 0):
+            raise InputError(f"table1: adapt must be an integer >= 0, got {self.adapt!r}")
+        if self.adapt_vertices is not None and not (
+            isinstance(self.adapt_vertices, int) and self.adapt_vertices > 0
+        ):
+            raise InputError(
+                f"table1: adapt_vertices must be a positive integer, got {self.adapt_vertices!r}"
+            )
 
 
 @dataclass(frozen=True)

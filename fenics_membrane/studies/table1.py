@@ -57,16 +57,31 @@ TABLE1_COLUMNS = (
 )
 PAPER_ERROR = 0.05  # the paper's stated measurement error
 # growth protocol for the six cases (fields of RunParams sections)
-TABLE1_PROTOCOL = {
+TABLE1_PROTOCOL: dict[str, dict] = {
     "initial": {"seed_depth": 0.2},
     "stepper": {"ramp_steps": 100, "max_steps": 3000},
     "output": {"error_bar": True},  # e_b ± its two-level error (docs/design/error_bars.md)
 }
 
 
-def table1_params(level: int = 4, stiffness: float | None = None, max_steps: int | None = None):
-    """make_params for the six cases: ``TABLE1_PROTOCOL`` (``sweep.protocol_params``)."""
-    return protocol_params(TABLE1_PROTOCOL, level, stiffness, max_steps)
+def table1_params(
+    level: int = 4,
+    stiffness: float | None = None,
+    max_steps: int | None = None,
+    adapt: int = 0,
+    adapt_vertices: int | None = None,
+):
+    """make_params for the six cases: ``TABLE1_PROTOCOL`` (``sweep.protocol_params``).
+
+    ``adapt`` > 0 adds that many adapt–relax cycles (``run --adapt``) with the vertex budget
+    ``adapt_vertices`` after each case's run.
+    """
+    protocol: dict[str, dict] = {sec: dict(ch) for sec, ch in TABLE1_PROTOCOL.items()}
+    if adapt:
+        protocol["output"].update(adapt=adapt)
+    if adapt and adapt_vertices:
+        protocol["output"].update(adapt_vertices=adapt_vertices)
+    return protocol_params(protocol, level, stiffness, max_steps)
 
 
 def table1_rows(summaries: dict) -> list[dict]:
@@ -230,7 +245,9 @@ def table1(opts: Table1Options) -> StudyResult:
         self-intersections).
     """
     out = opts.out
-    make = table1_params(opts.level, opts.stiffness, opts.max_steps)
+    make = table1_params(
+        opts.level, opts.stiffness, opts.max_steps, opts.adapt, opts.adapt_vertices
+    )
     summaries = run_grid(
         TABLE1_CASES, make, out, opts.workers, ranks_per_point=opts.ranks_per_point
     )

@@ -8,6 +8,7 @@ import os
 import pytest
 
 from fenics_membrane import cli
+from fenics_membrane.errors import InputError
 from fenics_membrane.studies import table1
 from fenics_membrane.studies.options import Table1Options
 from fenics_membrane.studies.sweep import case_name
@@ -168,3 +169,15 @@ def test_table1_on_finished_cases_runs_nothing_and_writes_the_tables(
         ["table1", "--level", "2", "--workers", "2", "--max-steps", "25", "--out", str(out)]
     )
     assert rc == 1 and capsys.readouterr().out.strip() == res.message
+
+
+def test_adapt_options_reach_every_case_and_bad_ones_are_refused():
+    """--adapt N --adapt-vertices M set every run's output.adapt*; without them: uniform."""
+    make = table1.table1_params(3, adapt=2, adapt_vertices=5000)
+    p = make((1.2, 0.8))
+    assert (p.output.adapt, p.output.adapt_vertices, p.output.error_bar) == (2, 5000, True)
+    assert table1.table1_params(3)((1.2, 0.8)).output.adapt == 0
+    assert table1.TABLE1_PROTOCOL["output"] == {"error_bar": True}  # the protocol is not mutated
+    for bad in ({"adapt": -1}, {"adapt": 1.5}, {"adapt_vertices": 0}):
+        with pytest.raises(InputError, match="adapt"):
+            Table1Options(**bad)
