@@ -12,6 +12,7 @@
   fenics-membrane stability DIR      kick a converged state N times (and once not), relax each:
                                      does it come back?
   fenics-membrane profile DIR --q …  the energy profile along the quadrupole order parameter Q
+  fenics-membrane movie DIR          a run's growth off-screen to an animated GIF (or MP4)
   fenics-membrane validate CMD …     the independent references (= python -m validation CMD …)
   fenics-membrane hessian DIR        second variation at a run's state (= python -m
                                      validation.hessian)
@@ -361,6 +362,23 @@ def add_run_parser(sub) -> None:
         help="refine the relaxed state uniformly until the estimated error of e_total is "
         "below TOL; the finest level is the result",
     )
+    _field(
+        o,
+        "--adapt",
+        "output.adapt",
+        type=_number(int),
+        metavar="N",
+        help="N adapt-relax cycles after the run: remesh graded by the curvature error "
+        "indicator, relax by Newton-KKT; the adapted mesh is the result",
+    )
+    _field(
+        o,
+        "--adapt-vertices",
+        "output.adapt_vertices",
+        type=_number(int),
+        metavar="M",
+        help="vertex budget of --adapt (default: 4x the run's vertices)",
+    )
     o.add_argument("--quiet", action="store_true", help="no progress output")
 
 
@@ -446,6 +464,12 @@ def add_table1_parser(sub) -> None:
     _add_workers(t)
     _add_ranks_per_point(t, "case")
     t.add_argument("--max-steps", type=_number(int), help="step limit per case")
+    t.add_argument(
+        "--adapt",
+        type=_number(int),
+        help="adapt-relax cycles after each case (run --adapt; default %(default)s: uniform mesh)",
+    )
+    t.add_argument("--adapt-vertices", type=_number(int), help="vertex budget of --adapt (as run)")
     t.add_argument("--out", help="output directory (default %(default)s)")
 
 
@@ -605,6 +629,17 @@ def add_status_parser(sub) -> None:
     )
 
 
+def add_movie_parser(sub) -> None:
+    """``movie RUN_DIR [--out FILE] [--fps N] [--every K] [--size WxH]``."""
+    m = sub.add_parser("movie", help="render a run's trajectory to an animated GIF (or MP4)")
+    m.set_defaults(func=_cmd_movie)
+    m.add_argument("run_dir", metavar="RUN_DIR", help="a run's (or a study point's) directory")
+    m.add_argument("--out", help="FILE.gif or FILE.mp4 (default RUN_DIR/growth.gif)")
+    m.add_argument("--fps", type=_number(float), default=8.0, help="default %(default)s")
+    m.add_argument("--every", type=_number(int), default=1, help="every K-th frame")
+    m.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (default %(default)s)")
+
+
 def add_validate_parser(sub) -> None:
     """``validate CMD …``: its arguments go to ``python -m validation`` as they are."""
     v = sub.add_parser(
@@ -644,6 +679,7 @@ def build_parser() -> argparse.ArgumentParser:
         add_stability_parser,
         add_profile_parser,
         add_status_parser,
+        add_movie_parser,
         add_validate_parser,
         add_hessian_parser,
     ):
@@ -949,6 +985,18 @@ def _cmd_status(args) -> int:
     from .studies.status import status
 
     return _finish(status(_options(StatusOptions, args)))
+
+
+def _cmd_movie(args) -> int:
+    from .plotting.movie import RenderError, make_movie, parse_size
+
+    try:
+        path = make_movie(args.run_dir, args.out, args.fps, args.every, parse_size(args.size))
+    except RenderError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 1
+    print(path)
+    return 0
 
 
 def _validation(module: str, command: str):

@@ -102,7 +102,7 @@ BAD = [
     (
         ["frobnicate"],
         "argument command: invalid choice: 'frobnicate' (choose from run, config, "
-        "check, analyse, table1, phase-diagram, fig3, stability, profile, status, "
+        "check, analyse, table1, phase-diagram, fig3, stability, profile, status, movie, "
         "validate, hessian)",
     ),
     (["table1", "--bogus"], "unrecognized arguments: --bogus"),
@@ -184,7 +184,7 @@ def test_config_prints_valid_commented_defaults(tmp_path):
     code, _, err = cli("run", "--config", str(cfg))
     assert (
         code == 2
-        and error_line(err) == "fenics-membrane: error: unknown option(s) in [stepper]: max_stepz"
+        and error_line(err) == "fenics-membrane: error: unknown option(s) in [stepper]: 'max_stepz'"
     )
 
 
@@ -772,7 +772,7 @@ def test_every_run_option_names_a_field_of_the_run_parameters():
 
     p = RunParams()
     dests = [a.dest for a in _run_parser()._actions if "." in a.dest]
-    assert len(dests) == 32  # + --error-bar, --accuracy, --from, --growth
+    assert len(dests) == 34  # + --error-bar, --accuracy, --adapt(-vertices), --from, --growth
     for dest in dests:
         section, name = dest.split(".")
         assert name in {f.name for f in dataclasses.fields(getattr(p, section))}, dest
