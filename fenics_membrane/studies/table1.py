@@ -113,11 +113,19 @@ def _table1_row(a: float, v: float, s: Summary | None) -> dict:
         self_intersections=s.contact.self_intersections,
         reason=reason,
         valid=reason is None,
-        wall_s=finite_number(c.wall_s),
+        wall_s=_total_seconds(c),
         n_steps=c.n_steps,
         n_vertices=s.mesh.n_vertices,
     )
     return row
+
+
+def _total_seconds(c) -> float | None:
+    """The case's wall-clock time: the run, then its adapt–relax cycles and error bar."""
+    run = finite_number(c.wall_s)
+    if run is None:
+        return None
+    return run + (finite_number(c.adapt_s) or 0.0) + (finite_number(c.error_s) or 0.0)
 
 
 def write_table1_csv(rows: list[dict], path: str) -> None:
@@ -260,8 +268,11 @@ def table1(opts: Table1Options) -> StudyResult:
     csv_path, md_path = os.path.join(out, "table1.csv"), os.path.join(out, "table1.md")
     write_table1_csv(rows, csv_path)
     p0 = make(TABLE1_CASES[0])
+    mesh = f"Icosphere level {opts.level}"
+    if opts.adapt:
+        mesh += f", then {opts.adapt} adapt–relax cycles (run --adapt)"
     notes = (
-        f"Icosphere level {opts.level} ({rows[0].get('n_vertices') or '?'} vertices), "
+        f"{mesh} ({rows[0].get('n_vertices') or '?'} vertices), "
         f"container stiffness μ_c = {p0.container.stiffness:g}, seed depth "
         f"{p0.initial.seed_depth:g}, ramp {p0.stepper.ramp_steps} steps, max "
         f"{p0.stepper.max_steps} steps, tol {p0.stepper.tol:g}."
