@@ -251,7 +251,16 @@ def add_run_parser(sub) -> None:
         "contact.enabled",
         action="store_const",
         const=True,
-        help="self-contact barrier between sheets",
+        help="self-contact barrier between sheets from the start (default: it switches on "
+        "when sheets cross, from the last state with open gaps)",
+    )
+    _field(
+        m,
+        "--no-contact",
+        "contact.auto",
+        action="store_const",
+        const=False,
+        help="no self-contact barrier, not even when sheets cross",
     )
     _field(
         m,
@@ -314,7 +323,8 @@ def add_run_parser(sub) -> None:
         "stepper.remesh_min_angle_deg",
         type=_number(float),
         metavar="DEG",
-        help="remesh when a triangle angle falls below DEG (0: never)",
+        help="remesh when a triangle angle falls below DEG from the start (0: never; default: "
+        "remeshing switches on at 12° once an angle falls below 8°)",
     )
     o = r.add_argument_group("output")
     _field(o, "--out", "output.out", help="output directory")
@@ -649,6 +659,7 @@ def params_from_args(args):
             given[section][name] = value
     restart = getattr(args, "restart", None)
     _refuse_conflicts(args, given)
+    _explicit_wins(given)
     if restart:
         from .io import read_checkpoint
 
@@ -674,6 +685,16 @@ def params_from_args(args):
     p = dataclasses.replace(p, **sections)
     p.check_consistent()
     return p
+
+
+def _explicit_wins(given: dict) -> None:
+    """An explicit on/off of contact or remeshing turns its automatic switch off."""
+    if "remesh_min_angle_deg" in given["stepper"]:
+        given["stepper"].setdefault("remesh_auto", False)
+    if given["contact"].get("auto") is False:
+        if given["contact"].get("enabled"):
+            raise InputError("--contact and --no-contact: give one of them")
+        given["contact"]["enabled"] = False
 
 
 def _refuse_conflicts(args, given: dict) -> None:

@@ -221,7 +221,10 @@ class ContactParams:
     (docs/design/contact.md).
     """
 
-    enabled: bool = False  # self-contact penalty on/off
+    enabled: bool = False  # self-contact penalty on from the start
+    #: with enabled false: switch the barrier on when sheets cross, from the last state where
+    #: no two sheets were within d̂ (false: off for the whole run; docs/design/auto.md)
+    auto: bool = True
     stiffness: float = 1.0  # strength of the barrier
     distance: float = 1.0  # barrier range d̂ in mean edge lengths h
     length: float = 0.0  # h itself (0: from the start: a --mesh run's own h, else the mean edge)
@@ -353,6 +356,9 @@ class StepperParams:
     #: bgn | normal: normal-only steps from the first step (keeps a converged start's mesh gauge)
     start_phase: str = "bgn"
     remesh_min_angle_deg: float = 0.0  # remesh when a triangle angle falls below this (0: never)
+    #: with remesh_min_angle_deg 0: switch remeshing on (at 12°) once a triangle angle falls
+    #: below 8° (false: never remesh; docs/design/auto.md)
+    remesh_auto: bool = True
     #: flow | newton: Newton–KKT (solve.newton) finishes from the flow's state at newton_from
     finish: str = "flow"
     #: finish newton: the flow's stationarity after the ramp at which Newton takes over

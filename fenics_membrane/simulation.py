@@ -67,6 +67,7 @@ from .model.hinge import HingeBarrier
 from .model.mesh import MembraneMesh
 from .model.order_parameter import frame, order_parameter
 from .params import ContactParams, RunParams
+from .solve.engage import AutoEngage, explain_divergence
 from .solve.newton import (
     NewtonParams,
     NewtonResult,
@@ -505,6 +506,7 @@ def prepare(p: RunParams, restart: str | None, comm, t_start: float) -> Prepared
     for barrier in (contact, hinge):  # a restart goes on counting
         barrier.restore_counts(state.barrier_counts)
     p, order = held_order(p, x, cells)
+    engage = AutoEngage(p, state.contact_h, x, cells)
     stepper = Stepper(
         model,
         penalties,
@@ -513,8 +515,9 @@ def prepare(p: RunParams, restart: str | None, comm, t_start: float) -> Prepared
         LinearSolver(p.solver, comm),
         model_factory=lambda xs, cs: DiscreteModel(MembraneMesh(xs, cs)),
         order=order,
+        engage=engage if engage.watching else None,
     )
-    return Prepared(
+    prep = Prepared(
         p,
         x,
         cells,
@@ -526,6 +529,15 @@ def prepare(p: RunParams, restart: str | None, comm, t_start: float) -> Prepared
         t_start,
         time.perf_counter() - t_start,
     )
+    engage.on_change = lambda section, changes, terms: follow_engaged(prep, section, changes, terms)
+    return prep
+
+
+def follow_engaged(prep: Prepared, section: str, changes: dict, terms: tuple | None) -> None:
+    """Adopt what switched on by itself (``AutoEngage``): parameters, and the terms in use."""
+    prep.p = prep.p.replace(section, **changes)
+    if terms is not None:
+        prep.terms = (prep.terms[0], *terms)
 
 
 def step_writer(prep: Prepared, restart: str | None):
@@ -535,7 +547,6 @@ def step_writer(prep: Prepared, restart: str | None):
     the last accepted step.
     """
     p, root = prep.p, prep.comm.rank == 0
-    _, contact, hinge = prep.terms
     traj = (
         TrajectoryWriter(p.output.out, restart=bool(restart))
         if (p.output.trajectory_every and root)
@@ -549,8 +560,9 @@ def step_writer(prep: Prepared, restart: str | None):
         if traj and st.step % p.output.trajectory_every == 0:
             traj.write(st.step, xs, cs)
         if root and p.output.checkpoint_every and st.step % p.output.checkpoint_every == 0:
+            _, contact, hinge = prep.terms  # read now: self-contact may have switched on
             st.barrier_counts = {**contact.counts(), **hinge.counts()}
-            write_checkpoint(ckpt, xs, cs, st.to_dict(), p.to_dict())
+            write_checkpoint(ckpt, xs, cs, st.to_dict(), prep.p.to_dict())
 
     return on_step, last_good
 
@@ -621,7 +633,7 @@ def flow_and_finish(prep: Prepared, state: StepState, on_step, show):
     try:
         x, state = stepper.run(prep.x, state, on_step=on_step, on_progress=show)
     finally:
-        stepper.params = p.stepper
+        stepper.set_params(prep.p.stepper)  # prep.p: with what switched on by itself
     if not state.converged:  # the step limit before the hand-over: no Newton
         return x, state, NewtonFinish()
     x_newton, record = newton_finish(prep, x, state)
@@ -639,7 +651,6 @@ def relax(prep: Prepared, restart: str | None = None, progress: bool = True) -> 
     """
     p, stepper, state = prep.p, prep.stepper, prep.state
     root = prep.comm.rank == 0
-    _, contact, hinge = prep.terms
     on_step, last_good = step_writer(prep, restart)
     show = (lambda s: _progress(s, p.stepper.max_steps)) if (progress and root) else None
     status, newton = "finished", None
@@ -649,11 +660,12 @@ def relax(prep: Prepared, restart: str | None = None, progress: bool = True) -> 
         status = "interrupted"
         x = last_good["x"]
     except (DivergenceError, SolverError) as e:
-        status = f"diverged: {e}"
         x = last_good["x"]
+        status = f"diverged: {explain_divergence(e, prep.p, x, stepper.cells)}"
     if newton is None and p.stepper.finish == "newton":  # stopped before Newton's end
         newton = NewtonFinish()
     model, cells = stepper.model, stepper.cells  # remeshing happens before on_step: consistent
+    p, (_, contact, hinge) = prep.p, prep.terms  # with what switched on by itself
     state.barrier_counts = {**contact.counts(), **hinge.counts()}
     if progress and root and sys.stderr.isatty():
         sys.stderr.write("\n")

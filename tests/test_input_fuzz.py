@@ -177,7 +177,7 @@ def test_any_value_for_any_field_gives_a_configuration_or_one_line(cases):
     try:
         p = RunParams.from_dict(d)
         p.check_consistent()
-        for (section, name), value in cases:
+        for (section, name), value in dict(cases).items():  # a field given twice: the last
             got = getattr(getattr(p, section), name)
             if isinstance(value, bool):
                 assert got is value  # never "no" read as True

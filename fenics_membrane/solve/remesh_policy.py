@@ -142,10 +142,7 @@ class RemeshPolicy:
             return None
         edges = surface.edge_lengths(x, cells)
         if state.target_edge <= 0:  # the first call: the start mesh
-            state.target_edge = float(np.mean(edges))
-            state.long_edge = max(
-                p.long_edge_ratio * state.target_edge, p.long_edge_start_margin * float(edges.max())
-            )
+            self.set_targets(state, float(np.mean(edges)), float(edges.max()))
         too_long = edges.max() > (state.long_edge or p.long_edge_ratio * state.target_edge)
         if not (too_long or min_angle < self.stepping.remesh_min_angle_deg or stalled or degraded):
             return None
@@ -153,6 +150,12 @@ class RemeshPolicy:
             state.stall_remeshes += 1
             self.restart_stall_window(state)
         return plan
+
+    def set_targets(self, state: StepState, mean_edge: float, max_edge: float) -> None:
+        """Fix the target edge (the start's mean edge) and ``long_edge`` from the start mesh."""
+        p = self.params
+        state.target_edge = mean_edge
+        state.long_edge = max(p.long_edge_ratio * mean_edge, p.long_edge_start_margin * max_edge)
 
     def degraded(self, state: StepState, min_angle: float) -> bool:
         """A normal-only phase whose θ_min (degrees) fell below the ratio × its switch value."""

@@ -87,6 +87,9 @@ class StepState:
     stall_remeshes: int = 0
     remesh_jumps: list = field(default_factory=list)  # [step, Δe_total] of each remesh
     barrier_counts: dict = field(default_factory=dict)  # the fold barriers' counts() so far
+    #: what switched on by itself (``engage``): [what, step gone back to, step it was seen,
+    #: crossing pairs (contact) or smallest angle (remesh)]
+    engaged: list = field(default_factory=list)
     converged: bool = False
     history: list = field(default_factory=list)
 
@@ -109,6 +112,15 @@ class Rejection(Enum):
     def text(self, **values) -> str:
         """The message, with the trial's numbers filled in."""
         return self.value.format(**values)
+
+
+class StepCollapse(DivergenceError):
+    """No τ gives an acceptable step; ``reason`` is the last trial's ``Rejection``."""
+
+    def __init__(self, message: str, reason: Rejection | None = None):
+        """The error's text and the rejection it ended on."""
+        super().__init__(message)
+        self.reason = reason
 
 
 @dataclass(frozen=True)
@@ -192,6 +204,7 @@ class Stepper:
         model_factory=None,
         order=None,
         remesh: RemeshParams | None = None,
+        engage=None,
     ):
         """Stepper of one run.
 
@@ -207,13 +220,26 @@ class Stepper:
             order: an order parameter with value, gradient(x, cells) and target
                 (``order_parameter``), held like A and V with its own multiplier.
             remesh: remesh thresholds and budgets (default ``RemeshParams()``).
+            engage: the automatic contact and remeshing rule (``engage.AutoEngage``), whose
+                ``observe(stepper, x, state)`` runs after every accepted step (None: none).
         """
         self.penalties, self.target, self.order = list(penalties), target, order
         self.params, self.solver = params, solver
         self.model_factory = model_factory
         self.remesh_policy = RemeshPolicy(remesh or RemeshParams(), params, self.penalties)
         self.mixer = AndersonMixer(params.anderson_depth)
+        self.engage = engage
         self._use(model)
+
+    def set_params(self, params: StepperParams) -> None:
+        """Step with ``params`` from the next step on (the remesh policy reads them too)."""
+        self.params = self.remesh_policy.stepping = params
+
+    def restore(self, model: DiscreteModel) -> None:
+        """Go back to ``model``'s mesh (an earlier state's), with fresh step matrices."""
+        if model is not self.model:
+            self._use(model)
+        self.mixer.reset()
 
     def _use(self, model: DiscreteModel):
         self.model, self.cells = model, model.cells
@@ -549,7 +575,7 @@ class Stepper:
         tau *= 0.5 if f.ramp else 0.25
         f.ds *= 0.5  # during the ramp, a smaller target increment is what helps
         if tau < TAU_MIN or (f.ramp and f.ds < RAMP_DS_MIN):
-            raise DivergenceError(f"step size collapsed at step {state.step + 1} ({v.text})")
+            raise StepCollapse(f"step size collapsed at step {state.step + 1} ({v.text})", v.reason)
         return tau
 
     def step(self, x, state: StepState) -> np.ndarray:
@@ -577,7 +603,7 @@ class Stepper:
                 break
             tau = self._after_rejection(f, state, streaks, verdict, trial.dmax, tau)
         else:
-            raise DivergenceError(f"no acceptable step at step {state.step + 1}")
+            raise StepCollapse(f"no acceptable step at step {state.step + 1}", verdict.reason)
         self._record(f, state, trial, tau)
         return trial.x
 
@@ -718,6 +744,8 @@ class Stepper:
             state.order0 = self.order.value(x, self.cells)
         if state.step == 0:
             x = self._start(x, state, on_step)
+        if self.engage is not None:
+            x = self.engage.observe(self, x, state)
         while state.step < p.max_steps:
             if not self.ramping(state) and state.stationarity < p.tol:
                 state.converged = True
@@ -728,6 +756,8 @@ class Stepper:
                 x = self._accelerate(x_prev, x, state)
             else:
                 self.mixer.reset()
+            if self.engage is not None:
+                x = self.engage.observe(self, x, state)
             x = self.maybe_remesh(x, state)
             if on_step is not None:
                 on_step(x, self.cells, state)

@@ -1,0 +1,253 @@
+"""Self-contact and remeshing that switch on by themselves when a run needs them.
+
+``AutoEngage.observe`` runs after every accepted step (and once before the first):
+
+* self-contact (``contact.auto`` with ``contact.enabled`` false): once the oracle
+  (``count_self_intersections``) finds crossing triangles, the run goes back to the last
+  accepted state in which no two facing sheets beyond the exclusion rings came within d̂, where
+  the barrier is zero, and goes on from there with the barrier and the fold barriers on;
+* remeshing (``stepper.remesh_auto`` with ``remesh_min_angle_deg`` 0): once the smallest triangle
+  angle falls below ``ENGAGE_ANGLE_DEG``, the run goes back to the last accepted state whose
+  angles were all ≥ ``REMESH_ANGLE_DEG`` and goes on with remeshing below that angle, the target
+  edges those the policy fixes at the start.
+
+Until it engages the rule only reads the state, so a run that needs neither is the run without
+them, step for step. ``explain_divergence`` turns a run's last rejection into why the point was
+not reached and what to try. Why these rules and numbers: docs/design/auto.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import surface
+from ..geometry.intersection import count_self_intersections
+from ..geometry.remesh import smallest_angle_deg
+from ..model.bending import DiscreteModel
+from ..model.contact import SelfContact
+from ..model.hinge import HingeBarrier
+from ..params import RunParams
+from .stepper import Rejection, StepCollapse, Stepper, StepState
+
+log = logging.getLogger(__name__)
+
+ENGAGE_ANGLE_DEG = 8.0  # remeshing switches on below this smallest triangle angle ...
+REMESH_ANGLE_DEG = 12.0  # ... at this threshold (the phase-diagram protocol's)
+CLEAR_GAP = 1.0  # a state to go back to: no facing pair within this many d̂
+
+
+@dataclass
+class Snapshot:
+    """An accepted state to go back to: positions (N,3), the stepper's model and its state."""
+
+    x: np.ndarray
+    model: DiscreteModel
+    state: StepState
+    clock: int  # ``AutoEngage.clock`` when it was taken
+
+
+def copy_state(state: StepState) -> StepState:
+    """A copy of ``state`` whose lists and dicts are its own."""
+    return dataclasses.replace(
+        state,
+        history=list(state.history),
+        remesh_jumps=list(state.remesh_jumps),
+        barrier_counts=dict(state.barrier_counts),
+        engaged=list(state.engaged),
+    )
+
+
+class AutoEngage:
+    """The automatic rule of one run; ``on_change(section, changes, terms)`` follows it.
+
+    ``on_change`` gets the RunParams section and fields that engaging set (so that checkpoints
+    and the summary hold the model the run now has) and the (contact, hinge) terms in use.
+    """
+
+    def __init__(
+        self,
+        p: RunParams,
+        contact_h: float,
+        x,
+        cells,
+        on_change: Callable[[str, dict, tuple | None], None] | None = None,
+    ):
+        """The rule for the parameters ``p``, barrier length ``contact_h``, start x (N,3), cells."""
+        self.contact_params, self.contact_h = p.contact, contact_h
+        self.watch_contact = p.contact.auto and not p.contact.enabled
+        self.watch_remesh = p.stepper.remesh_auto and p.stepper.remesh_min_angle_deg == 0
+        probe = dataclasses.replace(
+            p.contact,
+            enabled=True,
+            distance=CLEAR_GAP * p.contact.distance,
+            fold_range=0.0,
+            hinge_angle_deg=0.0,
+        )
+        self.probe = SelfContact(probe, h=contact_h)
+        edges = surface.edge_lengths(x, cells)
+        self.start_edges = (float(edges.mean()), float(edges.max()))
+        # the states to go back to: open gaps (contact), every angle >= REMESH_ANGLE_DEG (remesh)
+        self.snapshots: dict[str, Snapshot] = {}
+        self.clock = 0  # observations so far (a snapshot's time; steps repeat after going back)
+        self.on_change = on_change
+
+    @property
+    def watching(self) -> bool:
+        """Something may still switch on."""
+        return self.watch_contact or self.watch_remesh
+
+    def observe(self, stepper: Stepper, x, state: StepState) -> np.ndarray:
+        """After an accepted step: engage what the state needs; the positions to go on from.
+
+        These are x itself, or a snapshot's after engaging (``state`` is then restored in
+        place, and the stepper's model with it).
+        """
+        self.clock += 1
+        if self.watch_contact:
+            x = self._watch_contact(stepper, x, state)
+        if self.watch_remesh:
+            x = self._watch_remesh(stepper, x, state)
+        return x
+
+    def _keep(self, what: str, stepper: Stepper, x, state: StepState) -> None:
+        self.snapshots[what] = Snapshot(x.copy(), stepper.model, copy_state(state), self.clock)
+
+    def _go_back(self, what: str, stepper: Stepper, state: StepState, event: list):
+        """Restore the snapshot of ``what`` (None: stay) and record ``event``; its positions."""
+        snap = self.snapshots.pop(what, None)
+        events = list(state.engaged)
+        if snap is not None:
+            stepper.restore(snap.model)
+            for f in dataclasses.fields(state):
+                setattr(state, f.name, getattr(copy_state(snap.state), f.name))
+            later = [k for k, s in self.snapshots.items() if s.clock > snap.clock]
+            for k in later:  # taken after the state gone back to: not in this run's past
+                del self.snapshots[k]
+        state.engaged = events + [[what, state.step, *event]]
+        return None if snap is None else snap.x.copy()
+
+    # ------------------------------------------------------------------ self-contact
+    def _watch_contact(self, stepper: Stepper, x, state: StepState) -> np.ndarray:
+        cells = stepper.cells
+        if self.probe.smallest_gap(x, cells) >= 1.0:  # the barrier would be zero here
+            self._keep("contact", stepper, x, state)
+            return x
+        crossings = int(count_self_intersections(x, cells))
+        if not crossings:
+            return x
+        self.watch_contact = False
+        a, step = surface.surface_area(x, cells) / (4 * math.pi), state.step
+        if "contact" not in self.snapshots:
+            log.warning(
+                "step %d: %d crossing triangle pairs at a = %.3f and no earlier state with "
+                "open gaps to go back to; self-contact stays off (rerun with --contact)",
+                step,
+                crossings,
+                a,
+            )
+            return x
+        x = self._go_back("contact", stepper, state, [step, crossings])
+        log.info(
+            "step %d: %d crossing triangle pairs at a = %.3f; back to step %d (no sheets "
+            "within d̂), self-contact barrier on",
+            step,
+            crossings,
+            a,
+            state.step,
+        )
+        params = dataclasses.replace(self.contact_params, enabled=True)
+        contact, hinge = SelfContact(params, h=self.contact_h), HingeBarrier(params)
+        stepper.penalties.extend([contact] + ([hinge] if hinge.enabled else []))
+        if stepper.params.remesh_min_angle_deg > 0:  # the restored state may predate them
+            self._set_remesh_targets(stepper, state)
+        if self.on_change is not None:
+            self.on_change("contact", {"enabled": True}, (contact, hinge))
+        return x
+
+    # ------------------------------------------------------------------ remeshing
+    def _watch_remesh(self, stepper: Stepper, x, state: StepState) -> np.ndarray:
+        angle = smallest_angle_deg(x, stepper.cells)
+        if angle >= REMESH_ANGLE_DEG:
+            self._keep("remesh", stepper, x, state)
+            return x
+        if angle >= ENGAGE_ANGLE_DEG:
+            return x
+        self.watch_remesh = False
+        a, step = surface.surface_area(x, stepper.cells) / (4 * math.pi), state.step
+        back = self._go_back("remesh", stepper, state, [step, angle])
+        stepper.set_params(
+            dataclasses.replace(stepper.params, remesh_min_angle_deg=REMESH_ANGLE_DEG)
+        )
+        self._set_remesh_targets(stepper, state)
+        log.info(
+            "step %d: smallest triangle angle %.1f° < %g° at a = %.3f; back to step %d (every "
+            "angle >= %g°), remeshing on below %g°",
+            step,
+            angle,
+            ENGAGE_ANGLE_DEG,
+            a,
+            state.step,
+            REMESH_ANGLE_DEG,
+            REMESH_ANGLE_DEG,
+        )
+        if self.on_change is not None:
+            self.on_change("stepper", {"remesh_min_angle_deg": REMESH_ANGLE_DEG}, None)
+        return x if back is None else back
+
+    def _set_remesh_targets(self, stepper: Stepper, state: StepState) -> None:
+        """The target and long edges the policy would have fixed on the start mesh."""
+        if state.target_edge <= 0:
+            stepper.remesh_policy.set_targets(state, *self.start_edges)
+
+
+#: what a run's last rejection means, and what to try
+WHY = {
+    Rejection.MIN_ANGLE: "the mesh cannot follow the shape (a triangle at the angle floor)",
+    Rejection.CONTACT_LIMIT: "two sheets are pressed together and every step closes their gap",
+    Rejection.ENERGY_ROSE: "no step size lowers the energy",
+    Rejection.ENERGY_NOT_FINITE: "every step crosses a barrier",
+    Rejection.DISPLACEMENT: "every step moves a vertex too far",
+    Rejection.INVERTED: "every step inverts a triangle",
+    Rejection.NON_FINITE: "the linear solve fails",
+}
+
+
+def advice(p: RunParams, reason: Rejection | None) -> str:
+    """What to try after a run of ``p`` whose steps ended on ``reason``: options to rerun with."""
+    remesh_off = p.stepper.remesh_min_angle_deg == 0
+    if reason is Rejection.MIN_ANGLE and remesh_off:
+        return f"rerun with --remesh {REMESH_ANGLE_DEG:g}"
+    if reason in (Rejection.CONTACT_LIMIT, Rejection.ENERGY_NOT_FINITE) and not p.contact.enabled:
+        return "rerun with --contact"
+    finer = f"rerun with --level {p.initial.level + 1}" if not p.initial.mesh else "refine the mesh"
+    tries = [finer, "continue from a converged neighbour (--mesh DIR/shape.vtu --keep-size)"]
+    if remesh_off:
+        tries.append(f"--remesh {REMESH_ANGLE_DEG:g}")
+    return "; or ".join(tries)
+
+
+def explain_divergence(error: Exception, p: RunParams, x, cells) -> str:
+    """The status reason of a run that stopped on ``error`` at the last accepted x (N,3), cells.
+
+    "step size collapsed at step 105 (triangle angle below min_angle_deg) at a = 1.530,
+    v = 0.712: the mesh cannot follow the shape …; rerun with --remesh 12".
+    """
+    reason = error.reason if isinstance(error, StepCollapse) else None
+    a = surface.surface_area(x, cells) / (4 * math.pi)
+    where = f"a = {a:.3f}"
+    if p.target.v is not None:
+        where += f", v = {surface.enclosed_volume(x, cells) / (4 * math.pi / 3):.3f}"
+    modes = []
+    if not p.contact.enabled:
+        modes.append("self-contact off")
+    if p.stepper.remesh_min_angle_deg == 0:
+        modes.append("remeshing off")
+    why = WHY.get(reason, "no acceptable step") if reason is not None else "no acceptable step"
+    with_modes = f" with {' and '.join(modes)}" if modes else ""
+    return f"{error} at {where}{with_modes}: {why}; {advice(p, reason)}"
