@@ -772,7 +772,7 @@ def test_every_run_option_names_a_field_of_the_run_parameters():
 
     p = RunParams()
     dests = [a.dest for a in _run_parser()._actions if "." in a.dest]
-    assert len(dests) == 28
+    assert len(dests) == 29
     for dest in dests:
         section, name = dest.split(".")
         assert name in {f.name for f in dataclasses.fields(getattr(p, section))}, dest
@@ -854,12 +854,14 @@ def test_run_options_set_their_fields_and_only_those(tmp_path):
             tol=1e-5,
             ramp_steps=9,
             remesh_min_angle_deg=11.0,
+            remesh_auto=False,  # an explicit --remesh wins over the automatic switch
         )
         .replace("solver", method="gmres-block")
         .replace("output", out="o", picture=False)
     )
     assert given == expected
     assert parse("--volume", "free").target.v is None
+    assert parse("--no-contact") == RunParams().replace("contact", enabled=False, auto=False)
     newton = RunParams().replace("stepper", finish="newton", newton_from=1e-3)
     assert parse("--finish", "newton", "--newton-from", "1e-3") == newton
     cfg = tmp_path / "c.toml"
