@@ -8,7 +8,7 @@ r"""``fenics-membrane run`` with default options at every point of the default p
 One process at a time, one point after the other: ``fenics-membrane run --area a --volume v
 --level L --out OUT/a<a>_v<v> --no-picture --quiet`` for a in 1.1…1.7, v in 0.5…0.9 (the grid of
 ``PhaseDiagramOptions``) and the extra points (1.6, 0.7), (1.6, 0.9) of Fig. 3 (already on the
-grid at step 0.1). Nothing else is set: self-contact and remeshing switch on by themselves
+grid at step 0.1), the hard corners first. Nothing else is set: self-contact and remeshing switch on by themselves
 (docs/design/auto.md). A point whose directory holds a summary.json is read, not run again.
 The table: valid, converged, self-intersections, class, e_b, steps, seconds (the run's wall_s),
 exit status, and what switched on at which step (from the checkpoint's state).
@@ -27,12 +27,14 @@ import numpy as np
 A_VALUES = (1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7)
 V_VALUES = (0.5, 0.6, 0.7, 0.8, 0.9)
 EXTRA = ((1.6, 0.7), (1.6, 0.9))
+FIRST = ((1.6, 0.7), (1.7, 0.5), (1.1, 0.5), (1.6, 0.9))  # the hard corners: run first
 
 
 def points() -> list[tuple[float, float]]:
-    """The grid points, then the extra ones not on it."""
+    """The hard corners, the other grid points, then the extra ones not on the grid."""
     grid = [(a, v) for a in A_VALUES for v in V_VALUES]
-    return grid + [pt for pt in EXTRA if pt not in grid]
+    rest = [pt for pt in grid + [pt for pt in EXTRA if pt not in grid] if pt not in FIRST]
+    return list(FIRST) + rest
 
 
 def run_point(a: float, v: float, level: int, out: str) -> int:

@@ -6,10 +6,10 @@
   (``count_self_intersections``) finds crossing triangles, the run goes back to the last
   accepted state in which no two facing sheets beyond the exclusion rings came within d̂, where
   the barrier is zero, and goes on from there with the barrier and the fold barriers on;
-* remeshing (``stepper.remesh_auto`` with ``remesh_min_angle_deg`` 0): once the smallest triangle
-  angle falls below ``ENGAGE_ANGLE_DEG``, the run goes back to the last accepted state whose
-  angles were all ≥ ``REMESH_ANGLE_DEG`` and goes on with remeshing below that angle, the target
-  edges those the policy fixes at the start.
+* remeshing (``stepper.remesh_auto`` with ``remesh_min_angle_deg`` 0): once no step size keeps
+  every triangle angle above the floor (``rescue``, on the stepper's ``StepCollapse``), the run
+  goes back to the last accepted state whose angles were all ≥ ``REMESH_ANGLE_DEG`` and goes on
+  with remeshing below that angle, the target edges those the policy fixes at the start.
 
 Until it engages the rule only reads the state, so a run that needs neither is the run without
 them, step for step. ``explain_divergence`` turns a run's last rejection into why the point was
@@ -37,8 +37,7 @@ from .stepper import Rejection, StepCollapse, Stepper, StepState
 
 log = logging.getLogger(__name__)
 
-ENGAGE_ANGLE_DEG = 8.0  # remeshing switches on below this smallest triangle angle ...
-REMESH_ANGLE_DEG = 12.0  # ... at this threshold (the phase-diagram protocol's)
+REMESH_ANGLE_DEG = 12.0  # remeshing, once on, below this angle (the phase-diagram protocol's)
 CLEAR_GAP = 1.0  # a state to go back to: no facing pair within this many d̂
 
 
@@ -111,9 +110,19 @@ class AutoEngage:
         self.clock += 1
         if self.watch_contact:
             x = self._watch_contact(stepper, x, state)
-        if self.watch_remesh:
-            x = self._watch_remesh(stepper, x, state)
+        if self.watch_remesh and smallest_angle_deg(x, stepper.cells) >= REMESH_ANGLE_DEG:
+            self._keep("remesh", stepper, x, state)
         return x
+
+    def rescue(self, stepper: Stepper, error: StepCollapse, x, state: StepState):
+        """After a step from x (N,3) collapsed: the positions to go on from, or None.
+
+        A collapse at the angle floor with remeshing off turns remeshing on from the last state
+        with every angle ≥ ``REMESH_ANGLE_DEG``; any other collapse is the run's end (None).
+        """
+        if not (self.watch_remesh and error.reason is Rejection.MIN_ANGLE):
+            return None
+        return self._engage_remesh(stepper, state, x)
 
     def _keep(self, what: str, stepper: Stepper, x, state: StepState) -> None:
         self.snapshots[what] = Snapshot(x.copy(), stepper.model, copy_state(state), self.clock)
@@ -171,26 +180,23 @@ class AutoEngage:
         return x
 
     # ------------------------------------------------------------------ remeshing
-    def _watch_remesh(self, stepper: Stepper, x, state: StepState) -> np.ndarray:
-        angle = smallest_angle_deg(x, stepper.cells)
-        if angle >= REMESH_ANGLE_DEG:
-            self._keep("remesh", stepper, x, state)
-            return x
-        if angle >= ENGAGE_ANGLE_DEG:
-            return x
+    def _engage_remesh(self, stepper: Stepper, state: StepState, x) -> np.ndarray:
+        """Remeshing on below ``REMESH_ANGLE_DEG``, from the kept state (else from x)."""
         self.watch_remesh = False
+        angle = smallest_angle_deg(x, stepper.cells)
         a, step = surface.surface_area(x, stepper.cells) / (4 * math.pi), state.step
         back = self._go_back("remesh", stepper, state, [step, angle])
+        if back is None:
+            stepper.restore(stepper.model)  # fresh step matrices and mixing history
         stepper.set_params(
             dataclasses.replace(stepper.params, remesh_min_angle_deg=REMESH_ANGLE_DEG)
         )
         self._set_remesh_targets(stepper, state)
         log.info(
-            "step %d: smallest triangle angle %.1f° < %g° at a = %.3f; back to step %d (every "
-            "angle >= %g°), remeshing on below %g°",
-            step,
+            "step %d: no step keeps the triangle angles above the floor (smallest %.1f°) at "
+            "a = %.3f; back to step %d (every angle >= %g°), remeshing on below %g°",
+            step + 1,
             angle,
-            ENGAGE_ANGLE_DEG,
             a,
             state.step,
             REMESH_ANGLE_DEG,

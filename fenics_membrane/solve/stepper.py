@@ -221,7 +221,8 @@ class Stepper:
                 (``order_parameter``), held like A and V with its own multiplier.
             remesh: remesh thresholds and budgets (default ``RemeshParams()``).
             engage: the automatic contact and remeshing rule (``engage.AutoEngage``), whose
-                ``observe(stepper, x, state)`` runs after every accepted step (None: none).
+                ``observe(stepper, x, state)`` runs after every accepted step and
+                ``rescue(stepper, error, x, state)`` after a ``StepCollapse`` (None: none).
         """
         self.penalties, self.target, self.order = list(penalties), target, order
         self.params, self.solver = params, solver
@@ -751,13 +752,19 @@ class Stepper:
                 state.converged = True
                 break
             x_prev, was_normal = x, state.phase == "normal" and p.scheme != "dziuk"
-            x = self.step(x, state)
-            if was_normal and state.phase == "normal" and p.anderson_depth > 0:
-                x = self._accelerate(x_prev, x, state)
+            try:
+                x = self.step(x, state)
+            except StepCollapse as e:  # what switches on by itself may go on from earlier
+                x = self.engage.rescue(self, e, x, state) if self.engage is not None else None
+                if x is None:
+                    raise
             else:
-                self.mixer.reset()
-            if self.engage is not None:
-                x = self.engage.observe(self, x, state)
+                if was_normal and state.phase == "normal" and p.anderson_depth > 0:
+                    x = self._accelerate(x_prev, x, state)
+                else:
+                    self.mixer.reset()
+                if self.engage is not None:
+                    x = self.engage.observe(self, x, state)
             x = self.maybe_remesh(x, state)
             if on_step is not None:
                 on_step(x, self.cells, state)

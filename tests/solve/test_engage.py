@@ -19,7 +19,6 @@ from fenics_membrane.model.contact import SelfContact
 from fenics_membrane.model.hinge import HingeBarrier
 from fenics_membrane.params import RunParams
 from fenics_membrane.solve.engage import (
-    ENGAGE_ANGLE_DEG,
     REMESH_ANGLE_DEG,
     AutoEngage,
     explain_divergence,
@@ -111,26 +110,28 @@ def sliver_sphere(angle_deg: float):
     raise AssertionError("no sliver")
 
 
-def test_a_degraded_mesh_switches_remeshing_on_and_a_good_one_does_not():
-    x, c = surface.icosphere(3)
-    rule, stepper, changes = watch(x, c)
-    rule.observe(stepper, x, StepState())
-    assert stepper.params.remesh_min_angle_deg == 0 and rule.watch_remesh
-    y, c2 = sliver_sphere(ENGAGE_ANGLE_DEG - 1)
-    x2, _ = surface.icosphere(2)
-    mid, _ = sliver_sphere(REMESH_ANGLE_DEG - 1)  # degraded, not yet below the engage angle
+def test_a_collapse_at_the_angle_floor_goes_back_to_12_degrees_and_remeshes():
+    x2, c2 = surface.icosphere(2)
+    mid, _ = sliver_sphere(REMESH_ANGLE_DEG - 1)  # degraded: no state to go back to
+    floor, _ = sliver_sphere(6.0)
     rule, stepper, changes = watch(x2, c2)
     rule.observe(stepper, x2, StepState(step=20))
     assert rule.observe(stepper, mid, StepState(step=25)) is mid and changes == []
+    assert stepper.params.remesh_min_angle_deg == 0  # degraded is not yet a failure
     state = StepState(step=30)
-    back = rule.observe(stepper, y, state)
+    limited = StepCollapse("step size collapsed at step 31 (y)", Rejection.CONTACT_LIMIT)
+    assert rule.rescue(stepper, limited, floor, state) is None  # not the mesh's fault
+    at_floor = StepCollapse("step size collapsed at step 31 (x)", Rejection.MIN_ANGLE)
+    back = rule.rescue(stepper, at_floor, floor, state)
     np.testing.assert_array_equal(back, x2)  # the last state with every angle >= 12°
+    assert state.step == 20 and stepper.restored == ["model"]
     assert stepper.params.remesh_min_angle_deg == REMESH_ANGLE_DEG
     assert stepper.remesh_policy.active
-    start_mean = float(surface.edge_lengths(*surface.icosphere(2)).mean())
+    start_mean = float(surface.edge_lengths(x2, c2).mean())
     assert state.target_edge == pytest.approx(start_mean)  # the start's, not the grown mesh's
     assert state.engaged[0][:3] == ["remesh", 20, 30]
     assert changes == [("stepper", {"remesh_min_angle_deg": REMESH_ANGLE_DEG}, None)]
+    assert rule.rescue(stepper, at_floor, floor, state) is None  # once
 
 
 @pytest.mark.parametrize(
@@ -145,12 +146,13 @@ def test_a_degraded_mesh_switches_remeshing_on_and_a_good_one_does_not():
 )
 def test_an_explicit_switch_wins_over_auto(argv, contact, remesh):
     p = params_from_args(parse_args(["run", "--area", "1.6", "--volume", "0.7", *argv]))
-    x, c = sliver_sphere(ENGAGE_ANGLE_DEG - 1)
+    x, c = sliver_sphere(6.0)
     rule = AutoEngage(p, 0.1, x, c)
     assert (rule.watch_contact, rule.watch_remesh) == (contact, remesh)
     if not remesh:
         stepper = FakeStepper(c, p.stepper)
-        rule.observe(stepper, x, StepState())
+        e = StepCollapse("step size collapsed at step 1 (x)", Rejection.MIN_ANGLE)
+        assert rule.rescue(stepper, e, x, StepState()) is None
         assert stepper.params.remesh_min_angle_deg == p.stepper.remesh_min_angle_deg
 
 
