@@ -8,10 +8,11 @@ r"""``fenics-membrane run`` with default options at every point of the default p
 One process at a time, one point after the other: ``fenics-membrane run --area a --volume v
 --level L --out OUT/a<a>_v<v> --no-picture --quiet`` for a in 1.1…1.7, v in 0.5…0.9 (the grid of
 ``PhaseDiagramOptions``) and the extra points (1.6, 0.7), (1.6, 0.9) of Fig. 3 (already on the
-grid at step 0.1), the hard corners first. Nothing else is set: self-contact and remeshing switch on by themselves
-(docs/design/auto.md). A point whose directory holds a summary.json is read, not run again.
-The table: valid, converged, self-intersections, class, e_b, steps, seconds (the run's wall_s),
-exit status, and what switched on at which step (from the checkpoint's state).
+grid at step 0.1), the hard corners first. Nothing else is set: self-contact and remeshing
+switch on by themselves (docs/design/auto.md). A point whose directory holds a summary.json is
+read, not run again. The table: valid, converged, self-intersections, class, e_b, steps,
+seconds (the run's wall_s), exit status, and what switched on at which step (from the
+checkpoint's state).
 """
 
 from __future__ import annotations
