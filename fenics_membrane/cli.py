@@ -324,7 +324,7 @@ def add_run_parser(sub) -> None:
         type=_number(float),
         metavar="DEG",
         help="remesh when a triangle angle falls below DEG from the start (0: never; default: "
-        "remeshing switches on at 12° once an angle falls below 8°)",
+        "remeshing switches on at 12° when a step collapses at the angle floor)",
     )
     o = r.add_argument_group("output")
     _field(o, "--out", "output.out", help="output directory")

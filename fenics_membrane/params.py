@@ -356,8 +356,8 @@ class StepperParams:
     #: bgn | normal: normal-only steps from the first step (keeps a converged start's mesh gauge)
     start_phase: str = "bgn"
     remesh_min_angle_deg: float = 0.0  # remesh when a triangle angle falls below this (0: never)
-    #: with remesh_min_angle_deg 0: switch remeshing on (at 12°) once a triangle angle falls
-    #: below 8° (false: never remesh; docs/design/auto.md)
+    #: with remesh_min_angle_deg 0: switch remeshing on (at 12°, from the last state with every
+    #: angle >= 12°) when no step keeps the angles above the floor (false: never remesh)
     remesh_auto: bool = True
     #: flow | newton: Newton–KKT (solve.newton) finishes from the flow's state at newton_from
     finish: str = "flow"
