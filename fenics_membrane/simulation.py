@@ -661,7 +661,8 @@ def relax(prep: Prepared, restart: str | None = None, progress: bool = True) -> 
         x = last_good["x"]
     except (DivergenceError, SolverError) as e:
         x = last_good["x"]
-        status = f"diverged: {explain_divergence(e, prep.p, x, stepper.cells)}"
+        why = explain_divergence(e, prep.p, x, stepper.cells, state.engaged)
+        status = f"diverged: {why}"
     if newton is None and p.stepper.finish == "newton":  # stopped before Newton's end
         newton = NewtonFinish()
     model, cells = stepper.model, stepper.cells  # remeshing happens before on_step: consistent

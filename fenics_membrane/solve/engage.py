@@ -224,8 +224,13 @@ WHY = {
 }
 
 
-def advice(p: RunParams, reason: Rejection | None) -> str:
-    """What to try after a run of ``p`` whose steps ended on ``reason``: options to rerun with."""
+def advice(p: RunParams, reason: Rejection | None, engaged=()) -> str:
+    """What to try after a run of ``p`` whose steps ended on ``reason``: options to rerun with.
+
+    ``engaged``: what switched on by itself during the run (``StepState.engaged``); then both
+    from the start come first (level-3 (1.7, 0.9): stopped at the floor with the barrier from
+    step 30, converged with both from step 0).
+    """
     remesh_off = p.stepper.remesh_min_angle_deg == 0
     if reason is Rejection.MIN_ANGLE and remesh_off:
         return f"rerun with --remesh {REMESH_ANGLE_DEG:g}"
@@ -233,12 +238,14 @@ def advice(p: RunParams, reason: Rejection | None) -> str:
         return "rerun with --contact"
     finer = f"rerun with --level {p.initial.level + 1}" if not p.initial.mesh else "refine the mesh"
     tries = [finer, "continue from a converged neighbour (--mesh DIR/shape.vtu --keep-size)"]
+    if engaged:
+        tries.insert(0, f"rerun with --contact --remesh {REMESH_ANGLE_DEG:g} (both from the start)")
     if remesh_off:
         tries.append(f"--remesh {REMESH_ANGLE_DEG:g}")
     return "; or ".join(tries)
 
 
-def explain_divergence(error: Exception, p: RunParams, x, cells) -> str:
+def explain_divergence(error: Exception, p: RunParams, x, cells, engaged=()) -> str:
     """The status reason of a run that stopped on ``error`` at the last accepted x (N,3), cells.
 
     "step size collapsed at step 105 (triangle angle below min_angle_deg) at a = 1.530,
@@ -256,4 +263,4 @@ def explain_divergence(error: Exception, p: RunParams, x, cells) -> str:
         modes.append("remeshing off")
     why = WHY.get(reason, "no acceptable step") if reason is not None else "no acceptable step"
     with_modes = f" with {' and '.join(modes)}" if modes else ""
-    return f"{error} at {where}{with_modes}: {why}; {advice(p, reason)}"
+    return f"{error} at {where}{with_modes}: {why}; {advice(p, reason, engaged)}"

@@ -176,6 +176,10 @@ def test_the_message_of_a_collapse_names_the_reason_and_what_to_try():
     on = p.replace("stepper", remesh_min_angle_deg=12.0).replace("contact", enabled=True)
     text = explain_divergence(e, on, x, c)
     assert "remeshing off" not in text and "--level 4" in text and "--keep-size" in text
+    assert "both from the start" not in text
+    switched = explain_divergence(e, on, x, c, engaged=[["contact", 30, 31, 6]])
+    first = "rerun with --contact --remesh 12 (both from the start); or rerun with --level 4"
+    assert first in switched
     limited = StepCollapse("step size collapsed at step 9 (y)", Rejection.CONTACT_LIMIT)
     assert "pressed together" in explain_divergence(limited, on, x, c)
 
