@@ -78,6 +78,11 @@ PHASE_COLUMNS = [
     "slice_spread",
     "e_total",
     "fold_barrier_evaluations",
+    "e_b_error",
+    "e_total_error",
+    "stability",
+    "lowest_eigenvalue",
+    "lowest_mode",
 ]
 # Phase-diagram protocol: the Table 1 growth protocol (seed 0.2, ramp 100) plus, for a ≥ 1.4
 # only (``HIGH_GROWTH_FROM``), the self-contact barrier and remeshing below 12°: at a = 1.6 the
@@ -85,9 +90,11 @@ PHASE_COLUMNS = [
 # relaxation from converging, and the barrier is only needed where the neck sheets would cross
 # (docs/design/remeshing.md#remeshing-as-a-fallback).
 # max_steps: the sweep's cap per point (1000: at a ≥ 1.4 points converge in 300–900 steps).
+# finish: Newton–KKT from stationarity 1e-2 (the flow's fixed point, a quadratic tail and each
+# state's stability: minimum or saddle; if Newton fails the flow goes on, docs/design/newton.md).
 PHASE_PROTOCOL = {
     "initial": {"seed_depth": 0.2},
-    "stepper": {"ramp_steps": 100, "max_steps": 1000},
+    "stepper": {"ramp_steps": 100, "max_steps": 1000, "finish": "newton"},
     "high_growth": {"contact": {"enabled": True}, "stepper": {"remesh_min_angle_deg": 12.0}},
 }
 HIGH_GROWTH_FROM = 1.4
@@ -272,6 +279,24 @@ def _phase_row(a: float, v: float, s: Summary | None, metastable, run_dir: str |
         # evaluations where a fold barrier acted (0: the run is the one without them)
         "fold_barrier_evaluations": _fold_barrier_evaluations(s),
         "metastable_paper": any(abs(a - ma) < 1e-9 and abs(v - mv) < 1e-9 for ma, mv in metastable),
+        "e_b_error": finite_number(e.e_b_error),
+        "e_total_error": finite_number(e.e_total_error),
+        **_stability_columns(c.stability),
+    }
+
+
+def _stability_columns(stability: dict | None) -> dict:
+    """{stability: 'minimum' | 'saddle' | None, lowest_eigenvalue, lowest_mode (its m)}.
+
+    From the Newton finish's ``stability`` record (None when Newton did not converge).
+    """
+    if not stability:
+        return {"stability": None, "lowest_eigenvalue": None, "lowest_mode": None}
+    eigenvalues, modes = stability.get("eigenvalues") or [], stability.get("azimuthal_modes") or []
+    return {
+        "stability": stability.get("kind"),
+        "lowest_eigenvalue": finite_number(eigenvalues[0]) if eigenvalues else None,
+        "lowest_mode": modes[0].get("m") if modes else None,
     }
 
 

@@ -59,7 +59,8 @@ PAPER_ERROR = 0.05  # the paper's stated measurement error
 # growth protocol for the six cases (fields of RunParams sections)
 TABLE1_PROTOCOL: dict[str, dict] = {
     "initial": {"seed_depth": 0.2},
-    "stepper": {"ramp_steps": 100, "max_steps": 3000},
+    # finish: Newton–KKT from stationarity 1e-2, the same state with its stability
+    "stepper": {"ramp_steps": 100, "max_steps": 3000, "finish": "newton"},
     "output": {"error_bar": True},  # e_b ± its two-level error (docs/design/error_bars.md)
 }
 
