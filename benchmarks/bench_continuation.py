@@ -35,6 +35,7 @@ import numpy as np
 from fenics_membrane.geometry import surface
 from fenics_membrane.io import read_checkpoint
 from fenics_membrane.params import RunParams
+from fenics_membrane.route import plot_path
 from fenics_membrane.simulation import initial_surface, penalty_terms, run
 from fenics_membrane.solve.continuation import (
     ContinuationParams,
@@ -85,30 +86,6 @@ def summary(res: PathResult, e_flow: float) -> dict:
         "e_total_minus_flow": end.e_total - e_flow if res.reached else math.nan,
         "crossings": [c.to_json() for c in res.crossings],
     }
-
-
-def plot_path(res: PathResult, filename: str) -> None:
-    """path.png: e_total and the lowest eigenvalue against s (matplotlib, Agg)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    s = [q.s for q in res.points]
-    fig, (ax, bx) = plt.subplots(2, 1, sharex=True, figsize=(6, 5))
-    ax.plot(s, [q.e_total for q in res.points], "o-", ms=3)
-    ax.set_ylabel("e_total")
-    bx.plot(s, [q.lowest for q in res.points], "o-", ms=3)
-    bx.axhline(0.0, color="k", lw=0.5)
-    bx.set_yscale("symlog", linthresh=1.0)
-    bx.set_ylabel("lowest eigenvalue (1/R⁴)")
-    bx.set_xlabel("s")
-    for c in res.crossings:
-        for axis in (ax, bx):
-            axis.axvline(c.s_after, color="r", lw=0.5)
-    fig.tight_layout()
-    fig.savefig(filename, dpi=120)
-    plt.close(fig)
 
 
 def write(res: PathResult, out: str | None, name: str) -> None:

@@ -30,8 +30,6 @@ import time
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as sla
 
 from ..errors import DivergenceError, InputError, SolverError
 from ..geometry import surface
@@ -39,7 +37,7 @@ from ..geometry.intersection import count_self_intersections
 from ..geometry.remesh import smooth_tangential
 from ..model import hessian as hs
 from .kkt import SymmetricFactor
-from .newton import NewtonKKT, NewtonParams, Point, rigid_normal_modes
+from .newton import NewtonKKT, NewtonParams, Point, reduced_spectrum, rigid_normal_modes
 
 log = logging.getLogger(__name__)
 
@@ -314,28 +312,13 @@ class Continuation:
     def spectrum(self, s: float, x, lam):
         """(reduced negative count, lowest eigenvalues (k,), eigenvectors (N,k)) at x, λ.
 
-        As ``newton.constrained_stability``: K = [[WᵀHW, C], [Cᵀ, 0]], C = [B, M R], one LDLᵀ;
+        ``newton.reduced_spectrum``: K = [[WᵀHW, C], [Cᵀ, 0]], C = [B, M R], one LDLᵀ;
         the negative count minus the c columns of C; Lanczos shift-invert at σ = 0.
         """
         self.set_targets(s)
-        sv = self.solver
-        p = sv.point(np.asarray(x, float), lam)
-        Hn, B, _ = sv.kkt_blocks(p)
-        R = rigid_normal_modes(p.x, p.omega, p.m, translations=True)
-        C = np.hstack([B, p.m[:, None] * R])
-        n, c = len(p.m), C.shape[1]
-        neg, zero, _ = self.spectral.factor(NewtonKKT.bordered(Hn, C))
-        if zero:
-            raise SolverError("constrained Hessian singular at σ = 0")
-
-        def inverse(b):
-            return self.spectral.solve(np.r_[b, np.zeros(c)])[:n]
-
-        k = min(self.params.eigenvalues, n - c - 2)
-        op = sla.LinearOperator((n, n), matvec=inverse, dtype=float)
-        mu, vec = sla.eigsh(Hn, k=k, M=sp.diags(p.m), sigma=0.0, OPinv=op, which="LM", tol=1e-10)
-        order = np.argsort(mu)
-        return int(neg - c), mu[order], vec[:, order]
+        p = self.solver.point(np.asarray(x, float), lam)
+        neg, mu, vec, _ = reduced_spectrum(self.solver, self.spectral, p, self.params.eigenvalues)
+        return neg, mu, vec
 
     def state(self, s: float, x, lam, iterations: int = 0, stationarity=math.nan) -> State:
         """The ``State`` of a converged (x, λ) at s, with its spectrum."""

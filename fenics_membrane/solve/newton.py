@@ -483,20 +483,31 @@ def constrained_stability(
     """
     solver = NewtonKKT(cells, len(x), area, volume, penalties)
     p = solver.point(np.asarray(x, float), np.r_[lam, np.zeros(2)][:2])
+    negative, mu, vec, removed = reduced_spectrum(solver, solver.factor, p, count)
+    modes = [azimuthal_mode(vec[:, j], p.x, cells) for j in range(len(mu))]
+    return Stability([float(v) for v in mu], negative, removed, modes)
+
+
+def reduced_spectrum(solver: NewtonKKT, factor: SymmetricFactor, p: Point, count: int):
+    """(negative count, eigenvalues (k,) ascending, eigenvectors (N, k), rigid modes removed).
+
+    Of WᵀHW ψ = μ M ψ on {Bᵀψ = 0, Rᵀ M ψ = 0} at the point p, by one LDLᵀ (with ``factor``) of
+    K = [[WᵀHW, C], [Cᵀ, 0]], C = [B, M R]: the reduced negative count is K's minus the c
+    columns of C, the k ≤ ``count`` eigenvalues nearest 0 by shift-invert Lanczos with K⁻¹.
+    """
     Hn, B, _ = solver.kkt_blocks(p)
     R = rigid_normal_modes(p.x, p.omega, p.m, translations=True)
     C = np.hstack([B, p.m[:, None] * R])
     n, c = len(p.m), C.shape[1]
-    neg, zero, _ = solver.factor.factor(NewtonKKT.bordered(Hn, C))
+    neg, zero, _ = factor.factor(NewtonKKT.bordered(Hn, C))
     if zero:
         raise SolverError("constrained Hessian singular at σ = 0: no stability count")
 
     def inverse(b):
-        return solver.factor.solve(np.r_[b, np.zeros(c)])[:n]
+        return factor.solve(np.r_[b, np.zeros(c)])[:n]
 
     k = min(count, n - c - 2)
     op = sla.LinearOperator((n, n), matvec=inverse, dtype=float)
     mu, vec = sla.eigsh(Hn, k=k, M=sp.diags(p.m), sigma=0.0, OPinv=op, which="LM", tol=1e-10)
     order = np.argsort(mu)
-    modes = [azimuthal_mode(vec[:, j], p.x, cells) for j in order]
-    return Stability([float(mu[j]) for j in order], int(neg - c), R.shape[1], modes)
+    return int(neg - c), mu[order], vec[:, order], R.shape[1]
