@@ -28,9 +28,10 @@ import os
 import numpy as np
 
 from .errors import DivergenceError, SolverError
+from .finish import NewtonFinish, flow_and_finish
 from .geometry import surface
 from .io import read_checkpoint
-from .simulation import NewtonFinish, Prepared, flow_and_finish
+from .simulation import Prepared
 from .solve.continuation import (
     ContinuationParams,
     LinePath,

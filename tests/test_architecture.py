@@ -8,8 +8,9 @@ Layers, lowest first (docs/design/layout.md):
     model                    energies and constraint functionals (dolfinx starts here)
     solve                    schemes, linear solver, stepper, remesh policy
     plotting                 pictures (never imports dolfinx)
-    simulation, accuracy,    one run; its error bar (a second, refined level); growth by
-    route                    continuation from a converged neighbour
+    simulation, start,       one run; its start and checks of it; its end (the flow or
+    finish, accuracy, route  Newton–KKT); its error bar (a second, refined level); growth by
+                             continuation from a converged neighbour
     studies                  multi-run studies
     cli                      the command line
 
@@ -34,6 +35,8 @@ LAYERS = {
     "solve": 4,
     "plotting": 5,
     "simulation": 6,
+    "start": 6,
+    "finish": 6,
     "accuracy": 6,
     "route": 6,
     "studies": 7,

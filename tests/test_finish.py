@@ -84,19 +84,19 @@ def test_a_restart_of_a_newton_finished_run_is_a_converged_run(tmp_path):
 def test_an_interrupt_during_newton_keeps_the_hand_over_state_to_resume(tmp_path, monkeypatch):
     """Ctrl-C in Newton: status interrupted, the checkpoint holds the flow's hand-over state,
     and the restart finishes by Newton to the uninterrupted run's energy."""
-    import fenics_membrane.simulation as sim
+    import fenics_membrane.finish as finish
 
-    real = sim.newton_relax
+    real = finish.newton_relax
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(sim, "newton_relax", interrupted)
+    monkeypatch.setattr(finish, "newton_relax", interrupted)
     stopped = run(free(tmp_path / "a", finish="newton"), progress=False)
     assert stopped["status"] == "interrupted" and not stopped["converged"]
     assert stopped["newton_iterations"] == 0 and not stopped["newton_converged"]
     assert 1e-3 < stopped["step_stationarity"] < 1e-2  # the hand-over state, newton_from 1e-2
-    monkeypatch.setattr(sim, "newton_relax", real)
+    monkeypatch.setattr(finish, "newton_relax", real)
     resumed = run(free(tmp_path / "a", finish="newton"), restart=str(tmp_path / "a"))
     whole = run(free(tmp_path / "b", finish="newton"), progress=False)
     assert_newton_finished(resumed)
