@@ -17,9 +17,9 @@ import pytest
 
 from fenics_membrane.errors import InputError
 from fenics_membrane.io import LOCK_NAME, lock_holder, read_checkpoint, run_dir_lock
-from tests.test_cli import EXE, FREE_RUN
+from tests.cli.conftest import EXE, FREE_RUN
 
-# a free level-2 run (test_cli's) whose tolerance is out of reach: it steps until it is stopped
+# a free level-2 run (tests/cli's) whose tolerance is out of reach: it steps until it is stopped
 ENDLESS = FREE_RUN + ["--tol", "1e-30", "--max-steps", "1000000"]
 
 

@@ -122,7 +122,7 @@ def test_contact_rule():
 
 
 def test_defaults():
-    """What a study does when it is told nothing (the command line shows these, test_cli)."""
+    """What a study does when it is told nothing (the command line shows these, tests/cli/)."""
     assert (Table1Options().level, Table1Options().out) == (4, "results/table1")
     assert PhaseDiagramOptions().continue_factor == CONTINUE_FACTOR == 5.0
     assert PhaseDiagramOptions().fold_barriers and PhaseDiagramOptions().contact_rule is None

@@ -1,5 +1,5 @@
 """``fenics-membrane profile``: a point's row and validity read from its run's summary (the
-walk itself runs in tests/test_cli.py's command tests and the slow studies)."""
+walk itself runs in the command tests, tests/cli/, and the slow studies)."""
 
 import math
 

@@ -6,11 +6,11 @@ import json
 import os
 
 import pytest
-from test_cli import cli, error_line
 
 from fenics_membrane.io import read_checkpoint
 from fenics_membrane.studies.stability import STABILITY_COLUMNS, kick_records, stability_verdict
 from fenics_membrane.summary import Summary
+from tests.cli.conftest import cli, error_line
 
 BASE = Summary.from_json({"e_total": 2.0, "shape_class": "ellipsoid-like"})
 
