@@ -6,7 +6,7 @@ of magnitude smaller than an edge (docs/reproduce/stability.md). This module mak
 one command. Kick k (seed k = 1…N) is the run's final
 shape displaced along its normals by the smooth field of ``surface.smooth_normal_perturbation``
 (largest displacement ``amplitude``), relaxed at the run's own (a, v) with the run's model (its
-parameters from the checkpoint, its contact length h: ``simulation.contact_length``), in
+parameters from the checkpoint, its contact length h: ``start.contact_length``), in
 normal-only steps from the first step (``stepper.start_phase``), which keep the state's mesh
 gauge (BGN steps re-project the mesh, and the state then converges elsewhere). Each kick
 is one ``simulation.run`` in ``OUT/kick_k`` through ``sweep.run_grid`` (resumable, workers).
