@@ -820,6 +820,29 @@ def main(
         default=6,
         help="geodesic net size (10k²+2 control points); 0: no Loop",
     )
+    ap.add_argument(
+        "--accuracy",
+        action="store_true",
+        help="add the section of uniform (levels 3-4) and adapted meshes with true error and "
+        "estimate per case (compare/accuracy.py; exit status 1 if an estimate is dishonest)",
+    )
+    ap.add_argument(
+        "--accuracy-only",
+        action="store_true",
+        help="only that section (report.md, accuracy.csv, accuracy.json), no other methods",
+    )
+    ap.add_argument(
+        "--accuracy-level5",
+        action="store_true",
+        help="uniform level 5 in that section too (≈ 2-4 min per confined case)",
+    )
+    ap.add_argument(
+        "--accuracy-cases",
+        nargs="+",
+        default=None,
+        metavar="CASE",
+        help="cases of that section: free or a,v (default: free and the six Table 1 cases)",
+    )
     ap.add_argument("--no-confined", action="store_true")
     ap.add_argument("--no-run", action="store_true", help="only read finished runs and caches")
     ap.add_argument("-v", "--verbose", action="store_true")
@@ -828,6 +851,12 @@ def main(
         level=logging.INFO if a.verbose else logging.WARNING, format="%(asctime)s %(message)s"
     )
     t0 = time.perf_counter()
+    if a.accuracy or a.accuracy_only:
+        status = accuracy_section(a, t0)
+        if a.accuracy_only:
+            return status
+    else:
+        status = 0
     reuse = {int(s.split("=", 1)[0]): s.split("=", 1)[1] for s in a.reuse_confined}
     if a.quick:
         recs = build(
@@ -856,9 +885,49 @@ def main(
         )
     write_csv(recs, os.path.join(a.out, "report.csv"))
     text = write_md(recs, os.path.join(a.out, "report.md"))
+    if a.accuracy:
+        text += "\n" + _append_accuracy(a.out)
     plot_energy_error(recs, os.path.join(a.out, "energy_error.png"))
     print(text)
     print(
         f"wrote {a.out}/report.csv, report.md, energy_error.png in {time.perf_counter() - t0:.0f} s"
     )
-    return 0
+    return status
+
+
+def accuracy_section(a: argparse.Namespace, t0: float) -> int:
+    """Run (or read) the uniform/adapted section into ``a.out``; 1 if an estimate is dishonest.
+
+    Writes accuracy.csv, accuracy.json, accuracy.md (and report.md with ``--accuracy-only``).
+    """
+    from . import accuracy
+
+    meshes = accuracy.UNIFORM + ([accuracy.LEVEL5] if a.accuracy_level5 else [])
+    rows = accuracy.build(
+        os.path.join(a.out, "accuracy_runs"),
+        cases=a.accuracy_cases or accuracy.CASES,
+        meshes=meshes + accuracy.ADAPTIVE,
+        run=not a.no_run,
+    )
+    accuracy.write(rows, a.out)
+    text = accuracy.section(rows)
+    with open(os.path.join(a.out, "accuracy.md"), "w") as f:
+        f.write(text)
+    if a.accuracy_only:
+        with open(os.path.join(a.out, "report.md"), "w") as f:
+            f.write("# Cross-method report\n\n" + text)
+        print(text)
+        print(
+            f"wrote {a.out}/accuracy.csv, accuracy.json, report.md in "
+            f"{time.perf_counter() - t0:.0f} s"
+        )
+    return 0 if accuracy.all_honest(rows) else 1
+
+
+def _append_accuracy(out: str) -> str:
+    """Append accuracy.md to report.md; the appended text."""
+    with open(os.path.join(out, "accuracy.md")) as f:
+        text = f.read()
+    with open(os.path.join(out, "report.md"), "a") as f:
+        f.write("\n" + text)
+    return text
