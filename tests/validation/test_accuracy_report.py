@@ -63,7 +63,7 @@ def test_a_row_is_honest_exactly_when_the_estimate_covers_the_true_error():
     assert none["honest"] is None
     assert not acc.all_honest([good, bad]) and acc.all_honest([good, none])
     text = acc.markdown([good, bad, none])
-    assert "yes (0.83)" in text and "**no** (1.25)" in text and "none: test" in text
+    assert "yes (0.83)" in text and "**no** (1.25)" in text and "no estimate: test" in text
     assert "1 of 3 estimates honest" in text
 
 

@@ -171,9 +171,9 @@ def _num(x, fmt: str) -> str:
 
 
 def _honest(r: dict) -> str:
-    """'yes (0.85)' with the larger ratio true/estimate, '**no** (1.20)', or the method."""
+    """'yes (0.85)' with the larger ratio true/estimate, '**no** (1.20)', or 'no estimate: …'."""
     if r["honest"] is None:
-        return str(r["error_method"])
+        return "no estimate: " + str(r["error_method"]).removeprefix("none: ").split(" (")[0]
     ratio = max(
         r["e_b_true_error"] / r["e_b_error"] if r["e_b_error"] else math.inf,
         r["e_total_true_error"] / r["e_total_error"] if r["e_total_error"] else math.inf,
