@@ -197,7 +197,7 @@ def markdown(rows: list[dict]) -> str:
     n = sum(r["honest"] is True for r in rows)
     lines += [
         "",
-        f"{n} of {len(rows)} estimates honest (true error ≤ estimate for e_b and e_total); "
+        f"{n} of {len(rows)} estimates honest (true error ≤ estimate for e_b and e_total);",
         "s = run + adapt cycles + error bar.",
     ]
     return "\n".join(lines) + "\n"
