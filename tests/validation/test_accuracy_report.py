@@ -79,6 +79,7 @@ def test_report_accuracy_only_exit_status(tmp_path, est, status):
     rows = json.loads((tmp_path / "accuracy.json").read_text())["rows"]
     assert [r["mesh"] for r in rows] == [m.name for m in acc.MESHES]
     assert "Uniform and adapted meshes" in (tmp_path / "report.md").read_text()
+    assert os.path.getsize(tmp_path / "accuracy_error.png") > 5000
     error_figure.main([str(tmp_path / "accuracy.json"), "--out", str(tmp_path / "fig.png")])
     assert os.path.getsize(tmp_path / "fig.png") > 5000
 

@@ -898,7 +898,8 @@ def main(
 def accuracy_section(a: argparse.Namespace, t0: float) -> int:
     """Run (or read) the uniform/adapted section into ``a.out``; 1 if an estimate is dishonest.
 
-    Writes accuracy.csv, accuracy.json, accuracy.md (and report.md with ``--accuracy-only``).
+    Writes accuracy.csv, accuracy.json, accuracy.md, accuracy_error.png (``error_figure``) and,
+    with ``--accuracy-only``, report.md.
     """
     from . import accuracy
 
@@ -910,6 +911,10 @@ def accuracy_section(a: argparse.Namespace, t0: float) -> int:
         run=not a.no_run,
     )
     accuracy.write(rows, a.out)
+    if rows:
+        from .error_figure import plot
+
+        plot(rows, os.path.join(a.out, "accuracy_error.png"))
     text = accuracy.section(rows)
     with open(os.path.join(a.out, "accuracy.md"), "w") as f:
         f.write(text)
@@ -918,7 +923,7 @@ def accuracy_section(a: argparse.Namespace, t0: float) -> int:
             f.write("# Cross-method report\n\n" + text)
         print(text)
         print(
-            f"wrote {a.out}/accuracy.csv, accuracy.json, report.md in "
+            f"wrote {a.out}/accuracy.csv, accuracy.json, accuracy_error.png, report.md in "
             f"{time.perf_counter() - t0:.0f} s"
         )
     return 0 if accuracy.all_honest(rows) else 1
