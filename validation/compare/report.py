@@ -3,6 +3,7 @@
     python -m validation report --out DIR [--quick] [--fem-free-dir results/fem_free]
                                 [--confined-levels 3 4] [--optional-levels 5]
                                 [--reuse-confined 4=results/table1_l4] [--loop-k 6] [--no-run]
+                                [--accuracy | --accuracy-only] [--accuracy-level5]
 
 Methods (one record each; ``DIR/report.csv`` holds them all):
 
@@ -28,6 +29,10 @@ convention) decides which axisymmetric branch a result is compared with, since a
 may relax to the prolate branch. ``DIR/report.md`` has e_b per method, deviations from the
 axisymmetric reference, the spread between methods, and error bars; ``DIR/energy_error.png``
 plots |e_b(FEM, L) − e_b(axisym)| against the mesh size h (log-log, slope-2 guide).
+
+``--accuracy`` adds the section of ``compare/accuracy.py`` (uniform and adapted meshes, true
+error beside the estimate; exit status 1 if an estimate is dishonest); ``--accuracy-only`` runs
+only that section.
 """
 
 from __future__ import annotations
