@@ -3,6 +3,7 @@
     python -m validation report --out DIR [--quick] [--fem-free-dir results/fem_free]
                                 [--confined-levels 3 4] [--optional-levels 5]
                                 [--reuse-confined 4=results/table1_l4] [--loop-k 6] [--no-run]
+                                [--accuracy | --accuracy-only] [--accuracy-level5]
 
 Methods (one record each; ``DIR/report.csv`` holds them all):
 
@@ -28,6 +29,10 @@ convention) decides which axisymmetric branch a result is compared with, since a
 may relax to the prolate branch. ``DIR/report.md`` has e_b per method, deviations from the
 axisymmetric reference, the spread between methods, and error bars; ``DIR/energy_error.png``
 plots |e_b(FEM, L) − e_b(axisym)| against the mesh size h (log-log, slope-2 guide).
+
+``--accuracy`` adds the section of ``compare/accuracy.py`` (uniform and adapted meshes, true
+error beside the estimate; exit status 1 if an estimate is dishonest); ``--accuracy-only`` runs
+only that section.
 """
 
 from __future__ import annotations
@@ -820,6 +825,29 @@ def main(
         default=6,
         help="geodesic net size (10k²+2 control points); 0: no Loop",
     )
+    ap.add_argument(
+        "--accuracy",
+        action="store_true",
+        help="add the section of uniform (levels 3-4) and adapted meshes with true error and "
+        "estimate per case (compare/accuracy.py; exit status 1 if an estimate is dishonest)",
+    )
+    ap.add_argument(
+        "--accuracy-only",
+        action="store_true",
+        help="only that section (report.md, accuracy.csv, accuracy.json), no other methods",
+    )
+    ap.add_argument(
+        "--accuracy-level5",
+        action="store_true",
+        help="uniform level 5 in that section too (≈ 2-4 min per confined case)",
+    )
+    ap.add_argument(
+        "--accuracy-cases",
+        nargs="+",
+        default=None,
+        metavar="CASE",
+        help="cases of that section: free or a,v (default: free and the six Table 1 cases)",
+    )
     ap.add_argument("--no-confined", action="store_true")
     ap.add_argument("--no-run", action="store_true", help="only read finished runs and caches")
     ap.add_argument("-v", "--verbose", action="store_true")
@@ -828,6 +856,12 @@ def main(
         level=logging.INFO if a.verbose else logging.WARNING, format="%(asctime)s %(message)s"
     )
     t0 = time.perf_counter()
+    if a.accuracy or a.accuracy_only:
+        status = accuracy_section(a, t0)
+        if a.accuracy_only:
+            return status
+    else:
+        status = 0
     reuse = {int(s.split("=", 1)[0]): s.split("=", 1)[1] for s in a.reuse_confined}
     if a.quick:
         recs = build(
@@ -856,9 +890,54 @@ def main(
         )
     write_csv(recs, os.path.join(a.out, "report.csv"))
     text = write_md(recs, os.path.join(a.out, "report.md"))
+    if a.accuracy:
+        text += "\n" + _append_accuracy(a.out)
     plot_energy_error(recs, os.path.join(a.out, "energy_error.png"))
     print(text)
     print(
         f"wrote {a.out}/report.csv, report.md, energy_error.png in {time.perf_counter() - t0:.0f} s"
     )
-    return 0
+    return status
+
+
+def accuracy_section(a: argparse.Namespace, t0: float) -> int:
+    """Run (or read) the uniform/adapted section into ``a.out``; 1 if an estimate is dishonest.
+
+    Writes accuracy.csv, accuracy.json, accuracy.md, accuracy_error.png (``error_figure``) and,
+    with ``--accuracy-only``, report.md.
+    """
+    from . import accuracy
+
+    meshes = accuracy.UNIFORM + ([accuracy.LEVEL5] if a.accuracy_level5 else [])
+    rows = accuracy.build(
+        os.path.join(a.out, "accuracy_runs"),
+        cases=a.accuracy_cases or accuracy.CASES,
+        meshes=meshes + accuracy.ADAPTIVE,
+        run=not a.no_run,
+    )
+    accuracy.write(rows, a.out)
+    if rows:
+        from .error_figure import plot
+
+        plot(rows, os.path.join(a.out, "accuracy_error.png"))
+    text = accuracy.section(rows)
+    with open(os.path.join(a.out, "accuracy.md"), "w") as f:
+        f.write(text)
+    if a.accuracy_only:
+        with open(os.path.join(a.out, "report.md"), "w") as f:
+            f.write("# Cross-method report\n\n" + text)
+        print(text)
+        print(
+            f"wrote {a.out}/accuracy.csv, accuracy.json, accuracy_error.png, report.md in "
+            f"{time.perf_counter() - t0:.0f} s"
+        )
+    return 0 if accuracy.all_honest(rows) else 1
+
+
+def _append_accuracy(out: str) -> str:
+    """Append accuracy.md to report.md; the appended text."""
+    with open(os.path.join(out, "accuracy.md")) as f:
+        text = f.read()
+    with open(os.path.join(out, "report.md"), "a") as f:
+        f.write("\n" + text)
+    return text
