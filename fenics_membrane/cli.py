@@ -150,6 +150,15 @@ def add_run_parser(sub) -> None:
         action="store_true",
         help="replace the results of another case in the output directory",
     )
+    _add_target_options(r)
+    _add_start_options(r)
+    _add_model_options(r)
+    _add_numerics_options(r)
+    _add_output_options(r)
+
+
+def _add_target_options(r) -> None:
+    """``run``'s options of the targets A and V."""
     t = r.add_argument_group("target", "A = a·4π and V = v·4π/3 held (the growth ramp's end)")
     _field(t, "--area", "target.a", type=_number(float), metavar="a", help="target area A = a·4π")
     _field(
@@ -160,6 +169,10 @@ def add_run_parser(sub) -> None:
         metavar="v",
         help="target volume V = v·4π/3 ('free': hold the area only)",
     )
+
+
+def _add_start_options(r) -> None:
+    """``run``'s options of the initial surface."""
     s = r.add_argument_group("start", "the initial surface")
     _field(
         s, "--level", "initial.level", type=_number(int), help="icosphere level (4: 2562 vertices)"
@@ -242,6 +255,10 @@ def add_run_parser(sub) -> None:
         const=True,
         help="run a --mesh start that intersects itself or lies far outside the container",
     )
+
+
+def _add_model_options(r) -> None:
+    """``run``'s options of the container, self-contact and a held order parameter."""
     m = r.add_argument_group("model", "the container, self-contact and a held order parameter")
     _field(
         m,
@@ -290,6 +307,10 @@ def add_run_parser(sub) -> None:
         "symmetry breaking; axis and direction: [quadrupole] in --config, default from "
         "the start shape)",
     )
+
+
+def _add_numerics_options(r) -> None:
+    """``run``'s options of time stepping, the finish and the linear solver."""
     n = r.add_argument_group("numerics", "time stepping and the linear solver")
     _field(n, "--scheme", "stepper.scheme", choices=["bgn", "dziuk"], help="time-stepping scheme")
     _field(
@@ -344,6 +365,10 @@ def add_run_parser(sub) -> None:
         help="remesh when a triangle angle falls below DEG from the start (0: never; default: "
         "remeshing switches on at 12° when a step collapses at the angle floor)",
     )
+
+
+def _add_output_options(r) -> None:
+    """``run``'s options of the run directory, pictures, error bars and adaptivity."""
     o = r.add_argument_group("output")
     _field(o, "--out", "output.out", help="output directory")
     _field(
