@@ -516,6 +516,12 @@ def add_phase_diagram_parser(sub) -> None:
         help="barriers on folds within the contact exclusion rings and on hinges "
         "folded beyond 150° (default on; --no-fold-barriers: off)",
     )
+    d.add_argument(
+        "--routes",
+        help="routes per point, comma-separated: growth, neighbours (the flow from each "
+        "grid neighbour's state), broken (a trough seed); the lowest stable state wins "
+        "(default %(default)s)",
+    )
     d.add_argument("--out", help="output directory (default %(default)s)")
 
 

@@ -22,6 +22,7 @@ __all__ = [
     "Fig3Options",
     "PhaseDiagramOptions",
     "ProfileOptions",
+    "ROUTES",
     "StabilityOptions",
     "StatusOptions",
     "StudyResult",
@@ -37,6 +38,10 @@ __all__ = [
 CONTINUE_FACTOR = 5.0
 
 Grid = str | Sequence[float]
+
+# the phase diagram's routes to a point (``studies.branches``): growth from the sphere, the flow
+# from each finished grid neighbour, growth from a symmetry-broken (trough) seed
+ROUTES = ("growth", "neighbours", "broken")
 
 
 def parse_range(text: str) -> list[float]:
@@ -166,6 +171,7 @@ class PhaseDiagramOptions:
     contact: bool | float | str | None = None  # self-contact: on, off, a₀ (None: the protocol's)
     remesh: float | None = None  # remesh below this angle in degrees (None: the protocol's)
     fold_barriers: bool = True  # barriers on folds and hinges wherever contact is on
+    routes: str = "growth"  # routes per point, comma-separated ROUTES (growth: one state each)
     out: str = "results/phase_diagram"  # output directory
 
     def __post_init__(self):
@@ -178,6 +184,17 @@ class PhaseDiagramOptions:
         check_workers(self.workers)
         contact_option(self.contact)
         _check_run_fields(self.level, self.stiffness, self.max_steps)
+        bad = [r for r in self.route_list if r not in ROUTES]
+        _check(
+            isinstance(self.routes, str) and not bad and "growth" in self.route_list,
+            f"--routes {self.routes!r}: expected growth and any of {', '.join(ROUTES[1:])}, "
+            "comma-separated (the other routes start from the growth states)",
+        )
+
+    @property
+    def route_list(self) -> tuple[str, ...]:
+        """The routes of ``routes``, in the order given."""
+        return tuple(r.strip() for r in str(self.routes).split(",") if r.strip())
 
     @property
     def a_values(self) -> tuple[float, ...]:

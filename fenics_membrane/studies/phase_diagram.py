@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from ..errors import InputError
 from ..params import NO_FOLD_BARRIERS
 from ..summary import Summary
-from . import parallel
+from . import branches, parallel
 from .options import CONTINUE_FACTOR, PhaseDiagramOptions, StudyResult, parse_range
 from .sweep import (
     case_name,
@@ -355,7 +355,13 @@ PHASE_STYLE = {
 }
 
 
-def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.65, 0.59)) -> str:
+def phase_figure(
+    rows: list[dict],
+    png: str,
+    scale: float = 0.042,
+    nus=(1.0, 0.65, 0.59),
+    overlays: list[dict] | None = None,
+) -> str:
     """Fig. 2: each state's vertical slice (every loop) at its (a, v), drawn into ``png``.
 
     ``scale`` per unit length, coloured by its class (black axisymmetric, dark grey
@@ -363,7 +369,9 @@ def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.6
     the plane through the axis perpendicular to the slit-like neck. Dotted: a point where the
     paper saw a metastable ellipsoid-like state; red dashed with a cross: invalid state (not
     converged or self-intersecting; its measured class in the label). Grey lines:
-    v = 1 − ν(a − 1)^{3/2} for ``nus``.
+    v = 1 − ν(a − 1)^{3/2} for ``nus``. ``overlays``: more states drawn over the rows' (each
+    with its ``linestyle``: the metastable states of a ranked diagram, dotted); a row whose
+    ``undecided`` is true is marked with a '?'.
     """
     import numpy as np
 
@@ -385,6 +393,10 @@ def phase_figure(rows: list[dict], png: str, scale: float = 0.042, nus=(1.0, 0.6
         )
     seen: set = set()
     for r in rows:
+        _draw_state(ax, r, _state_loops(r), scale, seen)
+        if r.get("undecided"):
+            ax.text(r["a"] + scale, r["v"] + scale, "?", color="tab:orange", fontsize=9)
+    for r in overlays or []:
         _draw_state(ax, r, _state_loops(r), scale, seen)
     ax.set_xlim(min(a_all) - 0.08, max(a_all) + 0.08)
     ax.set_ylim(min(v_all) - 0.08, max(v_all) + 0.08)
@@ -432,6 +444,8 @@ def _draw_state(ax, r: dict, loops: list, scale: float, seen: set) -> None:
     cls = r.get("shape_class") or "unknown"
     lab = cls if cls != "invalid" else "invalid (not a result)"
     ls = "--" if cls == "invalid" else (":" if r.get("metastable_paper") else "-")
+    if r.get("linestyle"):  # a ranked diagram's metastable state
+        ls, lab = r["linestyle"], f"{cls} (metastable)"
     for k, rz in enumerate(loops):  # every loop: a fold's sheets off the plane's neck are apart
         P = np.vstack([rz, rz[:1]])
         ax.plot(
@@ -505,6 +519,9 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
     }
     _retry(points, make, opts, runs, grid)
     _continue_capped(opts, runs, grid)
+    ranked = None
+    if opts.route_list != ("growth",):
+        ranked = _rank_routes(opts, points, make, runs, grid)
     run_dirs = {pt: r.run_dir for pt, r in runs.items()}
     rows = phase_rows({pt: r.summary for pt, r in runs.items()}, run_dirs=run_dirs)
     n_bad = sum(not r["valid"] for r in rows)
@@ -512,11 +529,18 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
         return StudyResult(ok=n_bad == 0, message="", rows=rows)
     csv_path = os.path.join(opts.out, "phase_diagram.csv")
     png = os.path.join(opts.out, "phase_diagram.png")
-    write_phase_csv(rows, csv_path)
+    files: tuple[str, ...] = (csv_path, png)
+    overlays: list[dict] = []
+    if ranked is None:
+        write_phase_csv(rows, csv_path)
+    else:
+        overlays = _add_branch_columns(rows, *ranked)
+        write_csv(rows, csv_path, PHASE_COLUMNS + branches.POINT_COLUMNS)
+        files += (_write_branches(ranked[1], opts.out),)
     for r in rows:
         r["run_dir"] = run_dirs[(r["a"], r["v"])]
     try:
-        phase_figure(rows, png)
+        phase_figure(rows, png, overlays=overlays)
     except Exception as e:
         log.warning("phase diagram figure not drawn: %s", e)
     wall = time.perf_counter() - t0
@@ -537,9 +561,57 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
         f"phase-diagram: {len(rows) - n_bad}/{len(rows)} points valid, {wall:.0f} s; "
         f"{csv_path}, {png}"
     )
-    return StudyResult(
-        ok=n_bad == 0, rows=rows, files=(csv_path, png), message="\n".join(notes + [line])
+    return StudyResult(ok=n_bad == 0, rows=rows, files=files, message="\n".join(notes + [line]))
+
+
+def _rank_routes(opts: PhaseDiagramOptions, points, make, runs: dict, grid: dict):
+    """Run the routes of ``opts.routes`` beyond growth and rank every point's states.
+
+    ``runs`` ({point: PointRun}) is updated in place to each point's winning state (its
+    growth run if no state is a candidate, ``branches.rank_states``).
+
+    Returns:
+        ({point: the ranking's record}, [every state's branches.csv row]).
+    """
+    grown = {pt: (r.summary, r.run_dir) for pt, r in runs.items()}
+    others = branches.route_runs(
+        opts.route_list, points, make, grown, opts.out, grid, opts.a_values, opts.v_values
     )
+    ranking, rows = {}, []
+    for pt in points:
+        a, v = pt
+        states = [branches.branch_row(a, v, "growth", grown[pt][0], grown[pt][1])]
+        states += [
+            branches.branch_row(a, v, route, s, d)
+            for (p2, route), (s, d) in others.items()
+            if p2 == pt
+        ]
+        ranking[pt] = branches.rank_states(states)
+        rows += states
+        win = ranking[pt]["winner"]
+        if win is not None and win["run_dir"] != runs[pt].run_dir:
+            summary = grown[pt][0] if win["route"] == "growth" else others[(pt, win["route"])][0]
+            runs[pt] = PointRun(summary, win["run_dir"], win["route"])
+    return ranking, rows
+
+
+def _add_branch_columns(rows: list[dict], ranking: dict, states: list[dict]) -> list[dict]:
+    """Add ``branches.POINT_COLUMNS`` to the phase rows; the metastable states to draw dotted."""
+    for r in rows:
+        rk = ranking[(r["a"], r["v"])]
+        r.update({c: rk[c] for c in branches.POINT_COLUMNS})
+    return [
+        {**s, "measured_class": s["shape_class"], "linestyle": ":"}
+        for s in states
+        if s["role"] == "metastable"
+    ]
+
+
+def _write_branches(states: list[dict], out: str) -> str:
+    """OUT/branches.csv: every route's state of every point (``branches.BRANCH_COLUMNS``)."""
+    path = os.path.join(out, "branches.csv")
+    write_csv(states, path, branches.BRANCH_COLUMNS)
+    return path
 
 
 def _retry(points, make, opts: PhaseDiagramOptions, runs: dict, grid: dict) -> None:

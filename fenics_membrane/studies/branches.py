@@ -1,0 +1,230 @@
+"""Several routes per phase-diagram point, and the ranking of the states they end in.
+
+A point (a, v) is reached by growth from the sphere (the phase diagram's own runs), by the flow
+from each finished grid neighbour (a ± Δa, v ± Δv: ``initial.from_run`` = the neighbour's run
+directory, the growth ramp from its state) and by growth from a symmetry-broken seed (a trough,
+``initial.seed_aspect`` ``BROKEN_SEED_ASPECT``). ``rank_states`` orders the valid, non-saddle
+states of a point by e_total: the lowest is the point's state, the others are metastable.
+Design: docs/reproduce/phase_diagram.md#branches-ranked.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+
+from ..errors import InputError
+from ..summary import Summary
+from .options import ROUTES
+from .sweep import case_name, finite_number, invalid_reason, run_grid, saved_params
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "BRANCH_COLUMNS",
+    "BROKEN_SEED_ASPECT",
+    "MERGE_TOL",
+    "NEIGHBOURS",
+    "POINT_COLUMNS",
+    "ROUTES",
+    "branch_row",
+    "neighbour_of",
+    "rank_states",
+    "route_runs",
+]
+
+# the trough seed of the symmetry-broken branch (``named_states.SEEDS['trough']``)
+BROKEN_SEED_ASPECT = 3.0
+# neighbour routes: name → (grid step in a, grid step in v) from the point to its source
+NEIGHBOURS = {"from_a-": (-1, 0), "from_a+": (1, 0), "from_v-": (0, -1), "from_v+": (0, 1)}
+# two states of one class whose e_total differ by less than this (or their combined error
+# bar) are one branch
+MERGE_TOL = 1e-4
+# the columns of OUT/branches.csv: one row per state of every route
+BRANCH_COLUMNS = [
+    "a",
+    "v",
+    "route",
+    "shape_class",
+    "e_b",
+    "e_total",
+    "e_b_error",
+    "e_total_error",
+    "stability",
+    "lowest_eigenvalue",
+    "valid",
+    "role",
+    "branch",
+    "reason",
+    "run_dir",
+]
+# the columns the ranking adds to phase_diagram.csv
+POINT_COLUMNS = ["n_branches", "metastable_classes", "undecided", "winner_route"]
+
+
+def neighbour_of(point, route: str, a_values, v_values):
+    """The grid point ``route`` (a key of ``NEIGHBOURS``) starts ``point`` from; None at an edge.
+
+    Args:
+        point: (a, v) on the grid.
+        route: e.g. 'from_a-': the neighbour at a − Δa, same v.
+        a_values: the grid's areas, ascending.
+        v_values: the grid's volumes, ascending.
+    """
+    da, dv = NEIGHBOURS[route]
+    i, j = _index(a_values, point[0]) + da, _index(v_values, point[1]) + dv
+    if not (0 <= i < len(a_values) and 0 <= j < len(v_values)):
+        return None
+    return (a_values[i], v_values[j])
+
+
+def _index(values, x: float) -> int:
+    return min(range(len(values)), key=lambda k: abs(values[k] - x))
+
+
+def branch_row(a: float, v: float, route: str, s: Summary | None, run_dir: str | None) -> dict:
+    """One row of branches.csv (``BRANCH_COLUMNS`` but role and branch) of a route's state."""
+    reason = invalid_reason(s)
+    s = s or Summary()
+    e, stab = s.energies, s.convergence.stability or {}
+    eig = stab.get("eigenvalues") or []
+    return {
+        "a": a,
+        "v": v,
+        "route": route,
+        "shape_class": s.shape.shape_class or "unknown",
+        "e_b": finite_number(e.e_b),
+        "e_total": finite_number(e.e_total),
+        "e_b_error": finite_number(e.e_b_error),
+        "e_total_error": finite_number(e.e_total_error),
+        "stability": stab.get("kind"),
+        "lowest_eigenvalue": finite_number(eig[0]) if eig else None,
+        "valid": reason is None,
+        "reason": reason,
+        "run_dir": run_dir,
+    }
+
+
+def _err(r: dict) -> float:
+    return r.get("e_total_error") or 0.0
+
+
+def rank_states(states: list[dict], tol: float = MERGE_TOL) -> dict:
+    """Rank a point's states; sets each one's ``role`` and ``branch`` (in place).
+
+    Valid states (``branch_row``'s ``valid``) that are not saddles and have an e_total are
+    candidates; sorted by e_total, a state joins the first branch of its class with
+    |Δe_total| ≤ max(σ₁ + σ₂, ``tol``) (σ: e_total_error, 0 when missing; the error bars
+    overlap), else it opens a new branch. Branch 0 wins; the others are metastable. The point
+    is undecided when the two lowest branches differ by less than σ₁ + σ₂ (both errors known).
+
+    Args:
+        states: dicts with route, shape_class, e_total, e_total_error, stability, valid.
+        tol: the merge tolerance where error bars are missing or smaller.
+
+    Returns:
+        {winner: the winning state or None, n_branches, metastable_classes (';'-joined, in
+        energy order), undecided (bool), winner_route}. Roles: 'invalid', 'saddle', 'winner',
+        'metastable', 'duplicate' (merged into a lower state of its branch).
+    """
+    cands = []
+    for r in states:
+        r["branch"] = None
+        if not r.get("valid") or finite_number(r.get("e_total")) is None:
+            r["role"] = "invalid"
+        elif r.get("stability") == "saddle":
+            r["role"] = "saddle"
+        else:
+            cands.append(r)
+    heads: list[dict] = []  # the lowest state of each branch, in energy order
+    for r in sorted(cands, key=lambda r: r["e_total"]):
+        same = next((h for h in heads if _merges(h, r, tol)), None)
+        r["branch"] = heads.index(same) if same else len(heads)
+        r["role"] = "duplicate" if same else ("winner" if not heads else "metastable")
+        if same is None:
+            heads.append(r)
+    undecided = (
+        len(heads) >= 2
+        and heads[0].get("e_total_error") is not None
+        and heads[1].get("e_total_error") is not None
+        and heads[1]["e_total"] - heads[0]["e_total"] < _err(heads[0]) + _err(heads[1])
+    )
+    meta = list(dict.fromkeys(h["shape_class"] for h in heads[1:]))
+    return {
+        "winner": heads[0] if heads else None,
+        "n_branches": len(heads),
+        "metastable_classes": ";".join(meta),
+        "undecided": bool(undecided),
+        "winner_route": heads[0]["route"] if heads else None,
+    }
+
+
+def _merges(head: dict, r: dict, tol: float) -> bool:
+    """``r`` is the state of ``head``'s branch: same class, e_total within the merge bound."""
+    bound = max(_err(head) + _err(r), tol)
+    return head["shape_class"] == r["shape_class"] and abs(r["e_total"] - head["e_total"]) <= bound
+
+
+def _finished_source(run_dir: str, s: Summary | None) -> bool:
+    """A run a neighbour route can start from: it finished and left its checkpoint."""
+    return (
+        s is not None
+        and s.convergence.status == "finished"
+        and os.path.exists(os.path.join(run_dir, "checkpoint.npz"))
+    )
+
+
+def _from_neighbour(make, source: str):
+    """make_params of a point grown from the run in ``source`` (its contact switched on there)."""
+
+    def make_from(pt):
+        p = make(pt).replace("initial", from_run=source, seed_depth=0.0)
+        try:
+            src = saved_params(source)
+        except InputError:
+            return p
+        if src.contact.enabled and not p.contact.enabled:
+            p = p.replace("contact", enabled=True)
+        return p
+
+    return make_from
+
+
+def route_runs(routes, points, make, grown: dict, out: str, grid: dict, a_values, v_values):
+    """Run the routes other than growth: {(point, route): (Summary | None, run_dir)}.
+
+    Args:
+        routes: route names of ``options.ROUTES`` ('neighbours' stands for every
+            ``NEIGHBOURS`` route).
+        points: the grid's points.
+        make: their make_params (the growth protocol).
+        grown: {point: (Summary, run_dir)} of the growth route (pass 1).
+        out: the study's directory; each route runs in OUT/routes/<route>/aA_vV/.
+        grid: run_grid's keyword arguments (workers, …).
+        a_values: the grid's areas, ascending (for the neighbours).
+        v_values: the grid's volumes, ascending.
+    """
+    done: dict = {}
+    if "broken" in routes:
+        d = os.path.join(out, "routes", "broken")
+        seeded = {pt: make(pt).replace("initial", seed_aspect=BROKEN_SEED_ASPECT) for pt in points}
+        for pt, s in run_grid(points, seeded.__getitem__, d, **grid).items():
+            done[(pt, "broken")] = (s, os.path.join(d, case_name(pt)))
+    if "neighbours" not in routes:
+        return done
+    for route in NEIGHBOURS:
+        d = os.path.join(out, "routes", route)
+        sources = {}
+        for pt in points:
+            nb = neighbour_of(pt, route, a_values, v_values)
+            if nb in grown and _finished_source(grown[nb][1], grown[nb][0]):
+                sources[pt] = grown[nb][1]
+        if not sources:
+            continue
+        log.info("%s: %d point(s) from their neighbours' states", route, len(sources))
+        res = run_grid(
+            list(sources), lambda pt, src=sources: _from_neighbour(make, src[pt])(pt), d, **grid
+        )
+        for pt, s in res.items():
+            done[(pt, route)] = (s, os.path.join(d, case_name(pt)))
+    return done
