@@ -404,7 +404,12 @@ def phase_figure(
     ax.set_xlabel("scaled area a")
     ax.set_ylabel("scaled volume v")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
-    ax.set_title("morphological phase diagram (dotted slice: paper's metastable point)", fontsize=9)
+    ax.set_title(
+        "morphological phase diagram (dotted slice: paper's metastable point)"
+        if overlays is None
+        else "phase diagram, lowest state per point (dotted: metastable; ?: undecided)",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(png, dpi=150)
     plt.close(fig)
@@ -444,8 +449,9 @@ def _draw_state(ax, r: dict, loops: list, scale: float, seen: set) -> None:
     cls = r.get("shape_class") or "unknown"
     lab = cls if cls != "invalid" else "invalid (not a result)"
     ls = "--" if cls == "invalid" else (":" if r.get("metastable_paper") else "-")
-    if r.get("linestyle"):  # a ranked diagram's metastable state
-        ls, lab = r["linestyle"], f"{cls} (metastable)"
+    if r.get("linestyle"):  # a ranked diagram's states: its winners solid, metastable dotted
+        ls = r["linestyle"]
+        lab = f"{cls} (metastable)" if ls == ":" else lab
     for k, rz in enumerate(loops):  # every loop: a fold's sheets off the plane's neck are apart
         P = np.vstack([rz, rz[:1]])
         ax.plot(
@@ -530,7 +536,7 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
     csv_path = os.path.join(opts.out, "phase_diagram.csv")
     png = os.path.join(opts.out, "phase_diagram.png")
     files: tuple[str, ...] = (csv_path, png)
-    overlays: list[dict] = []
+    overlays: list[dict] | None = None
     if ranked is None:
         write_phase_csv(rows, csv_path)
     else:
@@ -600,6 +606,8 @@ def _add_branch_columns(rows: list[dict], ranking: dict, states: list[dict]) -> 
     for r in rows:
         rk = ranking[(r["a"], r["v"])]
         r.update({c: rk[c] for c in branches.POINT_COLUMNS})
+        if r["valid"]:
+            r["linestyle"] = "-"
     return [
         {**s, "measured_class": s["shape_class"], "linestyle": ":"}
         for s in states

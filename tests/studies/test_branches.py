@@ -1,0 +1,154 @@
+"""Several routes per phase-diagram point: the ranking on made states, the neighbours of a grid
+point, and one real ``--routes growth,neighbours`` run at level 2 end to end."""
+
+import csv
+import json
+import os
+
+import pytest
+
+from fenics_membrane.errors import InputError
+from fenics_membrane.studies import branches, phase_diagram, sweep
+from fenics_membrane.studies.options import PhaseDiagramOptions
+
+
+def state(route, cls, e, err=None, kind="minimum", valid=True):
+    """A made branches.csv row (the fields rank_states reads)."""
+    return {
+        "route": route,
+        "shape_class": cls,
+        "e_total": e,
+        "e_total_error": err,
+        "stability": kind,
+        "valid": valid,
+    }
+
+
+def test_the_lowest_stable_state_wins_and_the_others_are_metastable():
+    states = [
+        state("growth", "axisymmetric", 2.10),
+        state("broken", "ellipsoid-like", 2.05),
+        state("from_a-", "stomatocyte-like", 2.20),
+    ]
+    rk = branches.rank_states(states)
+    assert rk["winner"] is states[1] and rk["winner_route"] == "broken"
+    assert rk["n_branches"] == 3 and not rk["undecided"]
+    assert rk["metastable_classes"] == "axisymmetric;stomatocyte-like"  # in energy order
+    assert [s["role"] for s in states] == ["metastable", "winner", "metastable"]
+    assert [s["branch"] for s in states] == [1, 0, 2]
+
+
+def test_a_saddle_and_an_invalid_state_are_dropped_however_low():
+    states = [
+        state("growth", "axisymmetric", 2.10),
+        state("broken", "ellipsoid-like", 1.90, kind="saddle"),
+        state("from_v+", "ellipsoid-like", 1.80, valid=False),
+        state("from_v-", "axisymmetric", None),
+    ]
+    rk = branches.rank_states(states)
+    assert rk["winner"] is states[0] and rk["n_branches"] == 1 and rk["metastable_classes"] == ""
+    assert [s["role"] for s in states] == ["winner", "saddle", "invalid", "invalid"]
+    assert states[1]["branch"] is None
+
+
+def test_a_near_tie_of_two_classes_is_undecided_beyond_the_error_bars_it_is_not():
+    tie = [
+        state("growth", "axisymmetric", 2.100, 0.01),
+        state("broken", "ellipsoid-like", 2.115, 0.01),
+    ]
+    assert branches.rank_states(tie)["undecided"]  # 0.015 < 0.01 + 0.01
+    apart = [
+        state("growth", "axisymmetric", 2.10, 0.01),
+        state("broken", "ellipsoid-like", 2.13, 0.01),
+    ]
+    rk = branches.rank_states(apart)
+    assert not rk["undecided"] and rk["n_branches"] == 2
+    no_bars = [state("growth", "axisymmetric", 2.1000), state("broken", "ellipsoid-like", 2.1001)]
+    assert not branches.rank_states(no_bars)["undecided"]  # no error bars: nothing to compare
+
+
+def test_states_of_one_class_within_the_error_or_the_tolerance_merge():
+    states = [
+        state("growth", "axisymmetric", 2.10000),
+        state("from_a-", "axisymmetric", 2.10005),  # within MERGE_TOL
+        state("from_a+", "axisymmetric", 2.13, 0.02),  # 0.03 from 2.10: beyond its 0.02 bar
+        state("from_v-", "axisymmetric", 2.1150, 0.02),  # within its own error bar of 2.10
+        state("broken", "ellipsoid-like", 2.10002),  # another class: its own branch
+    ]
+    rk = branches.rank_states(states)
+    assert [s["role"] for s in states] == [
+        "winner",
+        "duplicate",
+        "metastable",
+        "duplicate",
+        "metastable",
+    ]
+    assert [s["branch"] for s in states] == [0, 0, 2, 0, 1]
+    assert rk["n_branches"] == 3 and rk["metastable_classes"] == "ellipsoid-like;axisymmetric"
+
+
+def test_the_neighbours_of_a_grid_point():
+    a, v = (1.5, 1.6, 1.7), (0.7, 0.8)
+    assert branches.neighbour_of((1.6, 0.7), "from_a-", a, v) == (1.5, 0.7)
+    assert branches.neighbour_of((1.6, 0.7), "from_a+", a, v) == (1.7, 0.7)
+    assert branches.neighbour_of((1.6, 0.7), "from_v+", a, v) == (1.6, 0.8)
+    assert branches.neighbour_of((1.6, 0.7), "from_v-", a, v) is None  # the grid's edge
+    assert branches.neighbour_of((1.5, 0.8), "from_a-", a, v) is None
+
+
+def test_routes_must_include_growth_and_be_known():
+    assert PhaseDiagramOptions(routes="growth, broken").route_list == ("growth", "broken")
+    with pytest.raises(InputError, match="--routes"):
+        PhaseDiagramOptions(routes="neighbours")
+    with pytest.raises(InputError, match="--routes"):
+        PhaseDiagramOptions(routes="growth,sideways")
+
+
+def read_csv(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def test_routes_growth_neighbours_end_to_end(tmp_path):
+    """A 2×1 grid at level 2, 8 steps a run: growth at both points, then each point from the
+    other's state in OUT/routes/from_a±/ (initial.from_run = the neighbour's run); every state
+    in branches.csv; a second call runs nothing (resumable)."""
+    opts = PhaseDiagramOptions(
+        a="1.2,1.3",
+        v="0.8",
+        level=2,
+        max_steps=8,
+        continue_factor=1,
+        routes="growth,neighbours",
+        out=str(tmp_path),
+    )
+    res = phase_diagram.phase_diagram(opts)
+    assert str(tmp_path / "branches.csv") in res.files
+    rows = read_csv(tmp_path / "branches.csv")
+    assert [(r["a"], r["route"]) for r in rows] == [
+        ("1.2", "growth"),
+        ("1.2", "from_a+"),
+        ("1.3", "growth"),
+        ("1.3", "from_a-"),
+    ]
+    nb = tmp_path / "routes" / "from_a+" / "a1.2_v0.8"
+    assert rows[1]["run_dir"] == str(nb)
+    src = json.loads((nb / "sweep_params.json").read_text())["initial"]["from_run"]
+    assert src == os.path.join(str(tmp_path), "a1.3_v0.8")
+    assert json.loads((nb / "summary.json").read_text())["n_steps"] == 8
+    # 8 steps: nothing converged, so no candidate; the point keeps its growth run
+    assert {r["role"] for r in rows} == {"invalid"}
+    table = read_csv(tmp_path / "phase_diagram.csv")
+    assert list(table[0])[-4:] == branches.POINT_COLUMNS
+    assert [r["n_branches"] for r in table] == ["0", "0"]
+    assert table[0]["run_dir"] == os.path.join(str(tmp_path), "a1.2_v0.8")
+
+    def no_pool(*a, **k):
+        raise AssertionError("a finished run was run again")
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(sweep.cf, "ProcessPoolExecutor", no_pool)
+    try:
+        phase_diagram.phase_diagram(opts)
+    finally:
+        mp.undo()
