@@ -495,7 +495,10 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
 
     The protocol is ``PHASE_PROTOCOL`` (seeded growth; self-contact barrier and remeshing at
     high growth), then the ``RETRIES`` passes, then the points at the step cap continued
-    (``needs_continue``) to ``opts.continue_factor`` × the cap. Resumable: points that finished
+    (``needs_continue``) to ``opts.continue_factor`` × the cap. With routes beyond growth
+    (``opts.routes``) every run also estimates its error bar, the other routes run from the
+    growth states (``branches.route_runs``) and each point shows its lowest stable state
+    (``branches.rank_states``), with OUT/branches.csv. Resumable: points that finished
     (or diverged) with the same parameters are not run again. Under mpirun the points are dealt
     to MPI groups of ``opts.ranks_per_point`` ranks and world rank 0 writes the table and figure
     (the other ranks' result has no files and no message).
@@ -514,6 +517,8 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
         opts.remesh,
         fold_barriers=opts.fold_barriers,
     )
+    if opts.route_list != ("growth",):  # the ranking compares states within their error bars
+        make = _with_error_bar(make)
     grid: dict = {
         "workers": opts.workers,
         "accept_diverged": True,
@@ -568,6 +573,11 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
         f"{csv_path}, {png}"
     )
     return StudyResult(ok=n_bad == 0, rows=rows, files=files, message="\n".join(notes + [line]))
+
+
+def _with_error_bar(make):
+    """``make`` with ``output.error_bar`` on (every state gets e_total_error; the state stays)."""
+    return lambda pt: make(pt).replace("output", error_bar=True)
 
 
 def _rank_routes(opts: PhaseDiagramOptions, points, make, runs: dict, grid: dict):

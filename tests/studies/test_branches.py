@@ -152,3 +152,41 @@ def test_routes_growth_neighbours_end_to_end(tmp_path):
         phase_diagram.phase_diagram(opts)
     finally:
         mp.undo()
+
+
+def test_the_ranked_figure_draws_metastable_states_dotted_and_marks_undecided(
+    tmp_path, monkeypatch
+):
+    """The winner's slice solid, a metastable state's slice dotted over it, a '?' at an
+    undecided point (a torus about z: each slice is two circles)."""
+    import matplotlib.axes
+    import meshio
+
+    from validation.loop.reference_shapes import torus_grid
+
+    x, c = torus_grid(16, 32, R=0.6, r=0.25)
+    d = tmp_path / "torus"
+    d.mkdir()
+    meshio.write(str(d / "shape.vtu"), meshio.Mesh(x, [("triangle", c)]))
+    (d / "summary.json").write_text(json.dumps({"shape_analysis": {"axis": [0.0, 0.0, 1.0]}}))
+    styles, texts = [], []
+    plot, text = matplotlib.axes.Axes.plot, matplotlib.axes.Axes.text
+    monkeypatch.setattr(
+        matplotlib.axes.Axes,
+        "plot",
+        lambda self, *a, **k: (styles.append((k.get("color"), k.get("ls"))), plot(self, *a, **k))[
+            1
+        ],
+    )
+    monkeypatch.setattr(
+        matplotlib.axes.Axes,
+        "text",
+        lambda self, *a, **k: (texts.append(a[2]), text(self, *a, **k))[1],
+    )
+    row = {"a": 1.5, "v": 0.7, "run_dir": str(d), "undecided": True, "linestyle": "-"}
+    winner = dict(row, shape_class="axisymmetric", measured_class="axisymmetric")
+    meta = dict(row, shape_class="ellipsoid-like", measured_class="ellipsoid-like", linestyle=":")
+    phase_diagram.phase_figure([winner], str(tmp_path / "pd.png"), overlays=[meta])
+    slices = [s for s in styles if s[0] != "tab:orange"]  # not the ν curves
+    assert slices == [("black", "-")] * 2 + [("0.4", ":")] * 2
+    assert texts == ["?"]
