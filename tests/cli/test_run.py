@@ -68,7 +68,12 @@ def test_the_newton_finish_by_option_and_by_config_file(tmp_path):
 
 def test_interrupted_run_resumes_to_the_same_result(tmp_path):
     """Ctrl-C during the steps, then --restart, ends where the uninterrupted run ends. The run
-    checkpoints every 2 steps, so the interrupt lands well before its 28th and last step."""
+    checkpoints every 2 steps, so the interrupt lands well before its 28th and last step.
+
+    The Anderson mixing history is not checkpointed: the resumed run starts it afresh, so it
+    reaches the same fixed point by another path and stops at stationarity 1e-6 a little
+    elsewhere (measured up to 1.9e-6 in e_b, depending on which checkpoint the interrupt left).
+    Another fixed point or lost multipliers would differ by 1e-3 or more."""
     ref, part = tmp_path / "ref", tmp_path / "part"
     cfg = tmp_path / "often.toml"
     cfg.write_text("[output]\ncheckpoint_every = 2\n")
@@ -91,7 +96,7 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path):
     assert code == 0, err
     a = json.loads((ref / "summary.json").read_text())
     b = json.loads((part / "summary.json").read_text())
-    assert b["converged"] and abs(a["e_b"] - b["e_b"]) < 1e-7
+    assert b["converged"] and abs(a["e_b"] - b["e_b"]) < 1e-5
 
 
 def test_sigterm_stops_a_background_run_like_ctrl_c(tmp_path):
