@@ -37,7 +37,7 @@ from ..geometry.intersection import count_self_intersections
 from ..geometry.remesh import smooth_tangential
 from ..model import hessian as hs
 from .kkt import SymmetricFactor
-from .newton import NewtonKKT, NewtonParams, Point, reduced_spectrum, rigid_normal_modes
+from .newton import NewtonKKT, NewtonParams, Point, reduced_spectrum
 
 log = logging.getLogger(__name__)
 
@@ -224,11 +224,9 @@ class CorrectorKKT(NewtonKKT):
         neg, zero, _ = inertia
         if zero:
             return False
-        R = rigid_normal_modes(p.x, p.omega, p.m, translations=True)
-        Rt = np.vstack([p.m[:, None] * R, np.zeros((B.shape[1], R.shape[1]))])
-        S = -Rt.T @ self.factor.solve(Rt)
-        neg_s = int(np.sum(np.linalg.eigvalsh(0.5 * (S + S.T)) < 0))
-        return neg + neg_s - B.shape[1] - R.shape[1] <= self.allowed
+        schur = self.rigid_schur_eigenvalues(p, B)
+        neg_s = int(np.sum(schur < 0))
+        return neg + neg_s - B.shape[1] - len(schur) <= self.allowed
 
 
 def azimuthal_number(x, phi, m, m_max: int = 8) -> int:

@@ -259,11 +259,14 @@ class NewtonKKT:
         neg, zero, pos = inertia
         if zero:
             return False
+        return pos + int(np.sum(self.rigid_schur_eigenvalues(p, B) > 0)) == len(p.m)
+
+    def rigid_schur_eigenvalues(self, p: Point, B) -> np.ndarray:
+        """Eigenvalues (k,) of −R̃ᵀK⁻¹R̃, R̃ = [M R; 0], with the current factor of K (9.3)."""
         R = rigid_normal_modes(p.x, p.omega, p.m, translations=True)
         Rt = np.vstack([p.m[:, None] * R, np.zeros((B.shape[1], R.shape[1]))])
         S = -Rt.T @ self.factor.solve(Rt)
-        pos_s = int(np.sum(np.linalg.eigvalsh(0.5 * (S + S.T)) > 0))
-        return pos + pos_s == len(p.m)
+        return np.linalg.eigvalsh(0.5 * (S + S.T))
 
     def factor_with_shift(self, p: Point, Hn, B):
         """Factor the KKT matrix at σ = 0, then at growing σ until ``reduced_positive``.
