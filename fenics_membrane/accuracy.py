@@ -244,11 +244,11 @@ def refusal(p, summary) -> str | None:
     return None
 
 
-def level_relaxer(p, run_x, run_cells, contact_h: float) -> Callable[[Level], Level]:
-    """relax_level(coarse) → its refined level, with the run's model (``simulation``).
+def scaled_terms(p, run_x, run_cells, contact_h: float) -> Callable:
+    """terms_at(x, cells): the run's penalty terms on another mesh of the same surface.
 
-    The self-contact length h scales with the mean edge (halved per level), as for
-    ``run --mesh DIR/shape.vtu --refine 1``.
+    The self-contact length h scales with the mean edge against the run's mesh (halved per
+    uniform level); a disabled container is left out.
     """
     from . import simulation as sim
 
@@ -257,6 +257,19 @@ def level_relaxer(p, run_x, run_cells, contact_h: float) -> Callable[[Level], Le
     def terms_at(x, cells):
         h = contact_h * float(surface.edge_lengths(x, cells).mean()) / edge0
         return sim.penalty_terms(p, h)[1][0 if p.container.enabled else 1 :]
+
+    return terms_at
+
+
+def level_relaxer(p, run_x, run_cells, contact_h: float) -> Callable[[Level], Level]:
+    """relax_level(coarse) → its refined level, with the run's model (``simulation``).
+
+    The self-contact length h scales with the mean edge (halved per level), as for
+    ``run --mesh DIR/shape.vtu --refine 1``.
+    """
+    from . import simulation as sim
+
+    terms_at = scaled_terms(p, run_x, run_cells, contact_h)
 
     def refine(x, cells, curved):
         if curved:
@@ -390,13 +403,7 @@ def adapt_levels(coarse: Level, cycles: int, n_vertices: int, adapt, relax) -> l
 
 def adapt_relaxer(p, run_x, run_cells, contact_h: float) -> Callable:
     """A relaxer (x, cells) → Level: Newton–KKT, else the flow, with the run's model."""
-    from . import simulation as sim
-
-    edge0 = float(surface.edge_lengths(run_x, run_cells).mean())
-
-    def terms_at(x, cells):
-        h = contact_h * float(surface.edge_lengths(x, cells).mean()) / edge0
-        return sim.penalty_terms(p, h)[1][0 if p.container.enabled else 1 :]
+    terms_at = scaled_terms(p, run_x, run_cells, contact_h)
 
     def relax(x, cells):
         terms = terms_at(x, cells)
