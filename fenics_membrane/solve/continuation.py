@@ -31,6 +31,7 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
+from ..analysis.modes import azimuthal_mode
 from ..errors import DivergenceError, InputError, SolverError
 from ..geometry import surface
 from ..geometry.intersection import count_self_intersections
@@ -227,25 +228,6 @@ class CorrectorKKT(NewtonKKT):
         schur = self.rigid_schur_eigenvalues(p, B)
         neg_s = int(np.sum(schur < 0))
         return neg + neg_s - B.shape[1] - len(schur) <= self.allowed
-
-
-def azimuthal_number(x, phi, m, m_max: int = 8) -> int:
-    """The azimuthal number about z of a normal mode phi (N,) on x (N,3), masses m (N,).
-
-    The m with the largest M-weighted power Σ_rings |Σ_k m_k φ_k e^{−imθ_k}|², rings of
-    vertices by polar angle about the mass centre (√N bands).
-    """
-    c = x - np.sum(m[:, None] * x, 0) / m.sum()
-    theta = np.arctan2(c[:, 1], c[:, 0])
-    polar = np.arccos(np.clip(c[:, 2] / np.linalg.norm(c, axis=1), -1, 1))
-    bands = np.minimum((polar / math.pi * int(math.sqrt(len(x)))).astype(int), len(x))
-    power = np.zeros(m_max + 1)
-    for b in np.unique(bands):
-        k = bands == b
-        for j in range(m_max + 1):
-            amp = np.sum(m[k] * phi[k] * np.exp(-1j * j * theta[k]))
-            power[j] += abs(amp) ** 2 * (1.0 if j == 0 else 2.0)
-    return int(np.argmax(power))
 
 
 class Continuation:
@@ -517,7 +499,7 @@ class Continuation:
             log.warning("the snap to s = %.6f ends on a saddle (%d negative)", s, new.negative)
             return None, branch
         before, after = self.point(st, branch), self.point(new, branch + 1)
-        m = azimuthal_number(st.x, st.vectors[:, 0], surface.lumped_masses(st.x, self.cells))
+        m = self.mode_number(st.x, st.vectors[:, 0])
         res.crossings.append(
             Crossing(
                 st.s,
@@ -544,6 +526,16 @@ class Continuation:
         )
         return new, branch + 1
 
+    def mode_number(self, x, phi) -> int:
+        """The azimuthal number m of a normal mode phi (N,) about z through the mass centre of x.
+
+        ``analysis.modes.azimuthal_mode``: rings of vertices, each ring counted for the m it
+        resolves.
+        """
+        mass = surface.lumped_masses(x, self.cells)
+        centre = mass @ x / mass.sum()
+        return azimuthal_mode(phi, x, self.cells, axis=(0.0, 0.0, 1.0), center=centre).m
+
     def step_factor(self, iterations: int) -> float:
         """Δs ← Δs × target/iterations, clamped to [½, 2]."""
         return min(2.0, max(0.5, self.params.target_iterations / max(iterations, 1)))
@@ -552,7 +544,7 @@ class Continuation:
         """Locate a crossing between st and nxt, record it, step off (or stop): (state, branch)."""
         lo, hi, kind = self.locate(st, nxt)
         pl, ph = self.point(lo, branch), self.point(hi, branch)
-        m = azimuthal_number(hi.x, hi.vectors[:, 0], surface.lumped_masses(hi.x, self.cells))
+        m = self.mode_number(hi.x, hi.vectors[:, 0])
         c = Crossing(
             lo.s,
             hi.s,

@@ -116,3 +116,14 @@ def test_a_loss_of_stability_is_located_by_bisection(free_start):
     assert np.sum(mu_hi < 0) == cr.negative_after > 0
     assert np.isclose(mu_lo.min(), cr.eigenvalue_before, rtol=1e-6)
     assert np.isclose(mu_hi.min(), cr.eigenvalue_after, rtol=1e-6)
+
+
+def test_the_critical_mode_is_labelled_about_z_through_the_mass_centre(free_start):
+    """ψ = ρ³ cos 3φ about the z axis through the mass centre of the prolate state moved off the
+    origin by (0.5, −0.3, 0.1): m = 3 (analysis.modes; about the z axis through the origin the
+    rings cut across the field and the label is 2)."""
+    x, c, *_ = free_start
+    d = x - np.mean(x, axis=0)
+    rho, phi = np.hypot(d[:, 0], d[:, 1]), np.arctan2(d[:, 1], d[:, 0])
+    cont = Continuation(c, len(x), v_path(free_start, 0.7))
+    assert cont.mode_number(x + [0.5, -0.3, 0.1], rho**3 * np.cos(3 * phi)) == 3
