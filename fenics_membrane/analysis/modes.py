@@ -8,12 +8,12 @@ vertices, masses m_k, azimuths φ_k, M_r = Σ_k m_k) the trigonometric polynomia
     f(φ) = c_0 + Σ_{j=1…μ} √2 (c_j cos jφ + s_j sin jφ)
 
 is fitted to ψ by mass-weighted least squares. The ring *resolves* μ when the Gram matrix
-G = Σ_k m_k F_k F_kᵀ / M_r of these 2μ + 1 functions has its smallest eigenvalue ≥
-``RESOLVE_TOL`` (G = I on n_r ≥ 2μ + 1 equally spaced vertices, singular on fewer): a ring of
-n equally spaced vertices resolves μ_r = (n − 1)//2, a pole vertex only m = 0; above μ_r,
-m and its aliases (n − m, n + m, …) take the same values on the ring. The fit of degree μ_r
-gives the ring's power P_{m,r} = M_r (c_m² + s_m²) for m ≤ μ_r (M_r c_0² for m = 0) and none
-above. The share of m is
+G = Σ_k m_k F_k F_kᵀ / M_r (F_k the 2μ + 1 functions at φ_k) has its smallest eigenvalue
+≥ ``RESOLVE_TOL`` (G = I on n_r ≥ 2μ + 1 equally spaced vertices of equal mass, singular on
+fewer): a ring of n equally spaced vertices resolves μ_r = (n − 1)//2, a pole vertex only
+m = 0; above μ_r, m and its aliases (n − m, n + m, …) take the same values on the ring. The
+fit of degree μ_r gives the ring's power P_{m,r} = M_r (c_m² + s_m²) for m ≤ μ_r (M_r c_0² for
+m = 0) and none above. The share of m is
 
     S_m = Σ_{r: μ_r ≥ m} P_{m,r} / Σ_{r: μ_r ≥ m} Σ_{j ≤ μ_r} P_{j,r},
 
