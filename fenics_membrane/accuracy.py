@@ -32,11 +32,11 @@ from .analysis import indicator
 from .analysis.error_estimate import richardson
 from .errors import DivergenceError, SolverError
 from .geometry import surface
-from .geometry.remesh import refine_uniform
+from .geometry.remesh import refine_uniform, smooth_tangential
 from .model.bending import DiscreteModel
 from .model.hessian import bending_energy
 from .model.mesh import MembraneMesh
-from .solve.newton import NewtonParams, newton_relax
+from .solve.newton import NewtonParams, constrained_stability, newton_relax
 from .solve.remesh_policy import RemeshParams, RemeshPolicy
 from .solve.solver import LinearSolver
 from .solve.stepper import Stepper, StepState
@@ -111,14 +111,24 @@ def level_energies(x, cells, penalties) -> tuple[float, float]:
     return e_b, e_b + sum(t.energy(x, cells) for t in penalties) / (8 * math.pi)
 
 
-def newton_level(x, cells, area, volume, penalties, solver="newton") -> Level:
+def newton_level(
+    x, cells, area, volume, penalties, solver="newton", smooth_passes: int = 0
+) -> Level:
     """The state x (N,3), cells (T,3) relaxed by Newton–KKT at A*, V* to ``FINE_TOL``.
 
+    ``smooth_passes`` > 0: then that many tangential smoothing passes
+    (``remesh.smooth_tangential``) and Newton–KKT again, which repairs the slivers that
+    Newton's normal steps from a refined mesh leave (docs/design/multilevel.md).
     Raises DivergenceError (not converged, or the line search failed) or SolverError.
     """
     t0 = time.perf_counter()
     params = NewtonParams(tol=FINE_TOL, max_iterations=FINE_MAX_ITERATIONS)
     res = newton_relax(x, cells, area, volume, penalties, None, params)
+    if res.converged and smooth_passes:
+        xs = res.x
+        for _ in range(smooth_passes):
+            xs = smooth_tangential(xs, cells)[0]
+        res = newton_relax(xs, cells, area, volume, penalties, res.multipliers, params)
     last = res.history[-1].stationarity
     if not res.converged:
         raise DivergenceError(f"Newton–KKT not converged (stationarity {last:.2e})")
@@ -261,11 +271,13 @@ def scaled_terms(p, run_x, run_cells, contact_h: float) -> Callable:
     return terms_at
 
 
-def level_relaxer(p, run_x, run_cells, contact_h: float) -> Callable[[Level], Level]:
+def level_relaxer(
+    p, run_x, run_cells, contact_h: float, smooth_passes: int = 0
+) -> Callable[[Level], Level]:
     """relax_level(coarse) → its refined level, with the run's model (``simulation``).
 
     The self-contact length h scales with the mean edge (halved per level), as for
-    ``run --mesh DIR/shape.vtu --refine 1``.
+    ``run --mesh DIR/shape.vtu --refine 1``; ``smooth_passes`` as in ``newton_level``.
     """
     from . import simulation as sim
 
@@ -277,7 +289,8 @@ def level_relaxer(p, run_x, run_cells, contact_h: float) -> Callable[[Level], Le
         return refine_uniform(x, cells, 1, curved=False)
 
     def newton(x, cells, name):
-        return newton_level(x, cells, p.target.area, p.target.volume, terms_at(x, cells), name)
+        terms = terms_at(x, cells)
+        return newton_level(x, cells, p.target.area, p.target.volume, terms, name, smooth_passes)
 
     def flow(x, cells):
         return flow_level(x, cells, p.target, terms_at(x, cells), p.stepper, p.solver)
@@ -288,11 +301,14 @@ def level_relaxer(p, run_x, run_cells, contact_h: float) -> Callable[[Level], Le
 def with_error_bar(prep, rel, summary):
     """(rel, summary) of a finished run with the error fields (``ErrorEstimate.fields``).
 
-    Plain: the bars of the run's own level. ``output.accuracy`` = TOL: refined until the
+    Plain: the bars of the run's own level (a coarse-level run keeps those of its last
+    refinement unless it was adapted after it). ``output.accuracy`` = TOL: refined until the
     e_total bar is below TOL, and the finest level becomes the run's result (its shape,
     energies, measures; the run's timings).
     """
     p = prep.p
+    if p.initial.coarse_level is not None and p.output.adapt == 0 and summary["levels"]:
+        return rel, summary  # the bar of the last refinement (``multilevel``) stands
     reason = refusal(p, summary)
     if reason is not None:
         return rel, summary.replace(**ErrorEstimate.none(reason).fields())
@@ -328,6 +344,11 @@ def finest_result(prep, rel, level: Level, run_level: Level):
         contact_h=rel.state.contact_h * scale,
     )
     terms = sim.penalty_terms(prep.p, state.contact_h)[0]
+    newton = rel.newton
+    if newton is not None:  # the stability of this level, not of the run's
+        terms_at = scaled_terms(prep.p, run_level.x, run_level.cells, rel.state.contact_h)
+        stability = level_stability(prep.p, x, cells, lam, terms_at(x, cells))
+        newton = dataclasses.replace(newton, stability=stability)
     rel = dataclasses.replace(
         rel,
         x=x,
@@ -337,8 +358,21 @@ def finest_result(prep, rel, level: Level, run_level: Level):
         stationarity=level.stationarity,
         multipliers=lam,
         kappa=model.curvature(x),
+        newton=newton,
     )
     return rel, sim.summarise(dataclasses.replace(prep, terms=terms), rel)
+
+
+def level_stability(p, x, cells, lam, penalties) -> dict | None:
+    """``Stability.to_json()`` of a relaxed level x (N,3) with multipliers lam (None: failed)."""
+    try:
+        st = constrained_stability(x, cells, p.target.area, p.target.volume, penalties, lam)
+    except (SolverError, ArithmeticError, RuntimeError) as e:  # ARPACK: RuntimeError
+        log.warning("no stability of the refined state: %s", e)
+        return None
+    if st.negative:
+        log.warning("the refined state is a saddle: %d negative directions", st.negative)
+    return st.to_json()
 
 
 # ---------------------------------------------------------------- adaptive meshes

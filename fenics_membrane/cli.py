@@ -177,6 +177,15 @@ def _add_start_options(r) -> None:
     _field(
         s, "--level", "initial.level", type=_number(int), help="icosphere level (4: 2562 vertices)"
     )
+    _field(
+        s,
+        "--coarse-level",
+        "initial.coarse_level",
+        type=_number(int),
+        metavar="K",
+        help="grow and relax on icosphere level K < --level, then refine 1-to-4 up to --level "
+        "with Newton-KKT at each level; the result carries the error bar of its last refinement",
+    )
     _field(s, "--mesh", "initial.mesh", help="initial mesh file (meshio/gmsh formats)")
     _field(
         s,
@@ -505,6 +514,12 @@ def add_table1_parser(sub) -> None:
         help="adapt-relax cycles after each case (run --adapt; default %(default)s: uniform mesh)",
     )
     t.add_argument("--adapt-vertices", type=_number(int), help="vertex budget of --adapt (as run)")
+    t.add_argument(
+        "--coarse-level",
+        type=_number(int),
+        metavar="K",
+        help="grow each case on level K, then refine to --level (as run)",
+    )
     t.add_argument("--out", help="output directory (default %(default)s)")
 
 
@@ -546,6 +561,12 @@ def add_phase_diagram_parser(sub) -> None:
         help="routes per point, comma-separated: growth, neighbours (the flow from each "
         "grid neighbour's state), broken (a trough seed); the lowest stable state wins "
         "(default %(default)s)",
+    )
+    d.add_argument(
+        "--coarse-level",
+        type=_number(int),
+        metavar="K",
+        help="grow each point on level K, then refine to --level (as run)",
     )
     d.add_argument("--out", help="output directory (default %(default)s)")
 
@@ -912,6 +933,17 @@ def _newton_note(s: dict) -> str:
     return f" + {k} Newton iterations" + (" (not converged: the flow went on)" if failed else "")
 
 
+def _levels_note(s: dict) -> str:
+    """' at level K, refined to level L (n vertices)' of a coarse-level run ('' otherwise)."""
+    rows = s.get("levels") or []
+    if not rows:
+        return ""
+    return (
+        f" at level {rows[0]['level']}, refined to level {rows[-1]['level']} "
+        f"({rows[-1]['n_vertices']} vertices, {s.get('refine_s') or 0.0:.1f} s)"
+    )
+
+
 def _e_b_text(s: dict) -> str:
     """e_b of a run's summary, '1.9465 ± 0.0671' with its error bar (6 decimals without)."""
     from .analysis.error_estimate import plus_minus
@@ -942,7 +974,8 @@ def _cmd_run(args) -> int:
         newton = _newton_note(s)
         print(
             f"{'converged' if s['converged'] else 'NOT converged'} ({s['status']}) after "
-            f"{s['n_steps']} steps{newton}, {s['wall_s']:.1f} s: e_b = {_e_b_text(s)}, "
+            f"{s['n_steps']} steps{newton}, {s['wall_s']:.1f} s{_levels_note(s)}: "
+            f"e_b = {_e_b_text(s)}, "
             f"a = {s['a']:.6f}, "
             f"v = {s['v']:.6f}, stationarity = {s['stationarity']:.2e} (last step "
             f"{s['step_stationarity']:.2e}, tol {s['tol']:.0e}), "

@@ -128,6 +128,9 @@ class InitialParams:
     shape: str = "sphere"  # sphere | prolate | oblate
     aspect: float | None = None  # c/a of the spheroid; None: the spheroid of the target ν
     level: int = 4  # icosphere level (level 4 = 2562 vertices)
+    #: grow and relax on this coarser icosphere level, then refine 1-to-4 up to ``level``
+    #: with Newton–KKT at each level (unset: the whole run at ``level``)
+    coarse_level: int | None = None
     mesh: str | None = None  # mesh file (any format meshio or gmsh reads)
     seed_depth: float = 0.2  # inward dimple at +z (growth seed; confined sphere starts only)
     #: dimple length/width; > 1: a trough along x (seeds the symmetry-broken branch)
@@ -147,6 +150,11 @@ class InitialParams:
     #: otherwise, with the counts)
     allow_bad_start: bool = False
 
+    @property
+    def start_level(self) -> int:
+        """The icosphere level the run starts on: ``coarse_level`` if set, else ``level``."""
+        return self.level if self.coarse_level is None else self.coarse_level
+
     def __post_init__(self):
         """Check every field against its range (InputError naming it)."""
         _check_types(self, "initial")
@@ -158,6 +166,16 @@ class InitialParams:
             isinstance(self.level, int) and 0 <= self.level <= 8,
             f"level (icosphere refinement) must be an integer in 0..8, got {self.level}",
         )
+        if self.coarse_level is not None:
+            _check(
+                isinstance(self.coarse_level, int) and 0 <= self.coarse_level < self.level,
+                f"coarse_level (the level the run grows on) must be an integer in "
+                f"0..{self.level - 1}, below level = {self.level}, got {self.coarse_level}",
+            )
+            _check(
+                not (self.mesh or self.from_run),
+                "coarse_level refines an icosphere start: it does not apply to --mesh or --from",
+            )
         if self.aspect is not None:
             _positive("aspect", self.aspect, "spheroid axis ratio c/a")
             _check(
@@ -544,6 +562,16 @@ class RunParams:
             self.stepper.growth == "ramp" or self.quadrupole.target is None,
             "stepper.growth continuation cannot hold the order parameter (quadrupole.target)",
         )
+        if self.initial.coarse_level is not None:
+            _check(
+                self.quadrupole.target is None,
+                "initial.coarse_level relaxes the refined levels by Newton–KKT, which cannot "
+                "hold the order parameter (quadrupole.target)",
+            )
+            _check(
+                self.output.accuracy is None,
+                "initial.coarse_level and output.accuracy both refine the run: give one of them",
+            )
 
     def replace(self, section: str, **changes) -> RunParams:
         """A copy with fields of one section changed (validated again)."""

@@ -580,7 +580,9 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
         if summary is None:
             return comm.bcast(None, root=0)
         from .accuracy import with_adaptation, with_error_bar  # imports this module
+        from .multilevel import with_refinement
 
+        prep, rel, summary = with_refinement(prep, rel, summary)
         rel, summary = with_adaptation(prep, rel, summary)
         rel, summary = with_error_bar(prep, rel, summary)
         write(prep.p, rel, summary)

@@ -63,7 +63,7 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
     if ini.mesh:
         x, cells = read_surface(ini.mesh)
     else:
-        x, cells = surface.icosphere(ini.level)
+        x, cells = surface.icosphere(ini.start_level)
     if ini.shape != "sphere":
         c = x - x.mean(0)
         unit = c / np.linalg.norm(c, axis=1).mean()
@@ -97,7 +97,7 @@ def initial_surface(p: RunParams) -> tuple[np.ndarray, np.ndarray]:
         pass
     elif p.container.enabled and ini.shape == "sphere" and not ini.mesh:
         scale = p.container.radius * np.sqrt(
-            4 * np.pi / surface.surface_area(*surface.icosphere(ini.level))
+            4 * np.pi / surface.surface_area(*surface.icosphere(ini.start_level))
         )
         x = x * scale  # the unit sphere: touches the container, grows by the ramp
     else:

@@ -191,6 +191,21 @@ class Convergence:
         "adapt–relax cycles done (output.adapt; the result is the last adapted mesh)"
     )
     adapt_s: float | None = _field("wall-clock time of the adapt–relax cycles (after wall_s)", "s")
+    coarse_level: int | None = _field(
+        "initial.coarse_level: the icosphere level the run grew on before its refinements "
+        "(docs/design/multilevel.md)"
+    )
+    grown_level: int | None = _field(
+        "the level the result grew on: coarse_level, or finer when a level's state did not "
+        "relax after its refinement (then the run grew again one level finer)"
+    )
+    levels: list | None = _field(
+        "the relaxed levels of a coarse-level run, coarsest first: [{level, n_vertices, e_b, "
+        "e_total, stationarity, solver, seconds}]"
+    )
+    refine_s: float | None = _field(
+        "wall-clock time of the refinements of a coarse-level run (after wall_s)", "s"
+    )
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,7 @@ LAYERS = {
     "finish": 6,
     "accuracy": 6,
     "route": 6,
+    "multilevel": 6,
     "studies": 7,
     "cli": 8,
 }

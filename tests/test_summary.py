@@ -30,8 +30,9 @@ ERROR_BAR = {"e_b_error", "e_total_error", "e_b_extrapolated", "error_method", "
 PATH = {"continuation_points", "continuation_factorisations", "continuation_s", "bifurcations"}
 PATH |= {"continuation_fallback"}
 ADAPT = {"adapt_cycles", "adapt_s"}
+MULTILEVEL = {"coarse_level", "grown_level", "levels", "refine_s"}
 # declared after the pin (every run writes finish and growth)
-ADDED = {"finish", "growth"} | NEWTON | ERROR_BAR | PATH | ADAPT
+ADDED = {"finish", "growth"} | NEWTON | ERROR_BAR | PATH | ADAPT | MULTILEVEL
 INTERFACE = set(GOLDEN["summary"]) | {"order_parameter"} | ADDED  # + the held-Q runs' field
 
 
@@ -214,7 +215,7 @@ def test_the_default_run_writes_the_pinned_summary(tmp_path):
         pytest.skip(f"no pinned summary for processor {processor_model()!r}")
     ret, written = _run(tmp_path, target={"a": 1.2, "v": 0.8}, initial={"level": 3})
     before = GOLDEN["summary"]
-    assert set(written) == set(before) | {"finish", "growth"} | ERROR_BAR | ADAPT
+    assert set(written) == set(before) | {"finish", "growth"} | ERROR_BAR | ADAPT | MULTILEVEL
     assert written["finish"] == "flow" and written["growth"] == "ramp"
     differ = [k for k in before if k not in TIMINGS and written[k] != before[k]]
     assert not differ, {k: (before[k], written[k]) for k in differ}

@@ -27,6 +27,7 @@ __all__ = [
     "StatusOptions",
     "StudyResult",
     "Table1Options",
+    "check_coarse_level",
     "check_workers",
     "contact_option",
     "parse_range",
@@ -42,6 +43,17 @@ Grid = str | Sequence[float]
 # the phase diagram's routes to a point (``studies.branches``): growth from the sphere, the flow
 # from each finished grid neighbour, growth from a symmetry-broken (trough) seed
 ROUTES = ("growth", "neighbours", "broken")
+
+
+def check_coarse_level(coarse_level: int | None, level: int) -> None:
+    """Refuse a ``--coarse-level`` that is not an integer below ``--level`` (InputError)."""
+    if coarse_level is None:
+        return
+    if not (isinstance(coarse_level, int) and 0 <= coarse_level < level):
+        raise InputError(
+            f"--coarse-level must be an integer in 0..{level - 1} (below --level {level}), "
+            f"got {coarse_level!r}"
+        )
 
 
 def parse_range(text: str) -> list[float]:
@@ -136,12 +148,15 @@ class Table1Options:
     max_steps: int | None = None  # step limit per case (None: the protocol's)
     adapt: int = 0  # adapt-relax cycles after each case's run (run --adapt)
     adapt_vertices: int | None = None  # their vertex budget (None: the run default)
+    #: grow each case on this coarser level, then refine to ``level`` (run --coarse-level)
+    coarse_level: int | None = None
     out: str = "results/table1"  # output directory
 
     def __post_init__(self):
         """Raise InputError naming the first bad option."""
         check_workers(self.workers)
         _check_run_fields(self.level, self.stiffness, self.max_steps)
+        check_coarse_level(self.coarse_level, self.level)
         if not (isinstance(self.adapt, int) and self.adapt >= 0):
             raise InputError(f"table1: adapt must be an integer >= 0, got {self.adapt!r}")
         if self.adapt_vertices is not None and not (
@@ -172,6 +187,8 @@ class PhaseDiagramOptions:
     remesh: float | None = None  # remesh below this angle in degrees (None: the protocol's)
     fold_barriers: bool = True  # barriers on folds and hinges wherever contact is on
     routes: str = "growth"  # routes per point, comma-separated ROUTES (growth: one state each)
+    #: grow each point on this coarser level, then refine to ``level`` (run --coarse-level)
+    coarse_level: int | None = None
     out: str = "results/phase_diagram"  # output directory
 
     def __post_init__(self):
@@ -184,6 +201,7 @@ class PhaseDiagramOptions:
         check_workers(self.workers)
         contact_option(self.contact)
         _check_run_fields(self.level, self.stiffness, self.max_steps)
+        check_coarse_level(self.coarse_level, self.level)
         bad = [r for r in self.route_list if r not in ROUTES]
         _check(
             isinstance(self.routes, str) and not bad and "growth" in self.route_list,

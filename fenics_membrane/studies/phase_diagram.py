@@ -181,8 +181,12 @@ def phase_params(
     protocol: dict | None = None,
     high_from: float = HIGH_GROWTH_FROM,
     fold_barriers: bool = True,
+    coarse_level: int | None = None,
 ):
     """make_params for phase-diagram points: ``PHASE_PROTOCOL`` at icosphere ``level``.
+
+    ``coarse_level``: every point grows on that level and is refined to ``level``
+    (``run --coarse-level``).
 
     Points with a ≥ ``high_from`` get the protocol's 'high_growth' settings (contact barrier,
     remeshing).
@@ -211,6 +215,8 @@ def phase_params(
             p = p.replace("stepper", remesh_min_angle_deg=float(remesh_deg))
         if max_steps is not None:
             p = p.replace("stepper", max_steps=max_steps)
+        if coarse_level is not None:
+            p = p.replace("initial", coarse_level=coarse_level)
         return p
 
     return make
@@ -516,6 +522,7 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
         opts.contact_rule,
         opts.remesh,
         fold_barriers=opts.fold_barriers,
+        coarse_level=opts.coarse_level,
     )
     if opts.route_list != ("growth",):  # the ranking compares states within their error bars
         make = _with_error_bar(make)

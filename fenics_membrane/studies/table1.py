@@ -71,13 +71,17 @@ def table1_params(
     max_steps: int | None = None,
     adapt: int = 0,
     adapt_vertices: int | None = None,
+    coarse_level: int | None = None,
 ):
     """make_params for the six cases: ``TABLE1_PROTOCOL`` (``sweep.protocol_params``).
 
     ``adapt`` > 0 adds that many adapt–relax cycles (``run --adapt``) with the vertex budget
-    ``adapt_vertices`` after each case's run.
+    ``adapt_vertices`` after each case's run; ``coarse_level`` grows each case on that level
+    and refines it to ``level`` (``run --coarse-level``, whose error bar replaces the extra one).
     """
     protocol: dict[str, dict] = {sec: dict(ch) for sec, ch in TABLE1_PROTOCOL.items()}
+    if coarse_level is not None:
+        protocol["initial"].update(coarse_level=coarse_level)
     if adapt:
         protocol["output"].update(adapt=adapt)
     if adapt and adapt_vertices:
@@ -255,7 +259,12 @@ def table1(opts: Table1Options) -> StudyResult:
     """
     out = opts.out
     make = table1_params(
-        opts.level, opts.stiffness, opts.max_steps, opts.adapt, opts.adapt_vertices
+        opts.level,
+        opts.stiffness,
+        opts.max_steps,
+        opts.adapt,
+        opts.adapt_vertices,
+        opts.coarse_level,
     )
     summaries = run_grid(
         TABLE1_CASES, make, out, opts.workers, ranks_per_point=opts.ranks_per_point
@@ -270,6 +279,8 @@ def table1(opts: Table1Options) -> StudyResult:
     write_table1_csv(rows, csv_path)
     p0 = make(TABLE1_CASES[0])
     mesh = f"Icosphere level {opts.level}"
+    if opts.coarse_level is not None:
+        mesh += f" refined from level {opts.coarse_level} (run --coarse-level)"
     if opts.adapt:
         mesh += f", then {opts.adapt} adapt–relax cycles (run --adapt)"
     notes = (

@@ -1,0 +1,125 @@
+"""A run grown on a coarse icosphere level and refined level by level (``--coarse-level K``).
+
+With ``initial.coarse_level`` = K below ``initial.level`` = L, the start, the growth ramp and
+the flow run on the level-K icosphere (4^(L−K) times fewer vertices). The relaxed state is then
+refined 1-to-4 at curved edge midpoints and relaxed by Newton–KKT at each level K+1, …, L
+(``accuracy.relax_refined``; the self-contact length halves per level, as it does between
+icosphere levels), then smoothed tangentially (``SMOOTH_PASSES``) and relaxed again: Newton's
+normal steps from the refined mesh leave slivers (2–4° at v = 0.9) that stop the next level.
+The level-L state is the result, with the error bar of its last refinement, of the fine level
+(``accuracy.refine_until``, r = 3):
+
+    |e_L − e*| ≤ |e_L − e_{L−1}|/(r − 1),   e* ≈ e_L + (e_L − e_{L−1})/3.
+
+The refined mesh keeps the coarse flow's vertex distribution, which Newton's normal steps do
+not move; measured cost and accuracy against the run at level L: docs/design/multilevel.md.
+
+    prep, rel, summary = with_refinement(prep, rel, summary)    # after simulation.summarise
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+from .accuracy import Level, finest_result, level_relaxer, refine_until
+
+log = logging.getLogger(__name__)
+
+#: tangential smoothing passes after each refined level's Newton–KKT, then Newton again
+SMOOTH_PASSES = 2
+
+
+def level_record(level: Level, icosphere_level: int) -> dict:
+    """One row of summary.json ``levels``: a relaxed level's size, energies and solver."""
+    return {
+        "level": icosphere_level,
+        "n_vertices": len(level.x),
+        "e_b": level.e_b,
+        "e_total": level.e_total,
+        "stationarity": level.stationarity,
+        "solver": level.solver,
+        "seconds": level.seconds,
+    }
+
+
+def unrefined(summary) -> str | None:
+    """Why a coarse run is not refined (None: it is): not converged, or it intersects itself."""
+    if not summary.convergence.converged:
+        return "the coarse run did not converge"
+    if summary.contact.self_intersections:
+        return "the coarse run's final shape intersects itself"
+    return None
+
+
+def with_refinement(prep, rel, summary):
+    """(prep, rel, summary) of a run on ``initial.coarse_level`` refined up to ``initial.level``.
+
+    The finest relaxed level becomes the run's result (``accuracy.finest_result``: shape,
+    energies, measures, stability), with its error bar, ``coarse_level``, ``grown_level``,
+    ``levels`` (one row per relaxed level, coarsest first) and ``refine_s``. When a level's
+    state does not relax after its refinement, the run grows again one level finer
+    (``regrow``; at ``level`` itself it is the plain run), with a warning.
+    """
+    ini = prep.p.initial
+    if ini.coarse_level is None:
+        return prep, rel, summary
+    t0 = time.perf_counter()
+    while True:
+        grown = prep.p.initial.start_level
+        reached, rel_fine, fine = ladder(prep, rel, summary)
+        if reached == ini.level or unrefined(summary) is not None:
+            break
+        log.warning(
+            "level %d's state did not refine to level %d; growing again on level %d",
+            grown,
+            reached + 1,
+            grown + 1,
+        )
+        prep, rel, summary = regrow(prep, grown + 1)
+    fields = {"coarse_level": ini.coarse_level, "grown_level": grown}
+    return prep, rel_fine, fine.replace(**fields, refine_s=time.perf_counter() - t0)
+
+
+def regrow(prep, level: int):
+    """(prep, rel, summary) of the run grown again on icosphere ``level`` (on this rank alone).
+
+    At the run's own level it is the plain run (``coarse_level`` unset).
+    """
+    from mpi4py import MPI
+
+    from . import simulation as sim
+
+    ini = prep.p.initial
+    p = prep.p.replace("initial", coarse_level=level if level < ini.level else None)
+    prep = sim.prepare(p, None, MPI.COMM_SELF, time.perf_counter())
+    rel = sim.relax(prep, None, progress=False)
+    return prep, rel, sim.summarise(prep, rel)
+
+
+def ladder(prep, rel, summary):
+    """(level reached, rel, summary): the run's state refined level by level up to its level.
+
+    Each refinement relaxed by Newton–KKT, smoothed (``SMOOTH_PASSES``) and relaxed again; the
+    ladder stops at the first level that does not relax. The result is the finest level
+    reached, with the error bar of its last refinement; the run itself when none relaxed.
+    """
+    ini = prep.p.initial
+    k0 = ini.start_level
+    e = summary.energies
+    coarse = Level(rel.x, rel.cells, e.e_b, e.e_total, rel.multipliers, rel.stationarity)
+    first = {"levels": [level_record(coarse, k0)]}
+    reason = unrefined(summary)
+    if reason is not None or k0 == ini.level:
+        why = {} if reason is None else {"error_method": f"none: {reason}"}
+        if reason is not None:
+            log.warning("not refined to level %d: %s", ini.level, reason)
+        return k0, rel, summary.replace(**first, **why)
+    relax_level = level_relaxer(prep.p, rel.x, rel.cells, rel.state.contact_h, SMOOTH_PASSES)
+    est = refine_until(coarse, relax_level, 0.0, ini.level - k0)
+    if len(est.levels) < 2:
+        return k0, rel, summary.replace(**first, **est.fields())
+    fine_rel, fine = finest_result(prep, rel, est.levels[-1], est.levels[0])
+    keep = {k: summary[k] for k in ("wall_s", "setup_s", "stepping_s")}
+    rows = [level_record(lv, k0 + k) for k, lv in enumerate(est.levels)]
+    return k0 + len(est.levels) - 1, fine_rel, fine.replace(**keep, **est.fields(), levels=rows)

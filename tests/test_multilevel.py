@@ -1,0 +1,111 @@
+"""A run grown on a coarse level and refined to its own (fenics_membrane.multilevel).
+
+References: the axisymmetric generating-curve minimisers (validation/axisym, converged to
+< 10⁻⁹): the free ν = 0.8 prolate vesicle, e_b* = 1.3874404; the confined (1.2, 0.8) case,
+e_b* = 1.9760 (docs/reproduce/accuracy.md). The refined result's bar must hold against them.
+"""
+
+import json
+
+import pytest
+
+from fenics_membrane.errors import InputError
+from fenics_membrane.params import RunParams
+from fenics_membrane.studies.options import Table1Options
+
+FREE_NU08 = 1.3874404324438228  # validation/axisym/results.json, free-prolate ν = 0.8
+CONFINED_12_08 = 1.97600  # validation/axisym reference of Table 1's (1.2, 0.8), 4 decimals
+
+
+def coarse_run(tmp_path, level, coarse_level, confined=False, **sections):
+    from fenics_membrane.simulation import run
+
+    d = {
+        "target": {"a": 1.2, "v": 0.8} if confined else {"a": 1.0, "v": 0.8},
+        "initial": {"level": level, "coarse_level": coarse_level},
+        "output": {"out": str(tmp_path), "picture": False, "trajectory_every": 0},
+    }
+    if not confined:
+        d["container"] = {"enabled": False}
+        d["initial"]["shape"] = "prolate"
+    for sec, changes in sections.items():
+        d.setdefault(sec, {}).update(changes)
+    s = run(RunParams.from_dict(d), progress=False)
+    return s, json.loads((tmp_path / "summary.json").read_text())
+
+
+def test_a_free_run_refined_two_levels_holds_its_bar_against_the_axisymmetric_reference(tmp_path):
+    newton = {"stepper": {"finish": "newton"}}
+    s, written = coarse_run(tmp_path / "ml", 4, 2, **newton)
+    plain, _ = coarse_run(tmp_path / "plain", 2, None, **newton)
+    assert written["n_vertices"] == 2562 and written["coarse_level"] == 2
+    rows = written["levels"]
+    assert [r["level"] for r in rows] == [2, 3, 4]
+    assert [r["n_vertices"] for r in rows] == [162, 642, 2562]
+    assert rows[-1]["e_b"] == pytest.approx(s["e_b"], abs=1e-12)
+    assert all(r["solver"] == "newton" for r in rows[1:])
+    # the bar of the finest level, from its last refinement: |e_L − e_{L−1}|/(r − 1), r = 3
+    assert s["e_b_error"] == pytest.approx(abs(rows[2]["e_b"] - rows[1]["e_b"]) / 2, rel=1e-9)
+    assert abs(s["e_b"] - FREE_NU08) <= s["e_b_error"]
+    assert s["converged"] and s["valid"] and s["refine_s"] > 0
+    assert rows[0]["e_b"] == plain["e_b"]  # the coarse level is the plain level-2 run
+    eig, coarse_eig = written["stability"]["eigenvalues"], plain["stability"]["eigenvalues"]
+    assert eig != pytest.approx(coarse_eig, rel=1e-2)  # the finest level's own spectrum
+
+
+@pytest.mark.slow
+def test_a_confined_run_refined_from_level_3_beats_the_level_4_run(tmp_path):
+    """(1.2, 0.8) at level 4 grown on level 3 lies within its bar of the reference, and closer
+    to it than the run grown on level 4 itself (measured: −0.009 against −0.030)."""
+    newton = {"stepper": {"finish": "newton"}}
+    s, written = coarse_run(tmp_path / "ml", 4, 3, confined=True, **newton)
+    direct, _ = coarse_run(tmp_path / "direct", 4, None, confined=True, **newton)
+    assert abs(s["e_b"] - CONFINED_12_08) <= s["e_b_error"]
+    assert abs(s["e_b"] - CONFINED_12_08) < abs(direct["e_b"] - CONFINED_12_08)
+    assert written["stability"]["kind"] == "minimum"
+
+
+@pytest.mark.parametrize(
+    "initial, other, words",
+    [
+        ({"level": 3, "coarse_level": 3}, {}, "below level = 3"),
+        ({"level": 3, "coarse_level": -1}, {}, "0..2"),
+        ({"mesh": "x.vtu", "coarse_level": 2}, {}, "does not apply to --mesh"),
+        ({"coarse_level": 3}, {"output": {"accuracy": 0.01}}, "give one of them"),
+        ({"coarse_level": 3}, {"quadrupole": {"target": 0.1}}, "order parameter"),
+    ],
+)
+def test_a_coarse_level_that_cannot_be_refined_is_refused(initial, other, words):
+    with pytest.raises(InputError, match=words):
+        RunParams.from_dict({"initial": initial, **other}).check_consistent()
+
+
+def test_table1_refuses_a_coarse_level_at_or_above_its_level():
+    with pytest.raises(InputError, match="--coarse-level must be an integer in 0..3"):
+        Table1Options(level=4, coarse_level=4)
+    assert Table1Options(level=4, coarse_level=3).coarse_level == 3
+
+
+def test_a_level_that_does_not_refine_grows_again_one_level_finer(tmp_path, monkeypatch, caplog):
+    from fenics_membrane import multilevel
+    from fenics_membrane.errors import DivergenceError
+
+    real = multilevel.level_relaxer
+
+    def failing_below_level_3(p, x, cells, contact_h, smooth_passes):
+        relax = real(p, x, cells, contact_h, smooth_passes)
+
+        def relax_level(coarse):
+            if len(coarse.x) < 642:  # a level-2 state: its refinement "does not relax"
+                raise DivergenceError("refused by the test")
+            return relax(coarse)
+
+        return relax_level
+
+    monkeypatch.setattr(multilevel, "level_relaxer", failing_below_level_3)
+    s, written = coarse_run(tmp_path, 4, 2, stepper={"finish": "newton"})
+    assert written["coarse_level"] == 2 and written["grown_level"] == 3
+    assert [r["level"] for r in written["levels"]] == [3, 4]
+    assert written["n_vertices"] == 2562 and s["valid"]
+    assert abs(s["e_b"] - FREE_NU08) <= s["e_b_error"]
+    assert "growing again on level 3" in caplog.text
