@@ -58,7 +58,8 @@ ADAPT_MIN_ANGLE_DEG, ADAPT_PASSES, ADAPT_FLIP_DIHEDRAL_DEG = 25.0, 16, 30.0
 class Level:
     """One relaxed level: x (N,3), cells (T,3), e_b, e_total (8πκ), multipliers, how solved.
 
-    ``solver``: "run", "newton", "newton (flat midpoints)" or "flow"; ``stationarity`` (κ/R³).
+    ``solver``: "run", "newton", "newton (flat midpoints)" or "flow"; ``stationarity`` (κ/R³);
+    ``factorisations``: LDLᵀ factorisations of its Newton–KKT (0: not Newton).
     """
 
     x: np.ndarray
@@ -69,6 +70,7 @@ class Level:
     stationarity: float = math.nan
     solver: str = "run"
     seconds: float = 0.0
+    factorisations: int = 0
 
 
 @dataclass(frozen=True)
@@ -124,17 +126,20 @@ def newton_level(
     t0 = time.perf_counter()
     params = NewtonParams(tol=FINE_TOL, max_iterations=FINE_MAX_ITERATIONS)
     res = newton_relax(x, cells, area, volume, penalties, None, params)
+    factorisations = res.factorisations
     if res.converged and smooth_passes:
         xs = res.x
         for _ in range(smooth_passes):
             xs = smooth_tangential(xs, cells)[0]
         res = newton_relax(xs, cells, area, volume, penalties, res.multipliers, params)
+        factorisations += res.factorisations
     last = res.history[-1].stationarity
     if not res.converged:
         raise DivergenceError(f"Newton–KKT not converged (stationarity {last:.2e})")
     e_b, e_total = level_energies(res.x, cells, penalties)
     seconds = time.perf_counter() - t0
-    return Level(res.x, cells, e_b, e_total, res.multipliers, last, solver, seconds)
+    lam = res.multipliers
+    return Level(res.x, cells, e_b, e_total, lam, last, solver, seconds, factorisations)
 
 
 def flow_level(x, cells, target, penalties, stepper_params, solver_params) -> Level:

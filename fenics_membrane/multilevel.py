@@ -40,6 +40,7 @@ def level_record(level: Level, icosphere_level: int) -> dict:
         "stationarity": level.stationarity,
         "solver": level.solver,
         "seconds": level.seconds,
+        "factorisations": level.factorisations,
     }
 
 

@@ -201,7 +201,7 @@ class Convergence:
     )
     levels: list | None = _field(
         "the relaxed levels of a coarse-level run, coarsest first: [{level, n_vertices, e_b, "
-        "e_total, stationarity, solver, seconds}]"
+        "e_total, stationarity, solver, seconds, factorisations (LDLᵀ of its Newton–KKT)}]"
     )
     refine_s: float | None = _field(
         "wall-clock time of the refinements of a coarse-level run (after wall_s)", "s"
