@@ -18,7 +18,7 @@ def test_every_run_option_names_a_field_of_the_run_parameters():
 
     p = RunParams()
     dests = [a.dest for a in _run_parser()._actions if "." in a.dest]
-    assert len(dests) == 36  # + --coarse-level, --error-bar, --accuracy, --adapt(-vertices), --from, --growth, …
+    assert len(dests) == 36  # + --coarse-level, --error-bar, --accuracy, --adapt(-vertices), …
     for dest in dests:
         section, name = dest.split(".")
         assert name in {f.name for f in dataclasses.fields(getattr(p, section))}, dest
