@@ -173,19 +173,22 @@ def flow_level(x, cells, target, penalties, stepper_params, solver_params) -> Le
     return Level(x, stepper.cells, e_b, e_total, lam, state.stationarity, "flow", seconds)
 
 
-def relax_refined(coarse: Level, refine: Callable, newton: Callable, flow: Callable) -> Level:
+def relax_refined(
+    coarse: Level, refine: Callable, newton: Callable, flow: Callable | None
+) -> Level:
     """The level ``coarse`` refined once and relaxed: Newton from ``refine(x, cells, curved)``.
 
     Newton–KKT from the curved refinement; if it fails, from the flat one (the coarse surface
-    itself: no vertex pushed into the wall); then the flow from the curved one.
-    ``newton(x, cells, solver_name)``, ``flow(x, cells)`` → Level; ``refine(x, cells, curved)``
-    → (x, cells).
+    itself: no vertex pushed into the wall); then the flow from the curved one (unless ``flow``
+    is None). ``newton(x, cells, solver_name)``, ``flow(x, cells)`` → Level;
+    ``refine(x, cells, curved)`` → (x, cells).
     """
     tries = [
         (True, lambda x, c: newton(x, c, "newton")),
         (False, lambda x, c: newton(x, c, "newton (flat midpoints)")),
-        (True, flow),
     ]
+    if flow is not None:
+        tries.append((True, flow))
     why = []
     for curved, relax in tries:
         xf, cf = refine(coarse.x, coarse.cells, curved)
@@ -277,12 +280,13 @@ def scaled_terms(p, run_x, run_cells, contact_h: float) -> Callable:
 
 
 def level_relaxer(
-    p, run_x, run_cells, contact_h: float, smooth_passes: int = 0
+    p, run_x, run_cells, contact_h: float, smooth_passes: int = 0, flow_fallback: bool = True
 ) -> Callable[[Level], Level]:
     """relax_level(coarse) → its refined level, with the run's model (``simulation``).
 
     The self-contact length h scales with the mean edge (halved per level), as for
-    ``run --mesh DIR/shape.vtu --refine 1``; ``smooth_passes`` as in ``newton_level``.
+    ``run --mesh DIR/shape.vtu --refine 1``; ``smooth_passes`` as in ``newton_level``;
+    ``flow_fallback``: the flow when Newton fails from both refinements.
     """
     from . import simulation as sim
 
@@ -300,7 +304,7 @@ def level_relaxer(
     def flow(x, cells):
         return flow_level(x, cells, p.target, terms_at(x, cells), p.stepper, p.solver)
 
-    return lambda coarse: relax_refined(coarse, refine, newton, flow)
+    return lambda coarse: relax_refined(coarse, refine, newton, flow if flow_fallback else None)
 
 
 def with_error_bar(prep, rel, summary):

@@ -101,7 +101,8 @@ def regrow(prep, level: int):
 def ladder(prep, rel, summary):
     """(level reached, rel, summary): the run's state refined level by level up to its level.
 
-    Each refinement relaxed by Newton–KKT, smoothed (``SMOOTH_PASSES``) and relaxed again; the
+    Each refinement relaxed by Newton–KKT, smoothed (``SMOOTH_PASSES``) and relaxed again (no
+    flow: where Newton fails from both refinements, growing one level finer costs less); the
     ladder stops at the first level that does not relax. The result is the finest level
     reached, with the error bar of its last refinement; the run itself when none relaxed.
     """
@@ -116,7 +117,9 @@ def ladder(prep, rel, summary):
         if reason is not None:
             log.warning("not refined to level %d: %s", ini.level, reason)
         return k0, rel, summary.replace(**first, **why)
-    relax_level = level_relaxer(prep.p, rel.x, rel.cells, rel.state.contact_h, SMOOTH_PASSES)
+    relax_level = level_relaxer(
+        prep.p, rel.x, rel.cells, rel.state.contact_h, SMOOTH_PASSES, flow_fallback=False
+    )
     est = refine_until(coarse, relax_level, 0.0, ini.level - k0)
     if len(est.levels) < 2:
         return k0, rel, summary.replace(**first, **est.fields())

@@ -92,8 +92,9 @@ def test_a_level_that_does_not_refine_grows_again_one_level_finer(tmp_path, monk
 
     real = multilevel.level_relaxer
 
-    def failing_below_level_3(p, x, cells, contact_h, smooth_passes):
-        relax = real(p, x, cells, contact_h, smooth_passes)
+    def failing_below_level_3(p, x, cells, contact_h, smooth_passes, flow_fallback):
+        assert not flow_fallback  # a ladder never falls back to the flow
+        relax = real(p, x, cells, contact_h, smooth_passes, flow_fallback)
 
         def relax_level(coarse):
             if len(coarse.x) < 642:  # a level-2 state: its refinement "does not relax"
