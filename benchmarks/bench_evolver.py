@@ -45,7 +45,10 @@ a separate Evolver process. Start meshes:
 fenics_membrane: ``fenics-membrane run`` in a subprocess, from the sphere with the default
 seed and growth ramp (confined) or from the ν = 0.8 prolate spheroid (free), stationarity
 10⁻⁶; ``--finish flow`` (the default gradient flow) and ``--finish newton`` (the flow to 10⁻²,
-then Newton–KKT).
+then Newton–KKT); and ``--finish newton --coarse-level L − d`` for each ``--coarse-drops`` d
+(1 and 2; no level below ``--coarse-from`` 3), variant ``newton, grown L−d``: the growth and
+the flow on level L − d, then refined 1-to-4 and relaxed by Newton–KKT up to level L
+(docs/design/multilevel.md); its CPU includes the refinements.
 
 Timing: CPU seconds of the whole child process (user + system, from its rusage), imports and
 JIT-cache loading (~1.5 s) included for fenics_membrane, the ~0.1 s start for Evolver; wall
@@ -57,8 +60,10 @@ err = |e_b/e_b* − 1| for every row. "Equal accuracy": each code's (err, CPU) p
 to their Pareto front (a run that a cheaper run beats in err is dropped: an error that crosses
 zero between resolutions is luck, not accuracy), joined piecewise linearly in log–log; at every
 measured err of either code the other code's CPU is read off that line (``extrap`` where the
-err lies outside the front's range: the end segment is extended). Ratio = CPU_Evolver /
-CPU_fenics (> 1: fenics_membrane cheaper).
+err lies outside the front's range: the end segment is extended; a single point gives no
+line and answers only at its own err). Ratio = CPU_Evolver / CPU_fenics (> 1: fenics_membrane
+cheaper). The same lines are read at the errors of the speed targets (``TARGET_ERRS``: free
+3·10⁻⁴ and 10⁻⁴, confined 2·10⁻³).
 "Richardson": e* ≈ (4 e(N) − e(N/4))/3 from each code's two finest resolutions (both O(h²),
 h ~ N^-1/2), costing both runs.
 """
@@ -88,6 +93,8 @@ CASES = {
 }
 CONFINED_START_LEVEL = 3
 MAX_EXTRAP = 4.0  # equal accuracy: err at most this factor outside a code's measured range
+#: relative e_b errors of the speed targets: free 0.03 % (≥ 3×) and 10⁻⁴ (≥ 10×), confined 0.2 %
+TARGET_ERRS = {"free": (3e-4, 1e-4), "confined": (2e-3,)}
 AXISYM_RESULTS = os.path.join(ROOT, "validation", "axisym", "results.json")
 
 
@@ -158,8 +165,10 @@ def run_timed(cmd: list[str], log_path: str, cwd: str | None = None) -> dict:
     )
 
 
-def fenics_command(case: str, level: int, finish: str, out: str) -> list[str]:
-    """``fenics-membrane run`` arguments for a case at an icosphere level."""
+def fenics_command(
+    case: str, level: int, finish: str, out: str, coarse: int | None = None
+) -> list[str]:
+    """``fenics-membrane run`` arguments for a case at an icosphere level (grown on ``coarse``)."""
     c = CASES[case]
     cmd = [
         sys.executable,
@@ -180,6 +189,8 @@ def fenics_command(case: str, level: int, finish: str, out: str) -> list[str]:
         "--quiet",
         "--overwrite",
     ]
+    if coarse is not None:
+        cmd += ["--coarse-level", str(coarse)]
     if c["stiffness"] is None:
         cmd += ["--initial", "prolate", "--no-container"]
     else:
@@ -187,15 +198,19 @@ def fenics_command(case: str, level: int, finish: str, out: str) -> list[str]:
     return cmd
 
 
-def run_fenics(case: str, level: int, finish: str, workdir: str) -> dict:
-    """One fenics_membrane run: its summary's energies and counts, CPU and wall of the process."""
-    out = os.path.join(workdir, f"fenics_{case}_L{level}_{finish}")
+def run_fenics(case: str, level: int, finish: str, workdir: str, coarse: int | None = None) -> dict:
+    """One fenics_membrane run: its summary's energies and counts, CPU and wall of the process.
+
+    ``coarse``: grown on that level, refined to ``level`` (variant ``newton, grown L−d``).
+    """
+    tag = finish if coarse is None else f"{finish}_from{coarse}"
+    out = os.path.join(workdir, f"fenics_{case}_L{level}_{tag}")
     os.makedirs(out, exist_ok=True)
     env_path = os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     os.environ["PYTHONPATH"] = env_path
-    t = run_timed(fenics_command(case, level, finish, out), os.path.join(out, "run.log"))
+    t = run_timed(fenics_command(case, level, finish, out, coarse), os.path.join(out, "run.log"))
     if t["rc"] != 0:
-        raise RuntimeError(f"fenics {case} L{level} {finish} failed:\n{t['stderr'][-2000:]}")
+        raise RuntimeError(f"fenics {case} L{level} {tag} failed:\n{t['stderr'][-2000:]}")
     with open(os.path.join(out, "summary.json")) as f:
         s = json.load(f)
     keys = (
@@ -209,16 +224,30 @@ def run_fenics(case: str, level: int, finish: str, workdir: str) -> dict:
         "wall_s",
         "stepping_s",
         "max_radius",
+        "coarse_level",
+        "grown_level",
+        "refine_s",
+        "e_b_error",
     )
     row = {k: s.get(k) for k in keys}
+    row["levels"] = [
+        {k: r[k] for k in ("level", "factorisations", "solver", "e_b")}
+        for r in s.get("levels") or []
+    ]
+    variant = finish if coarse is None else f"{finish}, grown L−{level - coarse}"
     row.update(
         code="fenics",
-        variant=finish,
+        variant=variant,
         level=level,
         out=out,
         **{k: t[k] for k in ("wall", "cpu", "maxrss_mb", "load_before", "load_after")},
     )
     return row
+
+
+def coarse_runs(levels, drops, coarsest: int) -> list[tuple[int, int]]:
+    """(level L, coarse level L − d) of the coarse-level rows: d = 1, 2, …, none below coarsest."""
+    return [(L, L - d) for d in drops for L in levels if coarsest <= L - d]
 
 
 def find_evolver() -> str | None:
@@ -361,6 +390,14 @@ def run_case(case, a, exe, workdir) -> dict:
                 f"cpu {r['cpu']:.1f}s wall {r['wall']:.1f}s load {r['load_after']:.1f}",
                 flush=True,
             )
+    for L, K in coarse_runs(a.fenics_levels, a.coarse_drops, a.coarse_from):
+        r = run_fenics(case, L, "newton", workdir, coarse=K)
+        fen.append(r)
+        print(
+            f"  fenics L{L} grown on {r['grown_level']}: N {r['n_vertices']} e_b {r['e_b']:.8f} "
+            f"cpu {r['cpu']:.1f}s wall {r['wall']:.1f}s load {r['load_after']:.1f}",
+            flush=True,
+        )
     evo = []
     if exe is not None:
         start_dir = None
@@ -431,11 +468,13 @@ def loglog_at(points: list[tuple[float, float]], err: float) -> tuple[float, boo
 
     Returns:
         (CPU, factor): factor 1 inside the range of ``points``, else the ratio of ``err`` to the
-        nearest end (≥ 1), the end segment being extended.
+        nearest end (≥ 1), the end segment being extended; a single point answers only at its
+        own err (within 5 %; elsewhere the factor is inf).
     """
     pts = sorted(points)
-    if len(pts) == 1:
-        return pts[0][1], max(err / pts[0][0], pts[0][0] / err)
+    if len(pts) == 1:  # no line: only its own err (a constant CPU would be a guess)
+        far = max(err / pts[0][0], pts[0][0] / err)
+        return pts[0][1], far if far <= 1.05 else math.inf
     lx = [math.log(p[0]) for p in pts]
     ly = [math.log(p[1]) for p in pts]
     e = math.log(err)
@@ -481,8 +520,12 @@ def print_case(case: str, res: dict) -> None:
         )
     for r in fen:
         it = f" + {r['newton_iterations']} Newton" if r.get("newton_iterations") else ""
+        name = f"{r['variant']} L{r['level']}"
+        if r.get("coarse_level") is not None:
+            it += coarse_note(r)
+            name = f"newton L{r['level']} grown on L{r['grown_level']}"
         print(
-            f"| fenics {r['variant']} L{r['level']} | {r['n_vertices']} | {r['e_b']:.6f} "
+            f"| fenics {name} | {r['n_vertices']} | {r['e_b']:.6f} "
             f"| {r['e_b'] / ref['e_b'] - 1:+.2e} | {r['e_total'] / ref['e_total'] - 1:+.2e} "
             f"| {r['cpu']:.1f} | {r['wall']:.1f} | {r['load_after']:.1f} "
             f"| {r['n_steps']} steps{it} |"
@@ -494,19 +537,13 @@ def print_case(case: str, res: dict) -> None:
         f"extrapolated at most {MAX_EXTRAP:g}× in err, marked ×f; ratio > 1: fenics cheaper):\n"
     )
     variants = _variants(fen)
-    print("| err | Evolver CPU s | " + "".join(f"fenics {v} CPU s | ratio | " for v in variants))
-    print("|---|---|" + "---|---|" * len(variants))
     lines = {"Evolver": asymptotic_points(evo, ref)}
     lines |= {v: asymptotic_points([r for r in fen if r["variant"] == v], ref) for v in variants}
     errs = {f"{e:.2e}": e for pts in lines.values() for e, _ in pts}
-    for e in sorted(errs.values()):
-        ce, xe = loglog_at(lines["Evolver"], e)
-        cells = [f"{e:.1e}", _cpu_cell(ce, xe)]
-        for v in variants:
-            cf, xf = loglog_at(lines[v], e)
-            ok = xe <= MAX_EXTRAP and xf <= MAX_EXTRAP
-            cells += [_cpu_cell(cf, xf), f"{ce / cf:.2f}" if ok else "—"]
-        print("| " + " | ".join(cells) + " |")
+    print_equal_accuracy(sorted(errs.values()), lines, variants)
+    if TARGET_ERRS.get(case):
+        print("\nAt the target errors (the same lines):\n")
+        print_equal_accuracy(TARGET_ERRS[case], lines, variants)
     print()
     re_ = richardson(evo, ref)
     for v in _variants(fen):
@@ -517,6 +554,29 @@ def print_case(case: str, res: dict) -> None:
                 f"fenics {v} {rf['n']} err {rf['err']:.1e} in {rf['cpu']:.1f} s; "
                 f"CPU ratio {re_['cpu'] / rf['cpu']:.2f}"
             )
+
+
+def print_equal_accuracy(errs, lines: dict, variants: list[str]) -> None:
+    """One row per err: Evolver's CPU and each fenics variant's, read off their log–log lines."""
+    print("| err | Evolver CPU s | " + "".join(f"fenics {v} CPU s | ratio | " for v in variants))
+    print("|---|---|" + "---|---|" * len(variants))
+    for e in errs:
+        ce, xe = loglog_at(lines["Evolver"], e)
+        cells = [f"{e:.1e}", _cpu_cell(ce, xe)]
+        for v in variants:
+            cf, xf = loglog_at(lines[v], e)
+            ok = xe <= MAX_EXTRAP and xf <= MAX_EXTRAP
+            cells += [_cpu_cell(cf, xf), f"{ce / cf:.2f}" if ok else "—"]
+        print("| " + " | ".join(cells) + " |")
+
+
+def coarse_note(r: dict) -> str:
+    """'; finer levels LDLᵀ a+b' of a coarse-level row (the flow's name where it relaxed one)."""
+    fine = [
+        str(lv["factorisations"]) if lv["solver"].startswith("newton") else lv["solver"]
+        for lv in r["levels"][1:]
+    ]
+    return f"; finer levels LDLᵀ {'+'.join(fine) or '—'}"
 
 
 def _cpu_cell(cpu: float, outside: float) -> str:
@@ -582,6 +642,16 @@ def parse_args(argv=None):
         choices=("flow", "newton"),
         default=["flow", "newton"],
         help="fenics_membrane --finish variants",
+    )
+    ap.add_argument(
+        "--coarse-drops",
+        type=int,
+        nargs="*",
+        default=[1, 2],
+        help="also fenics runs grown on level L − d (--coarse-level) and refined, each d",
+    )
+    ap.add_argument(
+        "--coarse-from", type=int, default=3, help="grow coarse-level rows on no level below this"
     )
     ap.add_argument("--workdir", default=os.path.join(tempfile.gettempdir(), "bench_evolver"))
     ap.add_argument("--json", help="write the results here")
