@@ -96,12 +96,15 @@ def case_params(case: str, level: int, out: str, tol: float) -> RunParams:
 def flow(case: str, level: int, tol: float) -> dict:
     """One flow run: its summary fields and final state (x, cells, λ)."""
     out = tempfile.mkdtemp(prefix=f"bench_newton_{case}{level}_")
+    cpu0 = time.process_time()
     s = run(case_params(case, level, out, tol), progress=False)
+    cpu = time.process_time() - cpu0
     x, cells, st, _ = read_checkpoint(out)
     return {
         "steps": s["n_steps"],
         "rejected": s["n_rejected"],
         "wall_s": s["stepping_s"],
+        "cpu_s": cpu,
         "e_b": s["e_b"],
         "e_total": s["e_total"],
         "stationarity": s["stationarity"],
@@ -139,7 +142,9 @@ def coarse(case: str, level: int, coarse_level: int, tol: float, handover: float
         .replace("initial", coarse_level=coarse_level)
         .replace("stepper", finish="newton", newton_from=handover)
     )
+    cpu0 = time.process_time()
     s = run(p, progress=False)
+    cpu = time.process_time() - cpu0
     rows = s["levels"] or []
     keys = ("level", "factorisations", "seconds", "solver")
     fine = [{k: r[k] for k in keys} for r in rows[1:]]
@@ -157,6 +162,8 @@ def coarse(case: str, level: int, coarse_level: int, tol: float, handover: float
         "refine_s": s["refine_s"] or 0.0,
         "wall_s": s["stepping_s"] + (s["refine_s"] or 0.0),
         "process_s": s["wall_s"] + (s["refine_s"] or 0.0),
+        "cpu_s": cpu,
+        "load": os.getloadavg()[0],
         "e_b": s["e_b"],
         "e_total": s["e_total"],
         "e_b_bar": s.get("e_b_error"),
@@ -187,6 +194,7 @@ def bench_case(
         if case != "contact" and coarsest <= level - d and (d == 1 or level >= 5)
     ]
     out["reference_e_b"] = reference_e_b(case)
+    out["load_after"] = os.getloadavg()[0]
     return out
 
 
@@ -244,7 +252,7 @@ def report_coarse(results: list) -> None:
     print(
         f"\n{'case':10s} {'lvl':>3s} {'grown':>5s} {'steps':>7s} {'LDLᵀ coarse':>11s} "
         f"{'LDLᵀ per finer level':>20s} {'total':>5s} {'run s':>6s} {'refine s':>8s} "
-        f"{'total s':>7s} {'e_b':>9s} {'err e_b':>9s} {'flow err':>9s} {'bar':>7s}"
+        f"{'total s':>7s} {'CPU s':>6s} {'e_b':>9s} {'err e_b':>9s} {'flow err':>9s} {'bar':>7s}"
     )
     for r, m in routes:
         e_ref = r["reference_e_b"]
@@ -257,11 +265,13 @@ def report_coarse(results: list) -> None:
             f"{r['case']:10s} {r['level']:3d} {grown:>5s} "
             f"{m['flow_steps']:>4d}+{m['newton_iterations']:<2d} {m['coarse_factorisations']:11d} "
             f"{per:>20s} {m['factorisations']:5d} {m['run_s']:6.2f} {m['refine_s']:8.2f} "
-            f"{m['wall_s']:7.2f} {m['e_b']:9.6f} {err:+9.2e} {flow_err:+9.2e} {bar}"
+            f"{m['wall_s']:7.2f} {m['cpu_s']:6.2f} {m['e_b']:9.6f} {err:+9.2e} {flow_err:+9.2e} "
+            f"{bar}"
         )
     print(
         "(grown *: grown again finer than asked; run s: stepping on the grown level; "
-        "L:flow: the flow relaxed level L, its steps not counted)"
+        "L:flow: the flow relaxed level L, its steps not counted; CPU s: the whole run(), "
+        "set-up included)"
     )
 
 
@@ -287,11 +297,13 @@ def main(argv=None) -> None:
     ap.add_argument("--json", help="write the results here")
     a = ap.parse_args(argv)
     free = [3] if a.quick else a.free_levels
+    load0 = os.getloadavg()[0]
     route = (a.tol, a.handover, tuple(a.coarse_drops), a.coarse_from)
     results = [bench_case("free", lv, *route) for lv in free]
     results += [bench_case("confined", lv, *route) for lv in a.confined_levels]
     results += [bench_case("contact", lv, *route) for lv in a.contact_levels]
     report(results)
+    print(f"\nload average {load0:.2f} at start, {os.getloadavg()[0]:.2f} at end")
     if a.json:
         with open(a.json, "w") as f:
             json.dump(results, f, indent=1)
