@@ -13,7 +13,7 @@ Problems (e_b = E/8π with E = ∫2H² dA, C0 = 0; e_total adds the wall, both /
     apt-get install -y evolver-nox        # binaries: /usr/bin/evolver-nox-{d,ld,q}
     export XDG_CACHE_HOME=$PWD/.cache OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
     B=benchmarks/bench_evolver.py
-    nice -n 5 .venv/bin/python $B --json results/evolver.json   # both cases, ~10 min CPU
+    nice -n 5 .venv/bin/python $B --json results/evolver.json   # both cases, ~13 min CPU
     .venv/bin/python $B --cases free --fenics-levels 4 5 --targets 2562 10242
     .venv/bin/python $B --report results/evolver.json           # the tables again
     .venv/bin/python $B --write-only DIR                         # datafiles + scripts only
@@ -57,13 +57,15 @@ times and the load average beside them. Run one process at a time.
 Accuracy and cost
 -----------------
 err = |e_b/e_b* − 1| for every row. "Equal accuracy": each code's (err, CPU) points, reduced
-to their Pareto front (a run that a cheaper run beats in err is dropped: an error that crosses
-zero between resolutions is luck, not accuracy), joined piecewise linearly in log–log; at every
+to the tail of its convergence (from the finest run down, while the error grows by at least
+``MIN_FALL`` = 1.5× per coarser run with the same sign: an error that crosses zero between
+resolutions is luck, not accuracy), joined piecewise linearly in log–log; at every
 measured err of either code the other code's CPU is read off that line (``extrap`` where the
 err lies outside the front's range: the end segment is extended; a single point gives no
 line and answers only at its own err). Ratio = CPU_Evolver / CPU_fenics (> 1: fenics_membrane
 cheaper). The same lines are read at the errors of the speed targets (``TARGET_ERRS``: free
-3·10⁻⁴ and 10⁻⁴, confined 2·10⁻³).
+3·10⁻⁴ and 10⁻⁴, confined 2·10⁻³), beside the CPU of each code's cheapest measured run with
+at most that error (no line, no extrapolation: a run that meets the target).
 "Richardson": e* ≈ (4 e(N) − e(N/4))/3 from each code's two finest resolutions (both O(h²),
 h ~ N^-1/2), costing both runs.
 """
@@ -93,6 +95,7 @@ CASES = {
 }
 CONFINED_START_LEVEL = 3
 MAX_EXTRAP = 4.0  # equal accuracy: err at most this factor outside a code's measured range
+MIN_FALL = 1.5  # a coarser run joins a code's line if its error is at least this × the finer's
 #: relative e_b errors of the speed targets: free 0.03 % (≥ 3×) and 10⁻⁴ (≥ 10×), confined 0.2 %
 TARGET_ERRS = {"free": (3e-4, 1e-4), "confined": (2e-3,)}
 AXISYM_RESULTS = os.path.join(ROOT, "validation", "axisym", "results.json")
@@ -451,13 +454,15 @@ def asymptotic_points(rows: list[dict], ref: dict) -> list[tuple[float, float]]:
     """(err, CPU) of the finest run and of each coarser one while err grows with the same sign.
 
     The monotone tail of the convergence: a coarser run whose error is smaller than a finer
-    one's, or of the other sign (the error crossed zero in between), is pre-asymptotic luck.
+    one's, or of the other sign (the error crossed zero in between), is pre-asymptotic luck;
+    one whose error is less than ``MIN_FALL`` times the finer one's is no convergence to
+    extrapolate along (O(h²) gives 4× per level).
     """
     rows = sorted(rows, key=lambda r: -r["n_vertices"])
     keep = rows[:1]
     for r in rows[1:]:
         d, d_prev = r["e_b"] - ref["e_b"], keep[-1]["e_b"] - ref["e_b"]
-        if abs(d) <= abs(d_prev) or d * d_prev <= 0:
+        if abs(d) < MIN_FALL * abs(d_prev) or d * d_prev <= 0:
             break
         keep.append(r)
     return sorted((rel_err(r, ref), r["cpu"]) for r in keep)
@@ -544,6 +549,7 @@ def print_case(case: str, res: dict) -> None:
     if TARGET_ERRS.get(case):
         print("\nAt the target errors (the same lines):\n")
         print_equal_accuracy(TARGET_ERRS[case], lines, variants)
+        print_cheapest(TARGET_ERRS[case], ref, evo, fen, variants)
     print()
     re_ = richardson(evo, ref)
     for v in _variants(fen):
@@ -567,6 +573,23 @@ def print_equal_accuracy(errs, lines: dict, variants: list[str]) -> None:
             cf, xf = loglog_at(lines[v], e)
             ok = xe <= MAX_EXTRAP and xf <= MAX_EXTRAP
             cells += [_cpu_cell(cf, xf), f"{ce / cf:.2f}" if ok else "—"]
+        print("| " + " | ".join(cells) + " |")
+
+
+def print_cheapest(errs, ref: dict, evo: list[dict], fen: list[dict], variants) -> None:
+    """Per err: the CPU of each code's cheapest measured run with at most that error."""
+    groups = {"Evolver": evo} | {
+        f"fenics {v}": [r for r in fen if r["variant"] == v] for v in variants
+    }
+    print("\nThe cheapest measured run with at most that error (N, CPU s; —: none):\n")
+    print("| err | " + " | ".join(groups) + " |")
+    print("|---|" + "---|" * len(groups))
+    for e in errs:
+        cells = [f"{e:.1e}"]
+        for rows in groups.values():
+            ok = [r for r in rows if rel_err(r, ref) <= e]
+            best = min(ok, key=lambda r: r["cpu"]) if ok else None
+            cells.append(f"{best['n_vertices']}, {best['cpu']:.1f}" if best else "—")
         print("| " + " | ".join(cells) + " |")
 
 
