@@ -31,12 +31,13 @@ from mpi4py import MPI
 from .analysis import indicator
 from .analysis.error_estimate import richardson
 from .errors import DivergenceError, SolverError
+from .finish import stability_record
 from .geometry import surface
 from .geometry.remesh import refine_uniform, smooth_tangential
 from .model.bending import DiscreteModel
 from .model.hessian import bending_energy
 from .model.mesh import MembraneMesh
-from .solve.newton import NewtonParams, constrained_stability, newton_relax
+from .solve.newton import NewtonParams, newton_relax
 from .solve.remesh_policy import RemeshParams, RemeshPolicy
 from .solve.solver import LinearSolver
 from .solve.stepper import Stepper, StepState
@@ -374,14 +375,8 @@ def finest_result(prep, rel, level: Level, run_level: Level):
 
 def level_stability(p, x, cells, lam, penalties) -> dict | None:
     """``Stability.to_json()`` of a relaxed level x (N,3) with multipliers lam (None: failed)."""
-    try:
-        st = constrained_stability(x, cells, p.target.area, p.target.volume, penalties, lam)
-    except (SolverError, ArithmeticError, RuntimeError) as e:  # ARPACK: RuntimeError
-        log.warning("no stability of the refined state: %s", e)
-        return None
-    if st.negative:
-        log.warning("the refined state is a saddle: %d negative directions", st.negative)
-    return st.to_json()
+    area, volume = p.target.area, p.target.volume
+    return stability_record(x, cells, area, volume, penalties, lam, "the refined state")
 
 
 # ---------------------------------------------------------------- adaptive meshes

@@ -104,13 +104,23 @@ def newton_finish(prep: Prepared, x, state: StepState) -> tuple[np.ndarray | Non
 def final_stability(problem: tuple, res: NewtonResult) -> dict | None:
     """``constrained_stability`` of Newton's converged state (None, logged, if it fails)."""
     _, cells, area, volume, terms = problem
+    return stability_record(res.x, cells, area, volume, terms, res.multipliers)
+
+
+def stability_record(
+    x, cells, area, volume, terms, lam, what: str = "the final state"
+) -> dict | None:
+    """``constrained_stability(...).to_json()`` of x (N,3) with multipliers lam; None if it fails.
+
+    A failure and a saddle are logged, naming ``what``.
+    """
     try:
-        stability = constrained_stability(res.x, cells, area, volume, terms, res.multipliers)
+        stability = constrained_stability(x, cells, area, volume, terms, lam)
     except (SolverError, ArithmeticError, RuntimeError) as e:  # ARPACK: RuntimeError
-        log.warning("no stability of the final state: %s", e)
+        log.warning("no stability of %s: %s", what, e)
         return None
     if stability.negative:
-        log.warning("the final state is a saddle: %d negative directions", stability.negative)
+        log.warning("%s is a saddle: %d negative directions", what, stability.negative)
     return stability.to_json()
 
 
