@@ -53,6 +53,23 @@ def unrefined(summary) -> str | None:
     return None
 
 
+def resumed_params(p, restart: str | None):
+    """``p`` with the ``coarse_level`` of the checkpoint a run restarts from.
+
+    A run that grew again one level finer (``regrow``) checkpoints that level's state under its
+    own coarse level; resumed with the caller's, it would refine the finer state once too often.
+    """
+    if not restart or p.initial.coarse_level is None:
+        return p
+    from .io import read_checkpoint
+
+    saved = read_checkpoint(restart)[3].get("initial", {}).get("coarse_level")
+    if saved == p.initial.coarse_level:
+        return p
+    log.info("restart: the checkpoint grew on level %s; refining from there", saved)
+    return p.replace("initial", coarse_level=saved)
+
+
 def with_refinement(prep, rel, summary):
     """(prep, rel, summary) of a run on ``initial.coarse_level`` refined up to ``initial.level``.
 

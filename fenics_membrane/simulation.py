@@ -574,13 +574,14 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
     t_start = time.perf_counter()
     comm = MPI.COMM_WORLD if comm is None else comm
     with owned_run_dir(p.output.out, comm):
-        prep = prepare(p, restart, comm, t_start)
+        from .multilevel import resumed_params, with_refinement  # imports this module
+
+        prep = prepare(resumed_params(p, restart), restart, comm, t_start)
         rel = relax(prep, restart, progress)
         summary = summarise(prep, rel)
         if summary is None:
             return comm.bcast(None, root=0)
         from .accuracy import with_adaptation, with_error_bar  # imports this module
-        from .multilevel import with_refinement
 
         prep, rel, summary = with_refinement(prep, rel, summary)
         rel, summary = with_adaptation(prep, rel, summary)

@@ -110,3 +110,17 @@ def test_a_level_that_does_not_refine_grows_again_one_level_finer(tmp_path, monk
     assert written["n_vertices"] == 2562 and s["valid"]
     assert abs(s["e_b"] - FREE_NU08) <= s["e_b_error"]
     assert "growing again on level 3" in caplog.text
+
+
+def test_a_restart_refines_from_the_level_its_checkpoint_grew_on(tmp_path):
+    from fenics_membrane.geometry import surface
+    from fenics_membrane.io import write_checkpoint
+    from fenics_membrane.multilevel import resumed_params
+
+    x, cells = surface.icosphere(3)
+    asked = RunParams().replace("initial", level=5, coarse_level=2)
+    for saved in (3, None):  # regrown on level 3; regrown on level 5 itself: the plain run
+        grown = asked.replace("initial", coarse_level=saved)
+        write_checkpoint(str(tmp_path / "checkpoint.npz"), x, cells, {}, grown.to_dict())
+        assert resumed_params(asked, str(tmp_path)).initial.coarse_level == saved
+    assert resumed_params(asked, None) is asked
