@@ -35,12 +35,13 @@ every run.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import subprocess
 import sys
 import time
+
+from provenance import provenance
 
 from fenics_membrane.studies.sweep import case_name
 from fenics_membrane.studies.table1 import TABLE1_CASES, TABLE1_PROTOCOL
@@ -70,22 +71,6 @@ def protocol_flags(error_bar: bool) -> list[str]:
     if error_bar and TABLE1_PROTOCOL.get("output", {}).get("error_bar"):
         flags.append("--error-bar")
     return flags
-
-
-def provenance() -> dict:
-    """Git HEAD of the checkout and a hash of the package's uncommitted changes (None if clean)."""
-    try:
-        head = subprocess.run(
-            ["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-        ).stdout.strip()
-        diff = subprocess.run(
-            ["git", "-C", ROOT, "diff", "HEAD", "--", "fenics_membrane"],
-            capture_output=True,
-            text=True,
-        ).stdout
-    except OSError:
-        return {"head": "?", "dirty": None}
-    return {"head": head, "dirty": hashlib.sha1(diff.encode()).hexdigest()[:10] if diff else None}
 
 
 def run_once(case: tuple, level: int, finish: str, out: str, tol: float, flags: list) -> dict:

@@ -38,6 +38,7 @@ import sys
 import tempfile
 import time
 
+from provenance import provenance
 from step_timers import install_step_timers
 
 TARGETS = (
@@ -148,25 +149,6 @@ def worker(level: int, out: str, max_steps: int) -> dict:
         "status": s["status"],
         "code": provenance(),
     }
-
-
-def provenance() -> dict:
-    """Git HEAD of the checkout and a hash of the package's uncommitted changes (None if clean)."""
-    import hashlib
-
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    try:
-        head = subprocess.run(
-            ["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-        ).stdout.strip()
-        diff = subprocess.run(
-            ["git", "-C", root, "diff", "HEAD", "--", "fenics_membrane"],
-            capture_output=True,
-            text=True,
-        ).stdout
-    except OSError:
-        return {"head": "?", "dirty": None}
-    return {"head": head, "dirty": hashlib.sha1(diff.encode()).hexdigest()[:10] if diff else None}
 
 
 def fit_exponent(ns, ts):
