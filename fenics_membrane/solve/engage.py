@@ -39,10 +39,6 @@ log = logging.getLogger(__name__)
 
 REMESH_ANGLE_DEG = 12.0  # remeshing, once on, below this angle (the phase-diagram protocol's)
 CLEAR_GAP = 1.0  # a state to go back to: no facing pair within this many d̂
-#: the gap probe runs once a vertex has moved PROBE_MOVE·d̂ since the last probe, or after
-#: PROBE_EVERY steps; a crossing in between is caught at the next probe (the run then goes back
-#: to an earlier open state). Every step cost a third of a free level-5 flow's stepping.
-PROBE_MOVE, PROBE_EVERY = 0.5, 10
 
 
 @dataclass
@@ -98,7 +94,6 @@ class AutoEngage:
         # the states to go back to: open gaps (contact), every angle >= REMESH_ANGLE_DEG (remesh)
         self.snapshots: dict[str, Snapshot] = {}
         self.clock = 0  # observations so far (a snapshot's time; steps repeat after going back)
-        self.probed: tuple[np.ndarray, int] | None = None  # positions and clock of the last probe
         self.on_change = on_change
 
     @property
@@ -147,20 +142,8 @@ class AutoEngage:
         return None if snap is None else snap.x.copy()
 
     # ------------------------------------------------------------------ self-contact
-    def _probe_due(self, x) -> bool:
-        """Whether to probe the gaps at x (N,3): moved PROBE_MOVE·d̂, PROBE_EVERY steps, remeshed."""
-        if self.probed is None or len(self.probed[0]) != len(x):
-            return True
-        x0, clock = self.probed
-        if self.clock - clock >= PROBE_EVERY:
-            return True
-        return float(np.max(np.linalg.norm(x - x0, axis=1))) >= PROBE_MOVE * self.probe.dhat
-
     def _watch_contact(self, stepper: Stepper, x, state: StepState) -> np.ndarray:
         cells = stepper.cells
-        if not self._probe_due(x):
-            return x
-        self.probed = (np.array(x, float), self.clock)
         if self.probe.smallest_gap(x, cells) >= 1.0:  # the barrier would be zero here
             self._keep("contact", stepper, x, state)
             return x
