@@ -716,8 +716,22 @@ def main(argv=None) -> int:
     if a.json:
         os.makedirs(os.path.dirname(os.path.abspath(a.json)), exist_ok=True)
         with open(a.json, "w") as f:
-            json.dump(data, f, indent=1)
+            json.dump(relative_run_dirs(data, a.workdir), f, indent=1)
     return 0
+
+
+def relative_run_dirs(data, workdir: str):
+    """``data`` with every run directory ("out") relative to ``workdir``: no machine paths."""
+    if isinstance(data, dict):
+        return {
+            k: os.path.relpath(v, workdir)
+            if k == "out" and isinstance(v, str)
+            else relative_run_dirs(v, workdir)
+            for k, v in data.items()
+        }
+    if isinstance(data, list):
+        return [relative_run_dirs(v, workdir) for v in data]
+    return data
 
 
 if __name__ == "__main__":
