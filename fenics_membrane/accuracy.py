@@ -31,7 +31,7 @@ from mpi4py import MPI
 from .analysis import indicator
 from .analysis.error_estimate import richardson
 from .errors import DivergenceError, SolverError
-from .finish import stability_record
+from .finish import NewtonFinish, stability_record
 from .geometry import surface
 from .geometry.remesh import refine_uniform, smooth_tangential
 from .model.bending import DiscreteModel
@@ -48,6 +48,9 @@ log = logging.getLogger(__name__)
 FINE_TOL = 1e-6
 #: Newton–KKT iterations allowed at a refined level
 FINE_MAX_ITERATIONS = 30
+#: a refined level's last Newton–KKT try: tangential smoothing after every FAR_SMOOTH_EVERY-th
+#: step while the stationarity is above FAR_SMOOTH_UNTIL (κ/R³), at most FAR_MAX_ITERATIONS
+FAR_SMOOTH_EVERY, FAR_SMOOTH_UNTIL, FAR_MAX_ITERATIONS = 3, 1.0, 80
 #: ``run --accuracy``: at most this many refinements beyond the run's own mesh
 MAX_REFINEMENTS = 3
 #: ``run --adapt``: smallest angle the adapted mesh aims at (degrees), remesh passes per cycle,
@@ -59,8 +62,9 @@ ADAPT_MIN_ANGLE_DEG, ADAPT_PASSES, ADAPT_FLIP_DIHEDRAL_DEG = 25.0, 16, 30.0
 class Level:
     """One relaxed level: x (N,3), cells (T,3), e_b, e_total (8πκ), multipliers, how solved.
 
-    ``solver``: "run", "newton", "newton (flat midpoints)" or "flow"; ``stationarity`` (κ/R³);
-    ``factorisations``: LDLᵀ factorisations of its Newton–KKT (0: not Newton).
+    ``solver``: "run", "newton", "newton (flat midpoints)", "newton (smoothed while far)" or
+    "flow"; ``stationarity`` (κ/R³); ``factorisations``, ``iterations``: LDLᵀ factorisations
+    and iterations of its Newton–KKT (0: not Newton).
     """
 
     x: np.ndarray
@@ -72,6 +76,7 @@ class Level:
     solver: str = "run"
     seconds: float = 0.0
     factorisations: int = 0
+    iterations: int = 0
 
 
 @dataclass(frozen=True)
@@ -115,32 +120,50 @@ def level_energies(x, cells, penalties) -> tuple[float, float]:
 
 
 def newton_level(
-    x, cells, area, volume, penalties, solver="newton", smooth_passes: int = 0
+    x,
+    cells,
+    area,
+    volume,
+    penalties,
+    solver="newton",
+    smooth_passes: int = 0,
+    smooth_while_far: bool = False,
 ) -> Level:
     """The state x (N,3), cells (T,3) relaxed by Newton–KKT at A*, V* to ``FINE_TOL``.
 
     ``smooth_passes`` > 0: then that many tangential smoothing passes
     (``remesh.smooth_tangential``) and Newton–KKT again, which repairs the slivers that
     Newton's normal steps from a refined mesh leave (docs/design/multilevel.md).
+    ``smooth_while_far``: smooth during the iterations too, after every ``FAR_SMOOTH_EVERY``-th
+    step while the stationarity is above ``FAR_SMOOTH_UNTIL`` (for a start far from the level's
+    equilibrium, where normal steps alone make slivers before they converge).
     Raises DivergenceError (not converged, or the line search failed) or SolverError.
     """
     t0 = time.perf_counter()
     params = NewtonParams(tol=FINE_TOL, max_iterations=FINE_MAX_ITERATIONS)
+    if smooth_while_far:
+        params = dataclasses.replace(
+            params,
+            max_iterations=FAR_MAX_ITERATIONS,
+            smooth_every=FAR_SMOOTH_EVERY,
+            smooth_until=FAR_SMOOTH_UNTIL,
+        )
     res = newton_relax(x, cells, area, volume, penalties, None, params)
-    factorisations = res.factorisations
+    factorisations, iterations = res.factorisations, len(res.history) - 1
     if res.converged and smooth_passes:
         xs = res.x
         for _ in range(smooth_passes):
             xs = smooth_tangential(xs, cells)[0]
         res = newton_relax(xs, cells, area, volume, penalties, res.multipliers, params)
         factorisations += res.factorisations
+        iterations += len(res.history) - 1
     last = res.history[-1].stationarity
     if not res.converged:
         raise DivergenceError(f"Newton–KKT not converged (stationarity {last:.2e})")
     e_b, e_total = level_energies(res.x, cells, penalties)
     seconds = time.perf_counter() - t0
     lam = res.multipliers
-    return Level(res.x, cells, e_b, e_total, lam, last, solver, seconds, factorisations)
+    return Level(res.x, cells, e_b, e_total, lam, last, solver, seconds, factorisations, iterations)
 
 
 def flow_level(x, cells, target, penalties, stepper_params, solver_params) -> Level:
@@ -180,13 +203,15 @@ def relax_refined(
     """The level ``coarse`` refined once and relaxed: Newton from ``refine(x, cells, curved)``.
 
     Newton–KKT from the curved refinement; if it fails, from the flat one (the coarse surface
-    itself: no vertex pushed into the wall); then the flow from the curved one (unless ``flow``
-    is None). ``newton(x, cells, solver_name)``, ``flow(x, cells)`` → Level;
+    itself: no vertex pushed into the wall); then from the curved one smoothing while far
+    (``newton_level``); then the flow from the curved one (unless ``flow`` is None).
+    ``newton(x, cells, solver_name, smooth_while_far)``, ``flow(x, cells)`` → Level;
     ``refine(x, cells, curved)`` → (x, cells).
     """
     tries = [
-        (True, lambda x, c: newton(x, c, "newton")),
-        (False, lambda x, c: newton(x, c, "newton (flat midpoints)")),
+        (True, lambda x, c: newton(x, c, "newton", False)),
+        (False, lambda x, c: newton(x, c, "newton (flat midpoints)", False)),
+        (True, lambda x, c: newton(x, c, "newton (smoothed while far)", True)),
     ]
     if flow is not None:
         tries.append((True, flow))
@@ -298,9 +323,12 @@ def level_relaxer(
             return sim.refined_start(x, cells, 1, p.contact)
         return refine_uniform(x, cells, 1, curved=False)
 
-    def newton(x, cells, name):
+    def newton(x, cells, name, smooth_while_far):
         terms = terms_at(x, cells)
-        return newton_level(x, cells, p.target.area, p.target.volume, terms, name, smooth_passes)
+        target = p.target
+        return newton_level(
+            x, cells, target.area, target.volume, terms, name, smooth_passes, smooth_while_far
+        )
 
     def flow(x, cells):
         return flow_level(x, cells, p.target, terms_at(x, cells), p.stepper, p.solver)
@@ -355,6 +383,10 @@ def finest_result(prep, rel, level: Level, run_level: Level):
     )
     terms = sim.penalty_terms(prep.p, state.contact_h)[0]
     newton = rel.newton
+    if newton is None and level.solver.startswith("newton"):  # a flow-finished run
+        newton = NewtonFinish(
+            level.iterations, level.factorisations, [], True, level.seconds
+        )  # the Newton–KKT of the finest level
     if newton is not None:  # the stability of this level, not of the run's
         terms_at = scaled_terms(prep.p, run_level.x, run_level.cells, rel.state.contact_h)
         stability = level_stability(prep.p, x, cells, lam, terms_at(x, cells))

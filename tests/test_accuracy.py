@@ -71,15 +71,15 @@ def test_a_run_without_an_error_bar_says_why(tmp_path):
     assert written["e_b_error"] is None and written["e_b_extrapolated"] is None
 
 
-def test_the_refined_level_falls_back_from_curved_newton_to_flat_newton_to_the_flow():
+def test_the_refined_level_falls_back_from_curved_to_flat_to_smoothed_newton_to_the_flow():
     calls = []
 
     def refine(x, cells, curved):
         calls.append("curved" if curved else "flat")
         return surface.refine_midpoint(x, cells)
 
-    def newton(x, cells, name):
-        calls.append(name)
+    def newton(x, cells, name, smooth_while_far):
+        calls.append(name + (" +" if smooth_while_far else ""))
         raise DivergenceError("no")
 
     def flow(x, cells):
@@ -89,4 +89,13 @@ def test_the_refined_level_falls_back_from_curved_newton_to_flat_newton_to_the_f
     coarse = accuracy.Level(*surface.icosphere(1), 1.1, 1.1)
     fine = accuracy.relax_refined(coarse, refine, newton, flow)
     assert fine.solver == "flow"
-    assert calls == ["curved", "newton", "flat", "newton (flat midpoints)", "curved", "flow"]
+    assert calls == [
+        "curved",
+        "newton",
+        "flat",
+        "newton (flat midpoints)",
+        "curved",
+        "newton (smoothed while far) +",
+        "curved",
+        "flow",
+    ]

@@ -53,6 +53,14 @@ def test_a_free_run_refined_two_levels_holds_its_bar_against_the_axisymmetric_re
     assert eig != pytest.approx(coarse_eig, rel=1e-2)  # the finest level's own spectrum
 
 
+def test_a_flow_finished_run_refined_reports_the_finest_levels_newton_and_stability(tmp_path):
+    s, written = coarse_run(tmp_path, 3, 2, stepper={"finish": "flow"})
+    assert written["levels"][-1]["solver"] == "newton"
+    assert written["stability"]["kind"] == "minimum"  # the free prolate ν = 0.8 is a minimum
+    assert written["newton_converged"] and written["newton_iterations"] >= 1
+    assert written["newton_factorisations"] == written["levels"][-1]["factorisations"]
+
+
 @pytest.mark.slow
 def test_a_confined_run_refined_from_level_3_beats_the_level_4_run(tmp_path):
     """(1.2, 0.8) at level 4 grown on level 3 lies within its bar of the reference, and closer
