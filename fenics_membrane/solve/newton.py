@@ -36,7 +36,7 @@ from .. import compat
 from ..analysis.modes import azimuthal_mode
 from ..errors import DivergenceError, InputError, SolverError
 from ..geometry import surface
-from ..geometry.remesh import smooth_tangential
+from ..geometry.remesh import smallest_angle_deg, smooth_tangential
 from ..model import hessian as hs
 from .kkt import SymmetricFactor
 
@@ -58,6 +58,7 @@ class NewtonParams:
     max_displacement: float = 1.0  # largest vertex move of a step, in mean edge lengths
     armijo: float = 1e-4  # sufficient decrease of the merit functions
     min_step: float = 1e-8  # backtracking below this step length: DivergenceError
+    min_angle_deg: float = 1.0  # a step may not take the smallest triangle angle below this
     exact_jacobian: bool = True  # include D (quadratic convergence); False: WᵀHW only
     smooth_every: int = 0  # tangential smoothing after every k-th accepted step (0: never)
     smooth_until: float = 1e-3  # ... only while the stationarity is above this
@@ -67,6 +68,8 @@ class NewtonParams:
         for name in ("tol", "shift_first", "max_displacement", "armijo", "min_step"):
             if not getattr(self, name) > 0:
                 raise InputError(f"newton.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 <= self.min_angle_deg < 60:
+            raise InputError(f"newton.min_angle_deg must be in [0, 60), got {self.min_angle_deg}")
         for name in ("shift_growth", "shift_growth_first"):
             if not getattr(self, name) > 1:
                 raise InputError(f"newton.{name} must be > 1, got {getattr(self, name)}")
@@ -320,12 +323,29 @@ class NewtonKKT:
                 alpha *= t.max_step_fraction(x, alpha * d, self.cells)
         return alpha
 
+    def keeps_mesh(self, x_old, x) -> bool:
+        """Whether x (N,3) keeps every triangle's orientation at x_old and the angle floor.
+
+        The floor is min(``min_angle_deg``, the smallest angle at x_old): a step may not make a
+        sliver, whose Hessian entries grow as 1/area beyond any inertia shift up to
+        ``shift_max`` (docs/design/newton.md).
+        """
+        c = self.cells
+        n_old, n_new = surface.face_area_vectors(x_old, c), surface.face_area_vectors(x, c)
+        if not np.all(np.einsum("ij,ij->i", n_new, n_old) > 0):
+            return False
+        floor = min(self.params.min_angle_deg, smallest_angle_deg(x_old, c))
+        return smallest_angle_deg(x, c) >= floor
+
     def merit(self, p: Point, nu: np.ndarray) -> float:
         """ℓ1 merit W + Σ ν_j |c_j|."""
         return p.energy + float(np.sum(nu * np.abs(p.c)))
 
     def line_search(self, p: Point, z: np.ndarray):
-        """(new Point, α): backtracking from the bound until the ℓ1 merit or θ drops enough."""
+        """(new Point, α): backtracking from the bound until the ℓ1 merit or θ drops enough.
+
+        Only steps that keep the mesh (``keeps_mesh``: orientation, angle floor) are tried.
+        """
         n, prm = len(p.m), self.params
         psi, dlam = z[:n], np.r_[z[n:], np.zeros(2 - self.n_held)]
         d = psi[:, None] * p.omega
@@ -333,11 +353,10 @@ class NewtonKKT:
         nu = 2.0 * np.abs(lam_new) + 1.0
         phi0, theta0 = self.merit(p, nu), self.theta(p)
         slope = float(p.normal(p.grad_w) @ psi) - float(np.sum(nu * np.abs(p.c)))
-        n_old = surface.face_area_vectors(p.x, self.cells)
         alpha = self.step_bound(p.x, d)
         while alpha >= prm.min_step:
             x = p.x + alpha * d
-            if np.all(np.einsum("ij,ij->i", surface.face_area_vectors(x, self.cells), n_old) > 0):
+            if self.keeps_mesh(p.x, x):
                 q = self.point(x, p.lam + alpha * dlam)
                 if math.isfinite(q.energy) and (
                     self.merit(q, nu) <= phi0 + prm.armijo * alpha * min(slope, 0.0)

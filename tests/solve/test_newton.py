@@ -325,6 +325,7 @@ def test_newton_finishes_a_flow_in_self_contact(tmp_path):
         ("shift_growth", 1.0, "newton.shift_growth must be > 1, got 1.0"),
         ("max_iterations", -1, "newton.max_iterations must be an integer >= 0, got -1"),
         ("smooth_every", 0.5, "newton.smooth_every must be an integer >= 0, got 0.5"),
+        ("min_angle_deg", 60.0, "newton.min_angle_deg must be in [0, 60), got 60.0"),
     ],
 )
 def test_newton_params_name_the_bad_field(field, value, message):
@@ -332,3 +333,26 @@ def test_newton_params_name_the_bad_field(field, value, message):
     with pytest.raises(InputError) as e:
         NewtonParams(**{field: value})
     assert str(e.value) == message
+
+
+def test_a_step_that_makes_a_sliver_or_flips_a_triangle_does_not_keep_the_mesh():
+    """The line search's admissibility: orientation kept, smallest angle ≥ min(1°, current)."""
+    x, cells = surface.icosphere(2)
+    solver = NewtonKKT(cells, len(x), 4 * math.pi, None)
+    k = int(cells[0, 0])
+    b, c = x[cells[0, 1]], x[cells[0, 2]]
+    mid = 0.5 * (b + c)
+    sliver = x.copy()
+    sliver[k] = mid + 0.005 * (x[k] - mid)  # the apex almost on the opposite edge: angle < 1°
+    assert surface.triangle_angles_deg(sliver, cells).min() < 1.0
+    flipped = x.copy()
+    flipped[k] = mid - 0.5 * (x[k] - mid)  # through the opposite edge
+    nudged = x + 0.01 * np.random.default_rng(0).standard_normal(x.shape) * 0.1
+    assert solver.keeps_mesh(x, nudged)
+    assert not solver.keeps_mesh(x, sliver)
+    assert not solver.keeps_mesh(x, flipped)
+    # a mesh already below the floor may go on from its own smallest angle, not lower
+    assert solver.keeps_mesh(sliver, sliver)
+    assert NewtonKKT(
+        cells, len(x), 4 * math.pi, None, params=NewtonParams(min_angle_deg=0.0)
+    ).keeps_mesh(x, sliver)
