@@ -15,6 +15,7 @@ import os
 
 from ..errors import InputError
 from ..summary import Summary
+from .error_bar import energy_text
 from .options import ROUTES
 from .sweep import case_name, finite_number, invalid_reason, run_grid, saved_params
 
@@ -28,6 +29,7 @@ __all__ = [
     "POINT_COLUMNS",
     "ROUTES",
     "branch_row",
+    "branch_table_lines",
     "neighbour_of",
     "rank_states",
     "route_runs",
@@ -163,6 +165,33 @@ def _merges(head: dict, r: dict, tol: float) -> bool:
     """``r`` is the state of ``head``'s branch: same class, e_total within the merge bound."""
     bound = max(_err(head) + _err(r), tol)
     return head["shape_class"] == r["shape_class"] and abs(r["e_total"] - head["e_total"]) <= bound
+
+
+def branch_table_lines(states: list[dict]) -> list[str]:
+    """The markdown table of ranked states (``rank_states``): a line per point, a column per route.
+
+    A cell: the class and e_total ± e_total_error (bare where not estimated), the winner in
+    bold, a saddle marked; '—' and why for an invalid state; '–' a route not run there.
+    """
+    routes = list(dict.fromkeys(s["route"] for s in states))
+    by = {(s["a"], s["v"], s["route"]): s for s in states}
+    L = ["| (a, v) | " + " | ".join(routes) + " |", "|---" * (len(routes) + 1) + "|"]
+    for a, v in dict.fromkeys((s["a"], s["v"]) for s in states):
+        cells = [_branch_cell(by.get((a, v, route))) for route in routes]
+        L.append(f"| ({a:g}, {v:g}) | " + " | ".join(cells) + " |")
+    return L
+
+
+def _branch_cell(s: dict | None) -> str:
+    """One state's cell of ``branch_table_lines``."""
+    if s is None:
+        return "–"
+    if s.get("role") == "invalid":
+        return f"— ({s.get('reason') or 'no energy'})".replace("|", "\\|")
+    text = f"{s['shape_class']} {energy_text(s.get('e_total'), s.get('e_total_error'))}"
+    if s.get("role") == "saddle":
+        return text + " (saddle)"
+    return f"**{text}**" if s.get("role") == "winner" else text
 
 
 def _finished_source(run_dir: str, s: Summary | None) -> bool:

@@ -18,6 +18,7 @@ from ..errors import InputError
 from ..params import NO_FOLD_BARRIERS
 from ..summary import Summary
 from . import branches, parallel
+from .error_bar import energy_text
 from .options import CONTINUE_FACTOR, PhaseDiagramOptions, StudyResult, parse_range
 from .sweep import (
     case_name,
@@ -44,6 +45,7 @@ __all__ = [
     "phase_rows",
     "two_sphere_nu",
     "write_phase_csv",
+    "write_phase_md",
 ]
 
 # the first seven columns are the table's original ones, in this order; new ones go at the end
@@ -225,6 +227,58 @@ def phase_params(
 def write_phase_csv(rows: list[dict], path: str) -> None:
     """``phase_diagram.csv``: the rows of ``phase_rows``, the columns ``PHASE_COLUMNS``."""
     write_csv(rows, path, PHASE_COLUMNS)
+
+
+def write_phase_md(rows: list[dict], path: str, states: list[dict] | None = None) -> None:
+    """``phase_diagram.md``: each point's class and e_b ± e_b_error; the routes' states ranked.
+
+    ``rows``: those of ``phase_rows`` (with ``branches.POINT_COLUMNS`` when ranked);
+    ``states``: every route's state, ranked (``branches.rank_states``), or None (growth only).
+    """
+    L = [
+        "# Morphological phase diagram",
+        "",
+        "Class and e_b of each point's state, ± its estimated discretisation error (e_b_error) "
+        "where the run estimated one; — a state that is not a result, and why; ? a point "
+        "undecided between its two lowest branches.",
+        "",
+        *phase_table_lines(rows),
+    ]
+    if states is not None:
+        L += [
+            "",
+            "## Branches",
+            "",
+            "e_total ± e_total_error of every route's state; **bold** the point's state (the "
+            "lowest branch), the others metastable.",
+            "",
+            *branches.branch_table_lines(states),
+        ]
+    with open(path, "w") as f:
+        f.write("\n".join(L) + "\n")
+
+
+def phase_table_lines(rows: list[dict]) -> list[str]:
+    """The markdown grid of ``phase_rows``: a line per v (highest first), a column per a."""
+    a_values = sorted({r["a"] for r in rows})
+    by = {(r["a"], r["v"]): r for r in rows}
+    L = ["| v \\ a | " + " | ".join(f"{a:g}" for a in a_values) + " |"]
+    L.append("|---" * (len(a_values) + 1) + "|")
+    for v in sorted({r["v"] for r in rows}, reverse=True):
+        cells = [_phase_cell(by.get((a, v))) for a in a_values]
+        L.append(f"| {v:g} | " + " | ".join(cells) + " |")
+    return L
+
+
+def _phase_cell(r: dict | None) -> str:
+    """One point's cell of ``phase_table_lines`` ('' for a point not on the grid)."""
+    if r is None:
+        return ""
+    if not r["valid"]:
+        return f"— ({r['measured_class']}: {r['reason']})".replace("|", "\\|")
+    cls = {"axisymmetric": "axisym."}.get(r["shape_class"], r["shape_class"])
+    text = f"{cls} {energy_text(r['e_b'], r.get('e_b_error'))}"
+    return text + " ?" if r.get("undecided") else text
 
 
 def phase_rows(
@@ -555,6 +609,9 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
         overlays = _add_branch_columns(rows, *ranked)
         write_csv(rows, csv_path, PHASE_COLUMNS + branches.POINT_COLUMNS)
         files += (_write_branches(ranked[1], opts.out),)
+    md = os.path.join(opts.out, "phase_diagram.md")
+    write_phase_md(rows, md, None if ranked is None else ranked[1])
+    files += (md,)
     for r in rows:
         r["run_dir"] = run_dirs[(r["a"], r["v"])]
     try:
@@ -577,7 +634,7 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
         )
     line = (
         f"phase-diagram: {len(rows) - n_bad}/{len(rows)} points valid, {wall:.0f} s; "
-        f"{csv_path}, {png}"
+        f"{csv_path}, {md}, {png}"
     )
     return StudyResult(ok=n_bad == 0, rows=rows, files=files, message="\n".join(notes + [line]))
 

@@ -29,6 +29,7 @@ from ..errors import InputError
 from ..params import RunParams
 from ..summary import Summary
 from . import parallel
+from .error_bar import energy_text
 from .options import check_workers
 
 log = logging.getLogger(__name__)
@@ -173,13 +174,13 @@ def _worker(params: dict, out: str, comm=None, restart: str | None = None) -> Su
         s = Summary.from_json(run(p, restart=restart, progress=True, comm=comm))
         c = s.convergence
         lg.info(
-            "end: %s after %d steps, %.0f s, converged %s, e_b %.6f, stationarity %.2e, "
+            "end: %s after %d steps, %.0f s, converged %s, e_b %s, stationarity %.2e, "
             "%d self-intersections",
             c.status,
             c.n_steps,
             c.wall_s,
             c.converged,
-            s.energies.e_b,
+            energy_text(s.energies.e_b, s.energies.e_b_error, ".6f", "-"),
             c.stationarity,
             s.contact.self_intersections,
         )
@@ -228,7 +229,7 @@ def _worker_init(poll_s: float = 1.0) -> None:
 
 def _log_done(name: str, s: Summary, t0: float) -> None:
     """Log how the point ``name`` ended (``t0``: when it was submitted, for a missing wall_s)."""
-    c, e_b, n_si = s.convergence, s.energies.e_b, s.contact.self_intersections
+    c, e, n_si = s.convergence, s.energies, s.contact.self_intersections
     w = finite_number(c.wall_s)
     log.info(
         "%s: %s in %.0f s: %s, e_b %s, %s self-intersections",
@@ -236,7 +237,7 @@ def _log_done(name: str, s: Summary, t0: float) -> None:
         c.status,
         w if w is not None else time.perf_counter() - t0,
         "converged" if c.converged else "NOT converged",
-        f"{e_b:.4f}" if isinstance(e_b, (int, float)) else "-",
+        energy_text(e.e_b, e.e_b_error, ".4f", "-"),
         "?" if n_si is None else n_si,
     )
 

@@ -7,6 +7,7 @@ import os
 
 import pytest
 
+from fenics_membrane.analysis.error_estimate import plus_minus
 from fenics_membrane.errors import InputError
 from fenics_membrane.studies import branches, phase_diagram, sweep
 from fenics_membrane.studies.options import PhaseDiagramOptions
@@ -87,6 +88,27 @@ def test_states_of_one_class_within_the_error_or_the_tolerance_merge():
     assert rk["n_branches"] == 3 and rk["metastable_classes"] == "ellipsoid-like;axisymmetric"
 
 
+def test_the_branch_table_shows_e_total_with_its_error_bar_where_estimated():
+    """branches' markdown table: a line per point, a column per route; e_total ± e_total_error
+    where the state has it (the digits of ``run``), bare where not; the winner bold."""
+    states = [
+        dict(state("growth", "axisymmetric", 2.02917, 0.0012), a=1.5, v=0.7),
+        dict(state("broken", "ellipsoid-like", 2.04665), a=1.5, v=0.7),
+        dict(state("growth", "axisymmetric", 2.26764, valid=False), a=1.5, v=0.8, reason="r"),
+        dict(state("broken", "axisymmetric", 2.25582, 0.004, kind="saddle"), a=1.5, v=0.8),
+    ]
+    for pt in ((1.5, 0.7), (1.5, 0.8)):
+        branches.rank_states([s for s in states if (s["a"], s["v"]) == pt])
+    header, rule, *lines = branches.branch_table_lines(states)
+    assert header == "| (a, v) | growth | broken |" and rule == "|---|---|---|"
+    cells = [ln.strip("| ").split(" | ")[1:] for ln in lines]
+    assert cells[0] == [
+        f"**axisymmetric {plus_minus(2.02917, 0.0012)}**",
+        "ellipsoid-like 2.0467",  # no error bar: bare
+    ]
+    assert cells[1] == ["— (r)", f"axisymmetric {plus_minus(2.25582, 0.004)} (saddle)"]
+
+
 def test_the_neighbours_of_a_grid_point():
     a, v = (1.5, 1.6, 1.7), (0.7, 0.8)
     assert branches.neighbour_of((1.6, 0.7), "from_a-", a, v) == (1.5, 0.7)
@@ -142,6 +164,8 @@ def test_routes_growth_neighbours_end_to_end(tmp_path):
     assert list(table[0])[-4:] == branches.POINT_COLUMNS
     assert [r["n_branches"] for r in table] == ["0", "0"]
     assert table[0]["run_dir"] == os.path.join(str(tmp_path), "a1.2_v0.8")
+    md = (tmp_path / "phase_diagram.md").read_text()
+    assert "## Branches" in md and md.count("| — (") == 2 + 4  # no cell is a result
 
     def no_pool(*a, **k):
         raise AssertionError("a finished run was run again")

@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 
+from fenics_membrane.analysis.error_estimate import plus_minus
 from fenics_membrane.errors import InputError
 from fenics_membrane.studies import phase_diagram, sweep
 from fenics_membrane.studies.options import PhaseDiagramOptions, contact_option
@@ -275,6 +276,43 @@ def test_phase_rows_csv_synthetic(tmp_path):
     assert by[(1.2, 0.8)]["neck_aspect"] == "1.05" and by[(1.2, 0.8)]["sheets"] == "4"
 
 
+def test_the_markdown_grid_shows_e_b_with_its_error_bar_where_the_run_estimated_one(tmp_path):
+    """phase_diagram.md on synthetic summaries: e_b ± e_b_error where the summary has the
+    error (the digits of ``run``), the bare e_b where it has none, why for an invalid state."""
+    base = {"status": "finished", "converged": True, "self_intersections": 0, "e_b": 2.1}
+    summ = {
+        (1.2, 0.8): dict(base, shape_class="axisymmetric", e_b=1.97603, e_b_error=0.00031),
+        (1.5, 0.8): dict(base, shape_class="ellipsoid-like"),
+        (1.2, 0.9): dict(base, shape_class="axisymmetric", converged=False),
+    }
+    rows = phase_diagram.phase_rows({pt: Summary.from_json(s) for pt, s in summ.items()})
+    phase_diagram.write_phase_md(rows, str(tmp_path / "pd.md"))
+    grid = _md_grid((tmp_path / "pd.md").read_text())
+    assert grid["v \\ a"] == ["1.2", "1.5"]
+    assert grid["0.8"] == [f"axisym. {plus_minus(1.97603, 0.00031)}", "ellipsoid-like 2.1000"]
+    assert " ± " in grid["0.8"][0] and "±" not in grid["0.8"][1]
+    assert grid["0.9"][0].startswith("— (axisymmetric: not converged")
+    assert grid["0.9"][1] == ""  # (1.5, 0.9) is not on the grid
+    assert [k for k in grid if k[:2] == "0."] == ["0.9", "0.8"]  # highest v first
+
+
+def _md_grid(text: str) -> dict:
+    """{first cell: the other cells} of every markdown table line of ``text``."""
+    rows = [ln.strip()[1:-1].split(" | ") for ln in text.splitlines() if ln.startswith("| ")]
+    return {r[0].strip(): [c.strip() for c in r[1:]] for r in rows}
+
+
+def test_the_per_point_log_line_shows_e_b_with_its_error_bar(caplog):
+    """The sweep's line per finished point: e_b ± e_b_error when known, bare e_b otherwise."""
+    s = {"status": "finished", "converged": True, "e_b": 1.97603, "wall_s": 26.0}
+    with caplog.at_level("INFO", logger=sweep.log.name):
+        sweep._log_done("a1.2_v0.8", Summary.from_json(dict(s, e_b_error=0.00031)), 0.0)
+        sweep._log_done("a1.3_v0.8", Summary.from_json(s), 0.0)
+    with_bar, bare = caplog.messages[-2:]
+    assert f"converged, e_b {plus_minus(1.97603, 0.00031)}, " in with_bar
+    assert "converged, e_b 1.9760, " in bare and "±" not in bare
+
+
 def test_phase_params():
     p = phase_diagram.phase_params(level=2, max_steps=7)((1.5, 0.7))
     assert p.contact.enabled and p.stepper.remesh_min_angle_deg == 12 and p.stepper.max_steps == 7
@@ -310,7 +348,11 @@ def test_phase_diagram_tiny(tmp_path):
     res = phase_diagram.phase_diagram(opts)
     assert not res.ok  # 6 steps: not converged → invalid
     assert [(r["a"], r["v"]) for r in res.rows] == [(1.2, 0.8), (1.5, 0.8)]
-    assert res.files == (str(tmp_path / "phase_diagram.csv"), str(tmp_path / "phase_diagram.png"))
+    assert res.files == tuple(
+        str(tmp_path / f) for f in ("phase_diagram.csv", "phase_diagram.png", "phase_diagram.md")
+    )
+    grid = _md_grid((tmp_path / "phase_diagram.md").read_text())
+    assert [c[:3] for c in grid["0.8"]] == ["— ("] * 2  # neither state is a result
     with open(tmp_path / "phase_diagram.csv") as f:
         table = list(csv.reader(f))
     assert len(table) == 3 and table[0] == phase_diagram.PHASE_COLUMNS
