@@ -23,6 +23,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..analysis.error_estimate import plus_minus
 from ..analysis.measures import slice_frame, symmetry_axis
 from ..errors import InputError
 from ..geometry.curvature import signed_area
@@ -141,14 +142,18 @@ def _target(s: Mapping, name: str) -> float | None:
 def run_title(summary: Mapping) -> str:
     """'a=… v=…  e_b=…' of a summary (a summary.json dict or a Summary), and why it is invalid.
 
-    A quantity whose target is null (the volume of an area-only run) is left out.
+    e_b ± e_b_error where the run estimated its error bar (``plus_minus``), else 3 decimals. A
+    quantity whose target is null (the volume of an area-only run) is left out.
     """
     s = summary
     if not s:
         return ""
     held = {n: _target(s, n) for n in ("a", "v")}
     t = " ".join(f"{n}={x:g}" for n, x in held.items() if x is not None)
-    if isinstance(s.get("e_b"), (int, float)):
+    err = s.get("e_b_error")
+    if isinstance(s.get("e_b"), (int, float)) and isinstance(err, (int, float)):
+        t += f"  e_b={plus_minus(s['e_b'], err)}"
+    elif isinstance(s.get("e_b"), (int, float)):
         t += f"  e_b={s['e_b']:.3f}"
     if not s.get("valid", True):
         t += (

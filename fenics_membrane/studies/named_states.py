@@ -20,7 +20,9 @@ the symmetry-broken branch). Two stages per run (``stage_params``):
    relaxed the same way, in DIR/slit_L<L>/a…_v… and DIR/slit_closed_L<L>/a…_v… .
 
 Writes DIR/named_states.csv (``NAMED_COLUMNS``, one row per (a, v, seed) at level L),
-DIR/named_states.md (the table, the two branches' energies per point, the pictures) and per run
+DIR/named_states.md (the table, the two branches' energies per point, the pictures; e_b and
+e_total ± their two-level errors: the level-L runs have ``output.error_bar`` on, as Table 1's)
+and per run
 ``shape.png`` (3D) and ``cuts.png``: the vertical cuts across the slit-like neck (the plane
 through the axis and the neck section's short axis, ``phase_diagram.slit_azimuth``) and along
 it — the paper's Fig. 3 (c)/(d) views.
@@ -38,6 +40,7 @@ from ..analysis.measures import MEASURES
 from ..errors import InputError
 from ..summary import Summary
 from . import parallel
+from .error_bar import energy_text
 from .options import Fig3Options, StudyResult
 from .phase_diagram import phase_params, slit_azimuth
 from .sweep import case_name, finite_number, invalid_reason, is_finished, run_grid, write_csv
@@ -130,11 +133,12 @@ def stage_params(
             .replace("stepper", ramp_steps=GROWTH_RAMP_STEPS)
         )
 
-    def relax(pt, start, refine):
+    def relax(pt, start, refine):  # the final level: e_b ± its two-level error, as table1's
         return (
             grow(pt)
             .replace("initial", mesh=start, refine=refine, seed_depth=0.0, level=level)
             .replace("stepper", ramp_steps=REFINED_RAMP_STEPS if refine else 0)
+            .replace("output", error_bar=True)
         )
 
     if seed in SLIT_STARTS:
@@ -201,6 +205,8 @@ def _named_row(key: tuple, s: Summary | None, s1: Summary | None, run_dir: str |
         "shape_class": (s.shape.shape_class or "unknown") if reason is None else "invalid",
         "e_b": finite_number(s.energies.e_b),
         "e_total": finite_number(s.energies.e_total),
+        "e_b_error": finite_number(s.energies.e_b_error),
+        "e_total_error": finite_number(s.energies.e_total_error),
         "converged": bool(c.converged),
         "self_intersections": k.self_intersections,
         "valid": reason is None,
@@ -279,7 +285,8 @@ def _pictures(run_dir: str) -> None:
         run = load_run(run_dir)
         axis, az = Summary.from_json(run["summary"]).shape.axis, slit_azimuth(run)
         png = os.path.join(run_dir, "shape.png")
-        render_shape(vtu, png, 1.0, run_title(run["summary"]), axis=axis, azimuth=az)
+        title = run_title(run["summary"]) + f"   class {run['summary'].get('shape_class')}"
+        render_shape(vtu, png, 1.0, title, axis=axis, azimuth=az)
         cuts_figure(run_dir, os.path.join(run_dir, "cuts.png"))
     except Exception as e:
         log.warning("%s: shape.png or cuts.png not drawn: %s", run_dir, e)
@@ -301,7 +308,9 @@ def write_named_md(rows: list[dict], path: str, level: int, wall: float) -> None
     L += _table_lines(rows)
     L += [
         "",
-        "Invalid runs (not converged, or intersecting) have no e_b here: they are not results.",
+        "e_b and e_total ± their estimated discretisation errors (two-level: e_b_error and "
+        "e_total_error of summary.json; bare where a run has none). Invalid runs (not converged, "
+        "or intersecting) have no e_b here: they are not results.",
         "",
         "## Branches",
         "",
@@ -327,7 +336,7 @@ def _table_lines(rows: list[dict]) -> list[str]:
         sheets = r["sheets"] if r["sheets"] is not None else "—"
         L.append(
             f"| ({r['a']:g}, {r['v']:g}) | {r['seed']} | {r['shape_class']} | "
-            f"{_fmt(r['e_b'] if r['valid'] else None)} | {valid} | "
+            f"{_energy(r, 'e_b')} | {valid} | "
             f"{r['n_vertices'] or '—'} | {r['n_steps'] or '—'} | "
             f"{_fmt(r['stationarity'], '.1e')} | {_fmt(r['axisymmetry_deviation'], '.3f')} | "
             f"{_fmt(r['neck_aspect'], '.2f')} | {sheets} | {_fmt(r['contact_area'], '.3f')} | "
@@ -349,12 +358,16 @@ def _branch_lines(rows: list[dict]) -> list[str]:
         ok = [r for r in pr if r["valid"] and r.get("e_total") is not None]
         low = min(ok, key=lambda r: r["e_total"]) if ok else None
         for r in pr:
-            e_b, e_total = (r["e_b"], r.get("e_total")) if r["valid"] else (None, None)
             L.append(
                 f"| ({pt[0]:g}, {pt[1]:g}) | {label} | {r['seed']} → {r['shape_class']} | "
-                f"{_fmt(e_b)} | {_fmt(e_total)} | {'◀' if r is low else ''} |"
+                f"{_energy(r, 'e_b')} | {_energy(r, 'e_total')} | {'◀' if r is low else ''} |"
             )
     return L
+
+
+def _energy(r: dict, name: str) -> str:
+    """Row ``r``'s energy ``name`` ± its error (``name``_error) if valid, else '—'."""
+    return energy_text(r.get(name), r.get(f"{name}_error")) if r["valid"] else "—"
 
 
 def _picture_lines(rows: list[dict], base: str) -> list[str]:

@@ -6,6 +6,7 @@ The title shows the held targets a and v: a target that is null (the volume of a
 
 import pytest
 
+from fenics_membrane.analysis.error_estimate import plus_minus
 from fenics_membrane.plotting.figures import run_title
 from fenics_membrane.summary import Summary
 
@@ -36,3 +37,11 @@ def test_invalid_run_says_why():
     bad = {**BOTH, "valid": False, "converged": False, "self_intersections": 3}
     title = run_title(bad)
     assert "INVALID" in title and "not converged" in title and "3 self-int." in title
+
+
+@pytest.mark.parametrize("wrap", [dict, Summary.from_json], ids=["json", "Summary"])
+def test_e_b_carries_its_error_bar_when_the_run_estimated_one(wrap):
+    """e_b ± e_b_error by the digits ``run`` prints (``plus_minus``); 3 decimals without one."""
+    title = run_title(wrap({**BOTH, "e_b": 1.97603, "e_b_error": 0.00031}))
+    assert f"e_b={plus_minus(1.97603, 0.00031)}" in title and " ± " in title
+    assert "±" not in run_title(wrap({**BOTH, "e_b_error": None}))

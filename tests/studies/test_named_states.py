@@ -8,10 +8,12 @@ import shutil
 import numpy as np
 import pytest
 
+from fenics_membrane.analysis.error_estimate import plus_minus
 from fenics_membrane.geometry import surface
 from fenics_membrane.params import RunParams
 from fenics_membrane.simulation import initial_surface
 from fenics_membrane.studies import named_states
+from fenics_membrane.summary import Summary
 
 
 def _dent(p):
@@ -131,6 +133,52 @@ def test_branches_are_ranked_by_total_energy_not_bending_alone(tmp_path):
     assert branch[1].endswith("| ◀ |") and not any(
         b.endswith("| ◀ |") for b in (branch[0], branch[2])
     )
+
+
+# a valid run's summary.json fields (named_rows reads)
+FINISHED = {
+    "status": "finished",
+    "converged": True,
+    "self_intersections": 0,
+    "shape_class": "ellipsoid-like",
+}
+
+
+def test_the_markdown_shows_e_b_and_e_total_with_their_error_bars_where_estimated(tmp_path):
+    """named_states.md: e_b and e_total ± their errors (the digits of ``run``) for a run whose
+    summary has them, bare for one without, '—' for an invalid run, in both tables."""
+    rows = named_states.named_rows(
+        {
+            (1.6, 0.7, "dimple"): Summary.from_json(
+                dict(FINISHED, e_b=2.2446, e_b_error=0.0031, e_total=2.3, e_total_error=0.0042)
+            ),
+            (1.6, 0.7, "trough"): Summary.from_json(dict(FINISHED, e_b=2.25, e_total=2.31)),
+            (1.6, 0.7, "slit"): Summary.from_json(dict(FINISHED, converged=False)),
+        },
+        {},
+        {},
+    )
+    path = tmp_path / "named_states.md"
+    named_states.write_named_md(rows, str(path), 3, 1.0)
+    lines = path.read_text().splitlines()
+    table = [ln.split(" | ") for ln in lines if ln.startswith("| (1.6, 0.7) | dimple")]
+    assert table[0][3] == plus_minus(2.2446, 0.0031) and " ± " in table[0][3]
+    label = named_states.NAMED_STATES[(1.6, 0.7)]
+    branch = [ln.split(" | ")[3:5] for ln in lines if ln.startswith(f"| (1.6, 0.7) | {label} |")]
+    assert branch == [
+        [plus_minus(2.2446, 0.0031), plus_minus(2.3, 0.0042)],
+        ["2.2500", "2.3100"],  # no error bar: bare, as before
+        ["—", "—"],  # not converged: not a result
+    ]
+
+
+def test_the_final_level_runs_estimate_their_error_bar_the_growth_stage_does_not(tmp_path):
+    """``output.error_bar`` is on for the level-L relaxations (the results) of every branch,
+    off for the level L − 1 growth (only a start)."""
+    for seed in named_states.BRANCHES:
+        stage1, stage2 = named_states.stage_params(seed, 3, str(tmp_path))
+        assert stage2((1.6, 0.7)).output.error_bar
+        assert stage1 is None or not stage1((1.6, 0.7)).output.error_bar
 
 
 def test_slit_start_squeezes_the_neck(tmp_path):
