@@ -520,6 +520,51 @@ class SelfContact:
         pr = self.pairs(x, cells)
         return float(np.min(np.r_[pr["ds"], pr["ee"]["d"]], initial=np.inf) / self.dhat)
 
+    def clearance(self, x, cells, reach: float, facing_below: float) -> float:
+        """The smallest distance/d̂, capped at ``reach``, over the pairs that might face.
+
+        Every vertex–triangle and edge–edge pair that the search of ``pairs`` could ever see
+        on these cells (no vertex in the other's k rings, sharing no vertex) counts when it
+        faces or nearly does, c < ``facing_below``: c = min_f ν_f·ν_T over the triangles f at
+        the vertex (vertex–triangle), c = (ω_a₀ + ω_a₁)·(ω_b₀ + ω_b₁)/4 (edge–edge); facing
+        is c < 0. Fold pairs are not counted (the search of a term with ``fold_range`` 0).
+        ``AutoEngage`` turns it into a bound on later states (docs/design/auto.md).
+
+        Args:
+            x: (N,3) positions.
+            cells: (T,3) triangles.
+            reach: the search radius R/d̂ (≥ 1); farther pairs give ``reach``.
+            facing_below: the facing margin, in (0, 1].
+
+        Returns:
+            min(reach, min d/d̂) over the counted pairs, d their Euclidean distances.
+        """
+        x = np.asarray(x, float)
+        cells = np.asarray(cells, np.int64)
+        _, keys = self._setup(x, cells)
+        n, R, below = len(x), reach * self.dhat, facing_below + FACING_MARGIN
+        P = x[cells]
+        i, t = vertex_triangle_candidates(x, P, R)
+        fa = surface.face_area_vectors(x, cells)
+        nu = fa / np.linalg.norm(fa, axis=1)[:, None]
+        om = surface.vertex_normals(x, cells)
+        keep = np.abs(dot(x[i] - P[t, 0], nu[t])) < R  # the plane distance: ≤ the distance
+        i, t = i[keep], t[keep]
+        keep = dot(om[i], nu[t]) - self._fan_spread(nu, om)[i] < below  # ≤ min_f ν_f·ν_T
+        i, t = i[keep], t[keep]
+        keep = self._fan_min_dot(nu, i, nu[t]) < below
+        i, t = i[keep], t[keep]
+        keep = ~self.excluded(i, cells[t], n, keys)
+        i, t = i[keep], t[keep]
+        q, _ = closest_point_triangle(x[i], P[t, 0], P[t, 1], P[t, 2])
+        d_vt = np.linalg.norm(x[i] - q, axis=1)
+        a, b, _ = edge_edge_candidates(x, cells, R, vertex_normals=om, facing_below=4 * below)
+        keep = ~(self.excluded(a[:, 0], b, n, keys) | self.excluded(a[:, 1], b, n, keys))
+        a, b = a[keep], b[keep]
+        r, _, _ = segment_segment_closest(x[a[:, 0]], x[a[:, 1]], x[b[:, 0]], x[b[:, 1]])
+        d_ee = np.linalg.norm(r, axis=1)
+        return float(min(reach, np.min(np.r_[d_vt, d_ee], initial=R) / self.dhat))
+
     def points_closer_than(self, x, cells, s: float) -> np.ndarray:
         """(M,3) points where the two sheets come within s·d̂ of each other.
 

@@ -5,7 +5,8 @@
 * self-contact (``contact.auto`` with ``contact.enabled`` false): once the oracle
   (``count_self_intersections``) finds crossing triangles, the run goes back to the last
   accepted state in which no two facing sheets beyond the exclusion rings came within d̂, where
-  the barrier is zero, and goes on from there with the barrier and the fold barriers on;
+  the barrier is zero, and goes on from there with the barrier and the fold barriers on (the
+  pair search that tells is skipped while a ``GapBound`` proves its answer);
 * remeshing (``stepper.remesh_auto`` with ``remesh_min_angle_deg`` 0): once no step size keeps
   every triangle angle above the floor (``rescue``, on the stepper's ``StepCollapse``), the run
   goes back to the last accepted state whose angles were all ≥ ``REMESH_ANGLE_DEG`` and goes on
@@ -39,6 +40,10 @@ log = logging.getLogger(__name__)
 
 REMESH_ANGLE_DEG = 12.0  # remeshing, once on, below this angle (the phase-diagram protocol's)
 CLEAR_GAP = 1.0  # a state to go back to: no facing pair within this many d̂
+GAP_REACH = 3.0  # ρ: a GapBound's search radius in d̂ (0: the pair search after every step)
+GAP_FACING = 0.25  # μ: pairs with facing margin below this count in a GapBound
+GAP_BACKOFF_MAX = 8  # searches without a GapBound after bounds that skipped nothing, at most
+ROUND_OFF = 1e-9  # a GapBound's slack, in d̂ and in units of the facing margin
 
 
 @dataclass
@@ -49,6 +54,69 @@ class Snapshot:
     model: DiscreteModel
     state: StepState
     clock: int  # ``AutoEngage.clock`` when it was taken
+
+
+@dataclass
+class GapBound:
+    """A proof that the probe's pair search finds no pair within d̂, for states near a searched one.
+
+    At the searched state x⁰ every pair the search could see on these cells (``SelfContact.
+    clearance``: vertex–triangle and edge–edge, beyond the exclusion rings) whose facing margin
+    is c⁰ < μ lies at distance d⁰ ≥ g d̂ (g ≤ ρ; those not counted are beyond ρ d̂ or have
+    c⁰ ≥ μ). At a state x on the same cells, with δ = max_k |x_k − x⁰_k| and the largest chords
+    C_f = max_T |ν_T − ν⁰_T| of the triangle normals and C_v = max_k |ω_k − ω⁰_k| of the vertex
+    normals, the search finds no pair if
+
+        2δ < (g − 1) d̂,   2 C_f < μ,   2 C_v < μ:
+
+    a pair's distance is d ≥ d⁰ − 2δ > d̂ (its closest points are convex combinations of
+    corners that moved at most δ), and its margin c ≥ c⁰ − 2C (ν'_f·ν'_T ≥ ν_f·ν_T − 2C_f; w'_a·
+    w'_b ≥ w_a·w_b − 8C_v for w = ω₀ + ω₁, |w| ≤ 2), so a pair facing at x (c < 0) had
+    c⁰ < μ and was counted. δ ≤ Σ_steps max_k |Δx_k|, so 2 Σ_steps max|Δx| < (g − 1) d̂ is
+    enough. docs/design/auto.md#contact-after-a-crossing-from-the-last-open-state.
+    """
+
+    x: np.ndarray  # (N,3) the searched state x⁰
+    cells: np.ndarray  # (T,3) its triangles
+    face_normals: np.ndarray  # (T,3) ν⁰
+    vertex_normals: np.ndarray  # (N,3) ω⁰
+    slack: float  # (g − 1) d̂, a length
+    facing: float  # μ
+    steps: int = 0  # states it has answered for
+
+    @classmethod
+    def search(cls, probe: SelfContact, x, cells, reach: float, facing: float):
+        """The bound of a search to ``reach`` d̂ at x (N,3), cells; None where g ≤ 1."""
+        g = probe.clearance(x, cells, reach, facing)
+        if g <= 1.0 + ROUND_OFF:
+            return None
+        nu, om = _normals(x, cells)
+        slack = (g - 1.0 - ROUND_OFF) * probe.dhat
+        return cls(x.copy(), np.array(cells), nu, om, slack, facing)
+
+    def holds(self, x, cells) -> bool:
+        """The search at x (N,3), cells would find no pair within d̂ (the inequalities above)."""
+        if cells.shape != self.cells.shape or x.shape != self.x.shape:
+            return False
+        if not np.array_equal(cells, self.cells):
+            return False
+        if 2.0 * float(np.linalg.norm(x - self.x, axis=1).max()) >= self.slack:
+            return False
+        nu, om = _normals(x, cells)
+        limit = 0.5 * self.facing * (1.0 - ROUND_OFF)
+        chord = max(_largest_chord(nu, self.face_normals), _largest_chord(om, self.vertex_normals))
+        return chord < limit
+
+
+def _normals(x, cells) -> tuple[np.ndarray, np.ndarray]:
+    """(ν (T,3) unit triangle normals, ω (N,3) unit vertex normals)."""
+    fa = surface.face_area_vectors(x, cells)
+    return fa / np.linalg.norm(fa, axis=1)[:, None], surface.vertex_normals(x, cells)
+
+
+def _largest_chord(a, b) -> float:
+    """max_k |a_k − b_k| over rows of (M,3) arrays."""
+    return float(np.linalg.norm(a - b, axis=1).max())
 
 
 def copy_state(state: StepState) -> StepState:
@@ -89,6 +157,10 @@ class AutoEngage:
             hinge_angle_deg=0.0,
         )
         self.probe = SelfContact(probe, h=contact_h)
+        self.gap_reach = GAP_REACH  # 0: the pair search after every step, no GapBound
+        self.gap_bound: GapBound | None = None
+        self.gap_searches = self.gap_skips = 0  # states searched / answered by a GapBound
+        self._backoff = self._wait = 0  # searches to go without a bound
         edges = surface.edge_lengths(x, cells)
         self.start_edges = (float(edges.mean()), float(edges.max()))
         # the states to go back to: open gaps (contact), every angle >= REMESH_ANGLE_DEG (remesh)
@@ -131,6 +203,7 @@ class AutoEngage:
         """Restore the snapshot of ``what`` (None: stay) and record ``event``; its positions."""
         snap = self.snapshots.pop(what, None)
         events = list(state.engaged)
+        self.gap_bound = None
         if snap is not None:
             stepper.restore(snap.model)
             for f in dataclasses.fields(state):
@@ -144,7 +217,7 @@ class AutoEngage:
     # ------------------------------------------------------------------ self-contact
     def _watch_contact(self, stepper: Stepper, x, state: StepState) -> np.ndarray:
         cells = stepper.cells
-        if self.probe.smallest_gap(x, cells) >= 1.0:  # the barrier would be zero here
+        if self._gaps_open(x, cells):  # the barrier would be zero here
             self._keep("contact", stepper, x, state)
             return x
         crossings = int(count_self_intersections(x, cells))
@@ -178,6 +251,36 @@ class AutoEngage:
         if self.on_change is not None:
             self.on_change("contact", {"enabled": True}, (contact, hinge))
         return x
+
+    def _gaps_open(self, x, cells) -> bool:
+        """No facing pair within d̂ at x (N,3): the pair search's answer, or a GapBound's.
+
+        After a search that finds none, a GapBound (``gap_reach`` > 0) answers for the states
+        near it; after bounds that answered for no state, 1, 3, 7 … (at most
+        ``GAP_BACKOFF_MAX``) searches go without one.
+        """
+        bound = self.gap_bound
+        if bound is not None and bound.holds(x, cells):
+            bound.steps += 1
+            self.gap_skips += 1
+            return True
+        if bound is not None:
+            self._back_off(bound.steps > 0)
+        self.gap_bound, self.gap_searches = None, self.gap_searches + 1
+        if self.probe.smallest_gap(x, cells) < 1.0:
+            return False
+        if self._wait > 0:
+            self._wait -= 1
+        elif self.gap_reach > 0:
+            self.gap_bound = GapBound.search(self.probe, x, cells, self.gap_reach, GAP_FACING)
+            if self.gap_bound is None:  # g ≤ 1: a bound for no state
+                self._back_off(False)
+        return True
+
+    def _back_off(self, useful: bool) -> None:
+        """After a GapBound that answered for some state (useful) or none: the searches to wait."""
+        self._backoff = 0 if useful else min(2 * self._backoff + 1, GAP_BACKOFF_MAX)
+        self._wait = self._backoff
 
     # ------------------------------------------------------------------ remeshing
     def _engage_remesh(self, stepper: Stepper, state: StepState, x) -> np.ndarray:
