@@ -155,14 +155,14 @@ def edge_balls(x, e):
     return 0.5 * (x[e[:, 0]] + x[e[:, 1]]), 0.5 * np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
 
 
-def edge_edge_candidates(x, cells, radius, vertex_normals=None, facing_below=0.0):
+def edge_edge_candidates(x, cells, radius, vertex_normals=None):
     """Pairs of edges sharing no vertex that may come within ``radius``.
 
     Returns (ea (M,2), eb (M,2), lb (M,)) with lb = |m_a − m_b| − ½|a| − ½|b| < radius, a lower
     bound on their distance (midpoints m; searched within radius + 2 max half-length). With
     ``vertex_normals`` ω (N,3): only edges of sheets that face each other,
-    (ω_a₀ + ω_a₁)·(ω_b₀ + ω_b₁) < ``facing_below`` (0: facing), tested first (it drops a
-    sheet's own neighbours, nearly all the pairs, before the distance bound).
+    (ω_a₀ + ω_a₁)·(ω_b₀ + ω_b₁) < 0, tested first (it drops a sheet's own neighbours, nearly
+    all the pairs, before the distance bound).
     """
     e = surface.unique_edges(cells)
     mid, half = edge_balls(x, e)
@@ -170,7 +170,7 @@ def edge_edge_candidates(x, cells, radius, vertex_normals=None, facing_below=0.0
     a, b = pp[:, 0], pp[:, 1]
     if vertex_normals is not None:
         w = vertex_normals[e[:, 0]] + vertex_normals[e[:, 1]]
-        keep = dot(w[a], w[b]) < facing_below
+        keep = dot(w[a], w[b]) < 0
         a, b = a[keep], b[keep]
     lb = pair_distances(mid, a, mid, b) - half[a] - half[b]
     keep = lb < radius

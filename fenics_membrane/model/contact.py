@@ -544,7 +544,8 @@ class SelfContact:
         _, keys = self._setup(x, cells)
         n, R, below = len(x), reach * self.dhat, facing_below + FACING_MARGIN
         P = x[cells]
-        i, t = vertex_triangle_candidates(x, P, R)
+        cen, rad = bounding_spheres(P)
+        i, t, _ = sphere_overlaps(x, np.full(n, R), cen, rad)  # ⊇ the pairs within R
         fa = surface.face_area_vectors(x, cells)
         nu = fa / np.linalg.norm(fa, axis=1)[:, None]
         om = surface.vertex_normals(x, cells)
@@ -558,7 +559,14 @@ class SelfContact:
         i, t = i[keep], t[keep]
         q, _ = closest_point_triangle(x[i], P[t, 0], P[t, 1], P[t, 2])
         d_vt = np.linalg.norm(x[i] - q, axis=1)
-        a, b, _ = edge_edge_candidates(x, cells, R, vertex_normals=om, facing_below=4 * below)
+        e = surface.unique_edges(cells)
+        mid, half = edge_balls(x, e)
+        a, b, _ = sphere_overlaps(mid, half + 0.5 * R)  # ⊇ the edge pairs within R
+        w = om[e[:, 0]] + om[e[:, 1]]
+        keep = dot(w[a], w[b]) < 4 * below
+        a, b = e[a[keep]], e[b[keep]]
+        keep = np.all(a[:, :, None] != b[:, None, :], axis=(1, 2))  # sharing no vertex
+        a, b = a[keep], b[keep]
         keep = ~(self.excluded(a[:, 0], b, n, keys) | self.excluded(a[:, 1], b, n, keys))
         a, b = a[keep], b[keep]
         r, _, _ = segment_segment_closest(x[a[:, 0]], x[a[:, 1]], x[b[:, 0]], x[b[:, 1]])

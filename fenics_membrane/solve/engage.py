@@ -40,9 +40,9 @@ log = logging.getLogger(__name__)
 
 REMESH_ANGLE_DEG = 12.0  # remeshing, once on, below this angle (the phase-diagram protocol's)
 CLEAR_GAP = 1.0  # a state to go back to: no facing pair within this many d̂
-GAP_REACH = 3.0  # ρ: a GapBound's search radius in d̂ (0: the pair search after every step)
-GAP_FACING = 0.25  # μ: pairs with facing margin below this count in a GapBound
-GAP_BACKOFF_MAX = 8  # searches without a GapBound after bounds that skipped nothing, at most
+GAP_REACH = 2.0  # ρ: a GapBound's search radius in d̂ (0: the pair search after every step)
+GAP_FACING = 0.15  # μ: pairs with facing margin below this count in a GapBound
+GAP_BACKOFF = 8  # searches without a GapBound after bounds that answered for no state, at most
 ROUND_OFF = 1e-9  # a GapBound's slack, in d̂ and in units of the facing margin
 
 
@@ -85,11 +85,8 @@ class GapBound:
     steps: int = 0  # states it has answered for
 
     @classmethod
-    def search(cls, probe: SelfContact, x, cells, reach: float, facing: float):
-        """The bound of a search to ``reach`` d̂ at x (N,3), cells; None where g ≤ 1."""
-        g = probe.clearance(x, cells, reach, facing)
-        if g <= 1.0 + ROUND_OFF:
-            return None
+    def of(cls, probe: SelfContact, x, cells, g: float, facing: float) -> GapBound:
+        """The bound at x (N,3), cells of ``probe.clearance(x, cells, ρ, facing)`` = g > 1."""
         nu, om = _normals(x, cells)
         slack = (g - 1.0 - ROUND_OFF) * probe.dhat
         return cls(x.copy(), np.array(cells), nu, om, slack, facing)
@@ -160,7 +157,7 @@ class AutoEngage:
         self.gap_reach = GAP_REACH  # 0: the pair search after every step, no GapBound
         self.gap_bound: GapBound | None = None
         self.gap_searches = self.gap_skips = 0  # states searched / answered by a GapBound
-        self._backoff = self._wait = 0  # searches to go without a bound
+        self._backoff = self._wait = 0  # searches to go with the probe's own search
         edges = surface.edge_lengths(x, cells)
         self.start_edges = (float(edges.mean()), float(edges.max()))
         # the states to go back to: open gaps (contact), every angle >= REMESH_ANGLE_DEG (remesh)
@@ -253,11 +250,13 @@ class AutoEngage:
         return x
 
     def _gaps_open(self, x, cells) -> bool:
-        """No facing pair within d̂ at x (N,3): the pair search's answer, or a GapBound's.
+        """No facing pair within d̂ at x (N,3): the probe's pair search's answer, or a proof of it.
 
-        After a search that finds none, a GapBound (``gap_reach`` > 0) answers for the states
-        near it; after bounds that answered for no state, 1, 3, 7 … (at most
-        ``GAP_BACKOFF_MAX``) searches go without one.
+        With ``gap_reach`` ρ > 0 the search is ``SelfContact.clearance`` to ρ d̂, whose g > 1
+        proves the answer (it sees every pair the probe's search sees, at the same distance)
+        and gives the GapBound for the states after; the probe's own search answers where
+        g ≤ 1. After a bound that answered for no state, or a search with g ≤ 1 or a pair, the
+        next 1, 2, 4 … ``GAP_BACKOFF`` searches are the probe's own (the cheaper one).
         """
         bound = self.gap_bound
         if bound is not None and bound.holds(x, cells):
@@ -267,19 +266,19 @@ class AutoEngage:
         if bound is not None:
             self._back_off(bound.steps > 0)
         self.gap_bound, self.gap_searches = None, self.gap_searches + 1
-        if self.probe.smallest_gap(x, cells) < 1.0:
-            return False
-        if self._wait > 0:
-            self._wait -= 1
-        elif self.gap_reach > 0:
-            self.gap_bound = GapBound.search(self.probe, x, cells, self.gap_reach, GAP_FACING)
-            if self.gap_bound is None:  # g ≤ 1: a bound for no state
-                self._back_off(False)
+        if self.gap_reach <= 0 or self._wait > 0:
+            self._wait = max(self._wait - 1, 0)
+            return self.probe.smallest_gap(x, cells) >= 1.0
+        g = self.probe.clearance(x, cells, self.gap_reach, GAP_FACING)
+        if g <= 1.0 + ROUND_OFF:
+            self._back_off(False)
+            return self.probe.smallest_gap(x, cells) >= 1.0
+        self.gap_bound = GapBound.of(self.probe, x, cells, g, GAP_FACING)
         return True
 
     def _back_off(self, useful: bool) -> None:
-        """After a GapBound that answered for some state (useful) or none: the searches to wait."""
-        self._backoff = 0 if useful else min(2 * self._backoff + 1, GAP_BACKOFF_MAX)
+        """After a bound that answered for some state (useful) or none: the searches to wait."""
+        self._backoff = 0 if useful else min(max(2 * self._backoff, 1), GAP_BACKOFF)
         self._wait = self._backoff
 
     # ------------------------------------------------------------------ remeshing
