@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 from scipy.optimize import brentq
+from scipy.spatial import cKDTree
 
 from fenics_membrane.geometry import surface
 from fenics_membrane.geometry.intersection import count_self_intersections
@@ -698,3 +699,86 @@ def test_edge_edge_term_is_continuous_where_the_gap_turns_perpendicular_to_an_ed
         ].min() == pytest.approx(0.01)
         e.append(sc.energy(x, c))
     assert e[0] > 0 and abs(e[1] - e[0]) < 1e-6 * e[0], e
+
+
+def _brute_force_clearance(sc, x, c, reach, below):
+    """min(reach, min d/d̂) over every vertex–triangle and edge–edge pair beyond the k rings with
+    facing margin below ``below`` (min over the vertex's triangles of ν_f·ν_T; (ω_a₀ + ω_a₁)·
+    (ω_b₀ + ω_b₁)/4), written out without any search or prefilter (``clearance``'s reference)."""
+    n = len(x)
+    _, keys = sc._setup(x, c)
+    fa = surface.face_area_vectors(x, c)
+    nu = fa / np.linalg.norm(fa, axis=1)[:, None]
+    om = surface.vertex_normals(x, c)
+    i, t = np.divmod(np.arange(n * len(c)), len(c))
+    keep = ~sc.excluded(i, c[t], n, keys)
+    i, t = i[keep], t[keep]
+    at = (c[None] == np.arange(n)[:, None, None]).any(2)  # (n, T): triangle at vertex
+    fan = np.full((n, at.sum(1).max()), -1)
+    for k in range(n):
+        fan[k, : at[k].sum()] = np.flatnonzero(at[k])
+    dots = np.einsum("pfd,pd->pf", nu[fan[i]], nu[t])
+    margin = np.where(fan[i] >= 0, dots, np.inf).min(1)
+    i, t = i[margin < below], t[margin < below]
+    q, _ = closest_point_triangle(x[i], x[c[t, 0]], x[c[t, 1]], x[c[t, 2]])
+    d = [np.linalg.norm(x[i] - q, axis=1)]
+    e = surface.unique_edges(c)
+    ia, ib = np.triu_indices(len(e), 1)
+    ea, eb = e[ia], e[ib]
+    w = om[e[:, 0]] + om[e[:, 1]]
+    keep = ~(ea[:, :, None] == eb[:, None, :]).any((1, 2))
+    keep &= ~(sc.excluded(ea[:, 0], eb, n, keys) | sc.excluded(ea[:, 1], eb, n, keys))
+    keep &= np.einsum("ij,ij->i", w[ia], w[ib]) / 4 < below
+    ea, eb = ea[keep], eb[keep]
+    d.append(segment_segment_distance(x[ea[:, 0]], x[ea[:, 1]], x[eb[:, 0]], x[eb[:, 1]]))
+    return min(reach, np.concatenate(d).min(initial=np.inf) / sc.dhat)
+
+
+def _two_spheres(gap):
+    """Two level-2 spheres of radius 0.3, ``gap`` apart along x."""
+    x, c = surface.icosphere(2)
+    x = 0.3 * x
+    return np.vstack([x, x + [0.6 + gap, 0, 0]]), np.vstack([c, c + len(x)])
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: (*_two_spheres(0.12), 0.3),
+        lambda: (*_two_spheres(0.3), 0.3),
+        lambda: (*_sheets_perturbed()[:2], 0.5),
+        lambda: (*_crossed_ridges(0.03)[:2], 0.15),
+        lambda: (*_closing_fold()[:2], 0.15),
+    ],
+    ids=["spheres-near", "spheres-far", "facing-sheets", "crossed-ridges", "closing-fold"],
+)
+def test_clearance_is_the_smallest_distance_of_the_pairs_that_might_face(make):
+    """``clearance`` equals the brute-force minimum over every pair (no search, no prefilter) on
+    sheets near, far (capped at ρ), crossed and folded within the exclusion rings, and is at
+    most the probe's smallest gap wherever that finds a pair (it sees every pair the probe
+    sees), and > 1 only where the probe finds none."""
+    x, c, below = make()
+    sc = SelfContact(NO_FOLDS, h=0.1)
+    for reach in (2.0, 3.0):
+        got = sc.clearance(x, c, reach, below)
+        assert got == pytest.approx(_brute_force_clearance(sc, x, c, reach, below), rel=1e-12)
+        gap = sc.smallest_gap(x, c)
+        assert (gap == np.inf) if got > 1 else (gap < 1 or got == pytest.approx(1.0))
+
+
+def test_clearance_of_two_spheres_lies_between_their_gap_and_a_sampled_distance():
+    """Two inscribed polyhedra of spheres a gap g apart: their distance is ≥ g (each lies inside
+    its sphere) and ≤ the smallest distance between points sampled on their near triangles; one
+    sphere alone (no pair faces another) gives the cap ρ."""
+    g = 0.12
+    x, c = _two_spheres(g)
+    sc = SelfContact(NO_FOLDS, h=0.1)
+    s = 4  # samples per edge
+    bary = np.array([(i, j, s - i - j) for i in range(s + 1) for j in range(s + 1 - i)]) / s
+    half = len(c) // 2
+    pts = [np.einsum("kj,tjd->tkd", bary, x[cc]).reshape(-1, 3) for cc in (c[:half], c[half:])]
+    sampled = cKDTree(pts[1]).query(pts[0])[0].min()
+    got = sc.clearance(x, c, 3.0, 0.15) * sc.dhat
+    assert g - 1e-12 <= got <= sampled + 1e-12 and sampled - g < 0.02
+    one, c1 = surface.icosphere(2)
+    assert sc.clearance(0.3 * one, c1, 3.0, 0.15) == 3.0

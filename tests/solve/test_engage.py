@@ -19,8 +19,10 @@ from fenics_membrane.model.contact import SelfContact
 from fenics_membrane.model.hinge import HingeBarrier
 from fenics_membrane.params import RunParams
 from fenics_membrane.solve.engage import (
+    GAP_FACING,
     REMESH_ANGLE_DEG,
     AutoEngage,
+    GapBound,
     explain_divergence,
 )
 from fenics_membrane.solve.remesh_policy import RemeshParams, RemeshPolicy
@@ -95,6 +97,156 @@ def test_close_sheets_that_do_not_cross_keep_the_run_as_it_is():
     assert rule.observe(stepper, x_near, state) is x_near
     assert changes == [] and len(stepper.penalties) == 1
     assert rule.snapshots["contact"].state.step == 3  # no place to switch the barrier on
+
+
+def approach(rule, stepper, offsets):
+    """Observe two spheres at ``offsets``, one state a step; per step (the step of the kept
+    open state, the engaged events, whether a GapBound answered), and the last positions."""
+    trace, x = [], None
+    for k, off in enumerate(offsets):
+        x, _ = two_spheres(off)
+        skips = rule.gap_skips
+        state = StepState(step=k)
+        x = rule.observe(stepper, x, state)
+        kept = rule.snapshots.get("contact")
+        trace.append((kept.state.step if kept else None, state.engaged, rule.gap_skips > skips))
+    return trace, x
+
+
+def test_a_gap_bound_keeps_the_states_and_finds_the_crossing_of_a_search_every_step():
+    """Two spheres pushed into each other 0.01 a step (~0.15 d̂) from a gap of 0.3 (~4 d̂) to
+    crossing: with the skip the same states are kept and the same crossing sends the run back
+    to the same state as with the pair search after every step, in fewer searches; every state
+    a bound answered for is one where the search finds no pair within d̂."""
+    offsets = np.arange(0.9, 0.549, -0.01)
+    x0, c = two_spheres(offsets[0])
+    runs = []
+    for reach in (0.0, 2.0):
+        rule, stepper, changes = watch(x0, c)
+        rule.gap_reach = reach
+        runs.append((approach(rule, stepper, offsets), rule, changes))
+    (every, x_every), rule_every, changes_every = runs[0]
+    (skip, x_skip), rule_skip, changes_skip = runs[1]
+    assert [t[:2] for t in skip] == [t[:2] for t in every]
+    np.testing.assert_array_equal(x_skip, x_every)
+    # the reference: the oracle's first crossing, and the last state before it in which the
+    # search finds no pair
+    probe = rule_skip.probe
+    states = [two_spheres(o)[0] for o in offsets]
+    crossing = next(k for k, x in enumerate(states) if count_self_intersections(x, c))
+    back = max(k for k in range(crossing) if probe.smallest_gap(states[k], c) == np.inf)
+    n = int(count_self_intersections(states[crossing], c))
+    assert [t[1] for t in skip if t[1]] == [[["contact", back, crossing, n]]]
+    assert len(changes_skip) == len(changes_every) == 1
+    assert rule_every.gap_skips == 0 and rule_every.gap_searches == crossing + 1
+    assert rule_skip.gap_skips > 5 and rule_skip.gap_searches < rule_every.gap_searches
+    answered = [two_spheres(o)[0] for o, t in zip(offsets, skip, strict=True) if t[2]]
+    assert all(probe.smallest_gap(x, c) == np.inf for x in answered)
+
+
+def open_bound(gap=0.3):
+    """Two spheres ``gap`` apart, the probe of the default rule, and its GapBound there."""
+    x, c = two_spheres(0.6 + gap)
+    rule, _, _ = watch(x, c)
+    g = rule.probe.clearance(x, c, 2.0, GAP_FACING)
+    return x, c, rule.probe, GapBound.of(rule.probe, x, c, g, GAP_FACING)
+
+
+def test_motion_beyond_the_bound_forces_a_search():
+    """Sliding one sphere along y (normals unchanged): within δ < slack/2 the bound holds, just
+    beyond it does not (2δ < (g − 1) d̂ is the condition)."""
+    x, c, _, bound = open_bound()
+    assert bound.slack > 0
+    moved = len(x) // 2 + np.arange(len(x) // 2)
+    for frac, holds in ((0.49, True), (0.51, False)):
+        y = x.copy()
+        y[moved, 1] += frac * bound.slack
+        assert bound.holds(y, c) is holds
+
+
+def rotated(x, theta):
+    """x with its second sphere turned by theta about its own centre's z axis."""
+    y, n = x.copy(), len(x) // 2
+    cen = y[n:].mean(0)
+    co, si = np.cos(theta), np.sin(theta)
+    R = np.array([[co, -si, 0], [si, co, 0], [0, 0, 1]])
+    y[n:] = (y[n:] - cen) @ R.T + cen
+    return y
+
+
+def test_turning_normals_force_a_search():
+    """A sphere turned in place moves little but turns every normal by θ (chord 2 sin(θ/2)):
+    below half the facing margin μ the bound holds, above it does not."""
+    x, c, _, bound = open_bound()
+    for chord, holds in ((0.9 * GAP_FACING / 2, True), (1.1 * GAP_FACING / 2, False)):
+        y = rotated(x, 2 * np.arcsin(chord / 2))
+        assert 2 * np.linalg.norm(y - x, axis=1).max() < bound.slack
+        assert bound.holds(y, c) is holds
+
+
+def flipped(c, t0=0):
+    """Cells with the edge between triangle t0 and a neighbour flipped (same vertices)."""
+    a, b, v = c[t0]
+    t1 = next(t for t in range(len(c)) if t != t0 and {a, b} <= set(c[t]))
+    d = next(k for k in c[t1] if k not in (a, b))
+    out = c.copy()
+    out[t0], out[t1] = (v, a, d), (d, b, v)
+    return out
+
+
+def test_a_remesh_or_a_restore_resets_the_bound():
+    """New cells (an edge flip; more vertices) void the bound at once, and the rule searches
+    again; going back to a snapshot drops it."""
+    x, c, _, bound = open_bound()
+    assert bound.holds(x, c)
+    f = flipped(c)
+    assert surface.edge_lengths(x, f).shape == surface.edge_lengths(x, c).shape
+    assert not bound.holds(x, f)
+    assert not bound.holds(np.vstack([x, x[:1]]), np.vstack([c, [[0, 1, len(x)]]]))
+    rule, stepper, _ = watch(x, c)
+    rule.observe(stepper, x, StepState(step=1))
+    rule.observe(stepper, x, StepState(step=2))
+    assert (rule.gap_searches, rule.gap_skips) == (1, 1)
+    stepper.cells = f
+    rule.observe(stepper, x, StepState(step=3))
+    assert (rule.gap_searches, rule.gap_skips) == (2, 1)
+    assert rule.gap_bound is not None
+    rule._go_back("contact", stepper, StepState(step=3), [])
+    assert rule.gap_bound is None
+
+
+def test_a_run_with_the_skip_is_the_run_with_a_search_every_step(tmp_path):
+    """A free level-2 prolate flow (ν = 0.8, 30 steps): the same e_b to the last bit, the same
+    steps and the same kept state with the skip as with the pair search after every step, in
+    fewer searches."""
+    from fenics_membrane.simulation import run
+    from fenics_membrane.solve import engage
+
+    rules, init = [], engage.AutoEngage.__init__
+
+    def keep(self, *a, **k):
+        init(self, *a, **k)
+        rules.append(self)
+
+    p = (
+        RunParams()
+        .replace("target", a=1.0, v=0.8)
+        .replace("initial", shape="prolate", level=2)
+        .replace("container", enabled=False)
+        .replace("stepper", max_steps=30)
+        .replace("output", picture=False, trajectory_every=0)
+    )
+    out = []
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(engage.AutoEngage, "__init__", keep)
+        for reach, name in ((0.0, "every"), (2.0, "skip")):
+            mp.setattr(engage, "GAP_REACH", reach)
+            s = run(p.replace("output", out=str(tmp_path / name)), progress=False)
+            out.append((s["e_b"], s["n_steps"], rules[-1].snapshots["contact"].state.step))
+    assert out[0] == out[1]
+    every, skip = rules
+    assert every.gap_searches == every.clock and skip.gap_skips > 10
+    assert skip.gap_searches + skip.gap_skips == every.gap_searches
 
 
 def sliver_sphere(angle_deg: float):
