@@ -528,7 +528,9 @@ class SelfContact:
         faces or nearly does, c < ``facing_below``: c = min_f ν_f·ν_T over the triangles f at
         the vertex (vertex–triangle), c = (ω_a₀ + ω_a₁)·(ω_b₀ + ω_b₁)/4 (edge–edge); facing
         is c < 0. Fold pairs are not counted (the search of a term with ``fold_range`` 0).
-        ``AutoEngage`` turns it into a bound on later states (docs/design/auto.md).
+        It sees every pair that ``pairs`` of such a term sees, at the same distance, so a result
+        > 1 means that search finds none; ``AutoEngage`` turns it into a bound on later states
+        (``GapBound``, docs/design/auto.md).
 
         Args:
             x: (N,3) positions.
