@@ -380,6 +380,7 @@ def finest_result(prep, rel, level: Level, run_level: Level):
         pressure=-float(lam[1]) if prep.p.target.volume is not None else 0.0,
         stationarity=level.stationarity,
         contact_h=rel.state.contact_h * scale,
+        converged=rel.state.converged or level.stationarity <= prep.p.stepper.tol,
     )
     terms = sim.penalty_terms(prep.p, state.contact_h)[0]
     newton = rel.newton

@@ -22,7 +22,8 @@ from __future__ import annotations
 import logging
 import time
 
-from .accuracy import Level, finest_result, level_relaxer, refine_until
+from .accuracy import Level, finest_result, level_relaxer, newton_level, refine_until, scaled_terms
+from .errors import DivergenceError, SolverError
 
 log = logging.getLogger(__name__)
 
@@ -44,13 +45,45 @@ def level_record(level: Level, icosphere_level: int) -> dict:
     }
 
 
+NOT_CONVERGED = "the coarse run did not converge"
+
+
 def unrefined(summary) -> str | None:
     """Why a coarse run is not refined (None: it is): not converged, or it intersects itself."""
-    if not summary.convergence.converged:
-        return "the coarse run did not converge"
     if summary.contact.self_intersections:
         return "the coarse run's final shape intersects itself"
+    if not summary.convergence.converged:
+        return NOT_CONVERGED
     return None
+
+
+def converged_coarse(prep, rel) -> Level | None:
+    """The unconverged coarse state relaxed by Newton–KKT at its own level; None if it fails.
+
+    A flow that stops at ``max_steps`` (remeshing back and forth at stationarity 0.1–1) often
+    lies within Newton's reach: smoothed while far (``accuracy.newton_level``), as a refined
+    level's last try.
+    """
+    p = prep.p
+    terms = scaled_terms(p, rel.x, rel.cells, rel.state.contact_h)(rel.x, rel.cells)
+    try:
+        level = newton_level(
+            rel.x,
+            rel.cells,
+            p.target.area,
+            p.target.volume,
+            terms,
+            "newton (smoothed while far)",
+            0,
+            True,
+        )
+    except (DivergenceError, SolverError, ArithmeticError) as e:
+        log.warning("the coarse run did not converge, nor did Newton–KKT from it: %s", e)
+        return None
+    log.info(
+        "the coarse run did not converge; Newton–KKT relaxed it (%d iterations)", level.iterations
+    )
+    return level
 
 
 def resumed_params(p, restart: str | None):
@@ -127,15 +160,18 @@ def ladder(prep, rel, summary):
     k0 = ini.start_level
     e = summary.energies
     coarse = Level(rel.x, rel.cells, e.e_b, e.e_total, rel.multipliers, rel.stationarity)
-    first = {"levels": [level_record(coarse, k0)]}
     reason = unrefined(summary)
+    if reason == NOT_CONVERGED and k0 < ini.level:
+        relaxed = converged_coarse(prep, rel)
+        coarse, reason = (coarse, reason) if relaxed is None else (relaxed, None)
+    first = {"levels": [level_record(coarse, k0)]}
     if reason is not None or k0 == ini.level:
         why = {} if reason is None else {"error_method": f"none: {reason}"}
         if reason is not None:
             log.warning("not refined to level %d: %s", ini.level, reason)
         return k0, rel, summary.replace(**first, **why)
     relax_level = level_relaxer(
-        prep.p, rel.x, rel.cells, rel.state.contact_h, SMOOTH_PASSES, flow_fallback=False
+        prep.p, coarse.x, coarse.cells, rel.state.contact_h, SMOOTH_PASSES, flow_fallback=False
     )
     est = refine_until(coarse, relax_level, 0.0, ini.level - k0)
     if len(est.levels) < 2:

@@ -61,6 +61,15 @@ def test_a_flow_finished_run_refined_reports_the_finest_levels_newton_and_stabil
     assert written["newton_factorisations"] == written["levels"][-1]["factorisations"]
 
 
+def test_a_coarse_run_stopped_at_max_steps_is_relaxed_by_newton_and_refined(tmp_path):
+    s, written = coarse_run(tmp_path, 3, 2, stepper={"finish": "flow", "max_steps": 8})
+    rows = written["levels"]
+    assert rows[0]["solver"] == "newton (smoothed while far)" and rows[0]["stationarity"] < 1e-6
+    assert [r["level"] for r in rows] == [2, 3]
+    assert s["converged"] and s["valid"] and s["n_vertices"] == 642
+    assert abs(s["e_b"] - FREE_NU08) <= s["e_b_error"]  # the bar holds against the reference
+
+
 @pytest.mark.slow
 def test_a_confined_run_refined_from_level_3_beats_the_level_4_run(tmp_path):
     """(1.2, 0.8) at level 4 grown on level 3 lies within its bar of the reference, and closer
