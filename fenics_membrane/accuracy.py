@@ -37,7 +37,7 @@ from .geometry.remesh import refine_uniform, smooth_tangential
 from .model.bending import DiscreteModel
 from .model.hessian import bending_energy
 from .model.mesh import MembraneMesh
-from .solve.newton import NewtonParams, newton_relax
+from .solve.newton import NewtonParams, newton_relax, smoothed_while_far
 from .solve.remesh_policy import RemeshParams, RemeshPolicy
 from .solve.solver import LinearSolver
 from .solve.stepper import Stepper, StepState
@@ -48,9 +48,6 @@ log = logging.getLogger(__name__)
 FINE_TOL = 1e-6
 #: Newton–KKT iterations allowed at a refined level
 FINE_MAX_ITERATIONS = 30
-#: a refined level's last Newton–KKT try: tangential smoothing after every FAR_SMOOTH_EVERY-th
-#: step while the stationarity is above FAR_SMOOTH_UNTIL (κ/R³), at most FAR_MAX_ITERATIONS
-FAR_SMOOTH_EVERY, FAR_SMOOTH_UNTIL, FAR_MAX_ITERATIONS = 3, 1.0, 80
 #: ``run --accuracy``: at most this many refinements beyond the run's own mesh
 MAX_REFINEMENTS = 3
 #: ``run --adapt``: smallest angle the adapted mesh aims at (degrees), remesh passes per cycle,
@@ -134,20 +131,15 @@ def newton_level(
     ``smooth_passes`` > 0: then that many tangential smoothing passes
     (``remesh.smooth_tangential``) and Newton–KKT again, which repairs the slivers that
     Newton's normal steps from a refined mesh leave (docs/design/multilevel.md).
-    ``smooth_while_far``: smooth during the iterations too, after every ``FAR_SMOOTH_EVERY``-th
-    step while the stationarity is above ``FAR_SMOOTH_UNTIL`` (for a start far from the level's
-    equilibrium, where normal steps alone make slivers before they converge).
+    ``smooth_while_far``: smooth during the iterations too (``newton.smoothed_while_far``: for
+    a start far from the level's equilibrium, where normal steps alone make slivers before
+    they converge).
     Raises DivergenceError (not converged, or the line search failed) or SolverError.
     """
     t0 = time.perf_counter()
     params = NewtonParams(tol=FINE_TOL, max_iterations=FINE_MAX_ITERATIONS)
     if smooth_while_far:
-        params = dataclasses.replace(
-            params,
-            max_iterations=FAR_MAX_ITERATIONS,
-            smooth_every=FAR_SMOOTH_EVERY,
-            smooth_until=FAR_SMOOTH_UNTIL,
-        )
+        params = smoothed_while_far(params)
     res = newton_relax(x, cells, area, volume, penalties, None, params)
     factorisations, iterations = res.factorisations, len(res.history) - 1
     if res.converged and smooth_passes:

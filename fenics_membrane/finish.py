@@ -24,6 +24,7 @@ from .solve.newton import (
     constrained_stability,
     format_history,
     newton_relax,
+    smoothed_while_far,
 )
 from .solve.stepper import StepState
 
@@ -62,33 +63,40 @@ class NewtonFinish:
         )
 
 
-def newton_finish(prep: Prepared, x, state: StepState) -> tuple[np.ndarray | None, NewtonFinish]:
+def newton_finish(
+    prep: Prepared, x, state: StepState, far: bool = False
+) -> tuple[np.ndarray | None, NewtonFinish]:
     """Newton–KKT (``solve.newton``) from the flow's state x (N,3) to ``stepper.tol``.
 
     Starts from the flow's multipliers; the penalty terms are the flow's (a disabled container
-    left out). Returns (positions, record) when it converged, (None, record) when it did not
-    within ``stepper.newton_max_iterations`` or failed. Why the flow first:
-    docs/design/newton.md#which-fixed-point.
+    left out). ``far``: a start far from equilibrium (``newton.smoothed_while_far``). Returns
+    (positions, record) when it converged, (None, record) when it did not within
+    ``stepper.newton_max_iterations`` (``far``: at least ``FAR_MAX_ITERATIONS``) or failed.
+    Why the flow first: docs/design/newton.md#which-fixed-point.
     """
     p, stepper = prep.p, prep.stepper
     container = prep.terms[0]
     terms = [t for t in stepper.penalties if t is not container or p.container.enabled]
     params = NewtonParams(tol=p.stepper.tol, max_iterations=p.stepper.newton_max_iterations)
+    params = smoothed_while_far(params) if far else params
+    then = (
+        "the run ends as the flow left it" if far else "the flow goes on from the hand-over state"
+    )
     t0 = time.perf_counter()
     try:
         problem = (x, stepper.cells, p.target.area, p.target.volume, terms)
         res = newton_relax(*problem, stepper.multipliers(state), params)
     except (DivergenceError, SolverError) as e:
-        log.warning("Newton–KKT failed (%s); the flow goes on from the hand-over state", e)
+        log.warning("Newton–KKT failed (%s); %s", e, then)
         return None, NewtonFinish(seconds=time.perf_counter() - t0)
     log.info("Newton–KKT finish:\n%s", format_history(res))
     record = dataclasses.replace(NewtonFinish.of(res), seconds=time.perf_counter() - t0)
     if not res.converged:
         log.warning(
-            "Newton–KKT not converged in %d iterations (stationarity %.2e); the flow goes on "
-            "from the hand-over state",
+            "Newton–KKT not converged in %d iterations (stationarity %.2e); %s",
             record.iterations,
             record.history[-1],
+            then,
         )
         return None, record
     record.stability = final_stability(problem, res)
@@ -129,7 +137,9 @@ def flow_and_finish(prep: Prepared, state: StepState, on_step, show):
 
     ``finish = "newton"``: the flow (ramp included) to ``newton_from``, Newton to ``tol``; if
     Newton does not converge, the flow goes on from the hand-over state exactly as the flow
-    alone would, so the run never ends worse than the flow.
+    alone would, so the run never ends worse than the flow. A flow that reaches its step limit
+    before the hand-over gets Newton smoothed while far (``newton.smoothed_while_far``) from
+    its last state; if that does not converge either, the run ends as the flow left it.
     """
     p, stepper = prep.p, prep.stepper
     if p.stepper.growth == "continuation":
@@ -143,8 +153,14 @@ def flow_and_finish(prep: Prepared, state: StepState, on_step, show):
         x, state = stepper.run(prep.x, state, on_step=on_step, on_progress=show)
     finally:
         stepper.set_params(prep.p.stepper)  # prep.p: with what switched on by itself
-    if not state.converged:  # the step limit before the hand-over: no Newton
-        return x, state, NewtonFinish()
+    if not state.converged:  # the step limit before the hand-over
+        log.info(
+            "the flow stopped at its step limit at stationarity %.2e; Newton–KKT from there, "
+            "smoothed while far",
+            state.stationarity,
+        )
+        x_newton, record = newton_finish(prep, x, state, far=True)
+        return (x, state, record) if x_newton is None else (x_newton, state, record)
     x_newton, record = newton_finish(prep, x, state)
     if x_newton is not None:
         return x_newton, state, record

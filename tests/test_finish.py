@@ -123,3 +123,17 @@ def test_confined_newton_finish_reaches_the_flows_energy_in_fewer_steps(tmp_path
     assert s["stability"]["eigenvalues"][1] == pytest.approx(74.6, rel=0.1)
     assert lowest["m"] == second["m"] >= 1
     assert min(lowest["purity"], second["purity"]) > 0.5  # 0.94 at level 4
+
+
+def test_a_flow_stopped_at_its_step_limit_is_finished_by_newton_smoothed_while_far(
+    free_flow, tmp_path
+):
+    """Five flow steps leave the prolate start far from the hand-over (stationarity > 10⁻²);
+    Newton smoothed while far converges from there to a minimum of its own mesh, whose e_b
+    lies within a level-3 discretisation amount of the flow's (the tangential distribution
+    differs, docs/design/newton.md#no-smoothing-by-default)."""
+    s = run(free(tmp_path, finish="newton", max_steps=5), progress=False)
+    assert s["n_steps"] == 5 and s["step_stationarity"] < TOL
+    assert s["converged"] and s["newton_converged"] and s["newton_iterations"] > 1
+    assert s["stability"]["kind"] == "minimum"
+    assert s["e_b"] == pytest.approx(free_flow["e_b"], abs=5e-3)

@@ -23,6 +23,7 @@ choice: docs/design/newton.md.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
@@ -81,6 +82,27 @@ class NewtonParams:
             raise InputError(
                 f"newton.smooth_every must be an integer >= 0, got {self.smooth_every}"
             )
+
+
+#: a start far from equilibrium (a refined level, a flow stopped at its step limit): tangential
+#: smoothing after every FAR_SMOOTH_EVERY-th step while the stationarity is above
+#: FAR_SMOOTH_UNTIL (κ/R³), at most FAR_MAX_ITERATIONS (docs/design/multilevel.md)
+FAR_SMOOTH_EVERY, FAR_SMOOTH_UNTIL, FAR_MAX_ITERATIONS = 3, 1.0, 80
+
+
+def smoothed_while_far(params: NewtonParams) -> NewtonParams:
+    """``params`` for a start far from equilibrium: the FAR_* smoothing and iteration cap.
+
+    Normal steps alone shear the triangles over the tens of steps such a start needs; smoothing
+    while the stationarity is above FAR_SMOOTH_UNTIL repairs them, and the plain Newton steps
+    below it converge to the fixed point of the final mesh.
+    """
+    return dataclasses.replace(
+        params,
+        max_iterations=max(params.max_iterations, FAR_MAX_ITERATIONS),
+        smooth_every=FAR_SMOOTH_EVERY,
+        smooth_until=FAR_SMOOTH_UNTIL,
+    )
 
 
 @dataclass
