@@ -186,6 +186,13 @@ def add_fig3_parser(sub) -> None:
         type=number(float),
         help=f"container penalty μ_c (default {ContainerParams.stiffness:g})",
     )
+    f.add_argument(
+        "--coarse-level",
+        type=number(int),
+        metavar="K",
+        help="grow the dimple and trough seeds on level K, then refine to --level by "
+        "Newton-KKT (as run; no growth on level - 1, no flow stage)",
+    )
     f.add_argument("--out", help="output directory (default %(default)s)")
 
 

@@ -1,6 +1,6 @@
 """The paper's symmetry-broken states (its Fig. 3) and both branches at its metastable points.
 
-``fenics-membrane fig3 --out DIR [--level 4] [--workers N] [--stiffness μ_c]``.
+``fenics-membrane fig3 --out DIR [--level 4] [--coarse-level K] [--workers N] [--stiffness μ_c]``.
 
 Every named (a, v) is grown from two seeds (``SEEDS``): the round dimple of the growth protocol
 (the axisymmetric branch) and a trough elongated along x (``initial.seed_aspect`` 3: the seed of
@@ -14,15 +14,23 @@ the symmetry-broken branch). Two stages per run (``stage_params``):
    ``REFINED_RAMP_STEPS`` steps (the curved midpoints move A and V), in DIR/<seed>_L<L>/a…_v… .
    Stage 2 runs only from a stage-1 shape free of self-intersections; its result counts only if
    it is valid (converged, 0 intersections).
+
+   With ``--coarse-level K`` the two stages are one run instead: the stage-1 protocol with
+   ``initial.level`` L and ``initial.coarse_level`` K (``run --coarse-level``: growth on level K,
+   refined 1-to-4 and relaxed by Newton–KKT at each level up to L, grown again one level finer
+   where a level does not relax; docs/design/multilevel.md), in DIR/<seed>_L<L>/a…_v…; no
+   DIR/<seed>_L<L-1>.
 3. two more starts test whether a slit-like neck is a local minimum: the final level-L dimple
    shape with its neck squeezed by a mode-2 deformation (``slit_start``), 'slit' (section
    aspect ≈ 2) and 'slit_closed' (the neck's middle pressed to ≈ 0.2 d̂, inside the barrier),
-   relaxed the same way, in DIR/slit_L<L>/a…_v… and DIR/slit_closed_L<L>/a…_v… .
+   relaxed the same way, in DIR/slit_L<L>/a…_v… and DIR/slit_closed_L<L>/a…_v… (the start
+   ``start.vtu``; ``start_c<K>.vtu`` when the dimple grew on level K, so that the sweep's
+   parameter check reruns a slit whose dimple was made the other way).
 
 Writes DIR/named_states.csv (``NAMED_COLUMNS``, one row per (a, v, seed) at level L),
 DIR/named_states.md (the table, the two branches' energies per point, the pictures; e_b and
-e_total ± their two-level errors: the level-L runs have ``output.error_bar`` on, as Table 1's)
-and per run
+e_total ± their two-level errors: the level-L runs have ``output.error_bar`` on, as Table 1's;
+a coarse-level run keeps the bar of its last refinement) and per run
 ``shape.png`` (3D) and ``cuts.png``: the vertical cuts across the slit-like neck (the plane
 through the axis and the neck section's short axis, ``phase_diagram.slit_azimuth``) and along
 it — the paper's Fig. 3 (c)/(d) views.
@@ -105,6 +113,7 @@ NAMED_COLUMNS = (
     + list(MEASURES)
     + ["wall_s", "stage1_wall_s", "reason", "run_dir", "e_total"]
 )
+SLIT_START_FILE = "start.vtu"  # a slit run's start, in its run directory (``slit_start_file``)
 
 
 def stage_dir(out: str, seed: str, level: int) -> str:
@@ -112,26 +121,45 @@ def stage_dir(out: str, seed: str, level: int) -> str:
     return os.path.join(out, f"{seed}_L{level}")
 
 
+def slit_start_file(coarse_level: int | None = None) -> str:
+    """The file name of a slit run's start: ``start.vtu``, or ``start_c<K>.vtu`` (coarse K)."""
+    return SLIT_START_FILE if coarse_level is None else f"start_c{coarse_level}.vtu"
+
+
 def stage_params(
-    seed: str, level: int, out: str, max_steps: int | None = None, stiffness: float | None = None
+    seed: str,
+    level: int,
+    out: str,
+    max_steps: int | None = None,
+    stiffness: float | None = None,
+    coarse_level: int | None = None,
 ):
     """(make_stage1, make_stage2): make_params for run_grid (see the module docstring).
 
-    For the slit starts only stage 2 (from DIR/slit_L<L>/a…_v…/start.vtu, written by
+    For the slit starts only stage 2 (from DIR/slit_L<L>/a…_v…/``slit_start_file``, written by
     ``slit_start``; make_stage1 is None). ``stiffness``: the container's μ_c in both stages
-    (None: the default 10³).
+    (None: the default 10³). ``coarse_level`` K: the seeds' single run grows on level K and is
+    refined to ``level`` (make_stage1 is None, make_stage2 that run).
     """
     steps = max_steps or STAGE_MAX_STEPS
-    grow = phase_params(
-        level - 1, stiffness=stiffness, max_steps=steps, contact=True, remesh_deg=12.0
-    )
 
-    def stage1(pt):
-        return (
-            grow(pt)
+    def protocol(at: int, coarse: int | None = None):  # the phase-diagram's high growth
+        return phase_params(
+            at, stiffness, steps, contact=True, remesh_deg=12.0, coarse_level=coarse
+        )
+
+    grow = protocol(level - 1)
+
+    def seeded(make):
+        return lambda pt: (
+            make(pt)
             .replace("initial", seed_aspect=SEEDS[seed])
             .replace("stepper", ramp_steps=GROWTH_RAMP_STEPS)
         )
+
+    stage1 = seeded(grow)
+    # on level K refined to L; the error bar is its last refinement's (``with_error_bar``)
+    on_coarse = seeded(protocol(level, coarse_level))
 
     def relax(pt, start, refine):  # the final level: e_b ± its two-level error, as table1's
         return (
@@ -142,9 +170,12 @@ def stage_params(
         )
 
     if seed in SLIT_STARTS:
+        start = slit_start_file(coarse_level)
         return None, lambda pt: relax(
-            pt, os.path.join(stage_dir(out, seed, level), case_name(pt), "start.vtu"), 0
+            pt, os.path.join(stage_dir(out, seed, level), case_name(pt), start), 0
         )
+    if coarse_level is not None:
+        return None, lambda pt: on_coarse(pt).replace("output", error_bar=True)
     return stage1, lambda pt: relax(
         pt, os.path.join(stage_dir(out, seed, level - 1), case_name(pt), "shape.vtu"), 1
     )
@@ -184,7 +215,10 @@ def named_rows(summaries: dict, run_dirs: dict, stage1: dict) -> list[dict]:
 
     ``summaries`` and ``stage1``: {(a, v, seed): Summary or None}, the final and the stage-1
     runs. 'shape_class' is 'invalid' unless the state is valid (converged, no
-    self-intersections).
+    self-intersections). 'wall_s' is the sum of the stages' wall_s, 'stage1_wall_s' the first's;
+    for a coarse-level run (no stage 1, its summary has ``refine_s``): its wall_s + refine_s
+    and its wall_s, the growth on its grown_level (a run grown again counts that growth in
+    both: it is part of ``refine_s``).
     """
     return [_named_row(key, s, stage1.get(key), run_dirs.get(key)) for key, s in summaries.items()]
 
@@ -195,8 +229,7 @@ def _named_row(key: tuple, s: Summary | None, s1: Summary | None, run_dir: str |
     s = s or Summary()
     c, k, cl = s.convergence, s.contact, s.shape.classification
     meas = s.shape.measurements or {}
-    w1 = finite_number(s1.convergence.wall_s) if s1 else None
-    w2 = finite_number(c.wall_s)
+    w1, w2 = _stage_walls(s, s1)
     row = {
         "a": a,
         "v": v,
@@ -226,6 +259,17 @@ def _named_row(key: tuple, s: Summary | None, s1: Summary | None, run_dir: str |
     }
     row.update({m: finite_number(meas.get(m)) for m in MEASURES})
     return row
+
+
+def _stage_walls(s: Summary, s1: Summary | None) -> tuple[float | None, float | None]:
+    """(first part, second part) of a row's wall time (``named_rows``)."""
+    c = s.convergence
+    if s1 is not None:
+        return finite_number(s1.convergence.wall_s), finite_number(c.wall_s)
+    refine = finite_number(c.refine_s)
+    if refine is not None:  # a coarse-level run: its growth, then its refinements
+        return finite_number(c.wall_s), refine
+    return None, finite_number(c.wall_s)
 
 
 def cuts_figure(run_dir: str, png: str, container_radius: float = 1.0) -> str:
@@ -296,12 +340,16 @@ def _fmt(x, f=".4f"):
     return "—" if x is None else format(x, f)
 
 
-def write_named_md(rows: list[dict], path: str, level: int, wall: float) -> None:
+def write_named_md(
+    rows: list[dict], path: str, level: int, wall: float, coarse_level: int | None = None
+) -> None:
     """``named_states.md``: the table of ``named_rows``, the branches ranked, the pictures."""
+    grown = "" if coarse_level is None else f" --coarse-level {coarse_level}"
     L = [
-        f"# The paper's symmetry-broken states (Fig. 3), level {level}",
+        f"# The paper's symmetry-broken states (Fig. 3), level {level}"
+        + ("" if coarse_level is None else f", grown on level {coarse_level}"),
         "",
-        f"Command: `fenics-membrane fig3 --level {level} --out DIR` (protocol: "
+        f"Command: `fenics-membrane fig3 --level {level}{grown} --out DIR` (protocol: "
         f"fenics_membrane/studies/named_states.py). Wall time of this call: {wall:.0f} s.",
         "",
     ]
@@ -403,28 +451,46 @@ def _usable(s: Summary | None) -> bool:
     )
 
 
-def _slit_starts(seed: str, points: list, seed_dir: str, summaries: dict, run_dirs: dict) -> list:
-    """The points whose slit start ``seed`` is ready in ``seed_dir``/a…_v…/start.vtu.
+def _slit_starts(seed: str, points: list, make, summaries: dict, run_dirs: dict) -> list:
+    """The points whose slit start ``seed`` is ready: the file ``make(pt).initial.mesh``.
 
-    A start is the dimple's stage-2 shape squeezed (``slit_start``), written when that shape is
-    ``_usable``; a finished slit run keeps the start it was made from.
+    A start is the dimple's final shape squeezed (``slit_start``), written when that shape is
+    ``_usable``; a slit run finished with the parameters ``make(pt)`` keeps the start it was
+    made from.
     """
     ready = []
     for pt in points:
-        d = os.path.join(seed_dir, case_name(pt))
+        p = make(pt)
+        vtu = str(p.initial.mesh)
+        d = os.path.dirname(vtu)
         if _usable(summaries.get(pt + ("dimple",))):
             os.makedirs(d, exist_ok=True)
-            if is_finished(d, accept_diverged=True) or slit_start(
-                run_dirs[pt + ("dimple",)], os.path.join(d, "start.vtu"), *SLIT_STARTS[seed]
-            ):
+            kept = os.path.exists(vtu) and is_finished(d, p, accept_diverged=True)
+            if kept or slit_start(run_dirs[pt + ("dimple",)], vtu, *SLIT_STARTS[seed]):
                 ready.append(pt)
     return ready
+
+
+def _ready(seed: str, points: list, makers: dict, stage1: dict, done: tuple) -> tuple:
+    """(the points ready for ``seed``'s final-level run, {point: the run its start came from}).
+
+    ``done`` = (summaries, run_dirs) of the final-level runs so far. Without a stage 1
+    (``--coarse-level``) a seed's run starts from the seed itself: every point, no source.
+    """
+    if seed in SLIT_STARTS:
+        ready = _slit_starts(seed, points, makers[seed][1], *done)
+        return ready, {pt: done[0].get(pt + ("dimple",)) for pt in points}
+    if makers[seed][0] is None:
+        return list(points), {}
+    ready = [pt for pt in points if _usable(stage1[pt + (seed,)])]
+    return ready, {pt: stage1[pt + (seed,)] for pt in points}
 
 
 def fig3(opts: Fig3Options) -> StudyResult:
     """Both seeds at the named points, in two stages, then the slit starts (module docstring).
 
-    Writes ``OUT/named_states.csv``, ``OUT/named_states.md`` and each run's pictures.
+    With ``opts.coarse_level`` the seeds' two stages are one coarse-level run each. Writes
+    ``OUT/named_states.csv``, ``OUT/named_states.md`` and each run's pictures.
     Resumable: finished runs with the same parameters are not run again. Not under mpirun: its
     stages write start files between the grids.
 
@@ -443,23 +509,21 @@ def fig3(opts: Fig3Options) -> StudyResult:
     summaries: dict = {}
     run_dirs: dict = {}
     makers = {
-        seed: stage_params(seed, level, out, opts.max_steps, opts.stiffness) for seed in BRANCHES
+        seed: stage_params(seed, level, out, opts.max_steps, opts.stiffness, opts.coarse_level)
+        for seed in BRANCHES
     }
     for seed in SEEDS:
+        if makers[seed][0] is None:  # --coarse-level: no stage 1
+            continue
         for pt, s in run_grid(
             points, makers[seed][0], stage_dir(out, seed, level - 1), workers, accept_diverged=True
         ).items():
             stage1[pt + (seed,)] = s
     for seed in BRANCHES:
-        if seed in SLIT_STARTS:
-            ready = _slit_starts(seed, points, stage_dir(out, seed, level), summaries, run_dirs)
-            before = {pt: summaries.get(pt + ("dimple",)) for pt in points}
-        else:
-            ready = [pt for pt in points if _usable(stage1[pt + (seed,)])]
-            before = {pt: stage1[pt + (seed,)] for pt in points}
+        ready, before = _ready(seed, points, makers, stage1, (summaries, run_dirs))
         for pt in points:
             if pt not in ready:
-                b = before[pt]
+                b = before.get(pt)
                 start = b.convergence.status if b else None
                 summaries[pt + (seed,)] = Summary.of_status(f"not run: its start ended {start}")
         for pt, s in run_grid(
@@ -473,7 +537,7 @@ def fig3(opts: Fig3Options) -> StudyResult:
     csv_path, md_path = os.path.join(out, "named_states.csv"), os.path.join(out, "named_states.md")
     write_csv(rows, csv_path, NAMED_COLUMNS)
     wall = time.perf_counter() - t0
-    write_named_md(rows, md_path, level, wall)
+    write_named_md(rows, md_path, level, wall, opts.coarse_level)
     n_bad = sum(not r["valid"] for r in rows)
     return StudyResult(
         ok=n_bad == 0,

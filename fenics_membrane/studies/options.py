@@ -238,6 +238,9 @@ class Fig3Options:
     workers: int = 1  # parallel worker processes
     max_steps: int | None = None  # step limit per stage (None: the protocol's)
     stiffness: float | None = None  # container penalty μ_c (None: the run default)
+    #: grow the dimple and trough seeds on this coarser level, then refine to ``level`` (run
+    #: --coarse-level), one stage per run instead of the growth on level - 1 and the flow
+    coarse_level: int | None = None
     out: str = "results/fig3"  # output directory
 
     def __post_init__(self):
@@ -249,6 +252,7 @@ class Fig3Options:
         check_workers(self.workers)
         _check_run_fields(self.level - 1, self.stiffness, self.max_steps)
         _check_run_fields(self.level)
+        check_coarse_level(self.coarse_level, self.level)
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,11 @@ STUDIES = [
     (["table1"], "Table1Options", {}),
     (["phase-diagram"], "PhaseDiagramOptions", {}),
     (["fig3"], "Fig3Options", {}),
+    (
+        ["fig3", "--level", "3", "--coarse-level", "2"],
+        "Fig3Options",
+        {"level": 3, "coarse_level": 2},
+    ),
     (["stability", "D"], "StabilityOptions", {"run_dir": "D"}),
     (["profile", "D", "--q", "0.1"], "ProfileOptions", {"run_dir": "D", "q": "0.1"}),
     (["status", "D"], "StatusOptions", {"dirs": ["D"]}),

@@ -277,3 +277,112 @@ def test_fig3_stiffness_reaches_every_stage(tmp_path, stiffness, expected):
         stage1, stage2 = named_states.stage_params(seed, 4, str(tmp_path), stiffness=stiffness)
         for make in ([stage1] if stage1 else []) + [stage2]:
             assert make(pt).container.stiffness == expected
+
+
+def test_fig3_coarse_level_must_be_below_level(capsys, tmp_path):
+    """``--coarse-level K`` needs 0 <= K < L, refused as ``run --coarse-level`` is, in the
+    record and on the command line (before any run starts)."""
+    from fenics_membrane.errors import InputError
+    from tests.cli.conftest import main_error
+
+    message = "--coarse-level must be an integer in 0..2 (below --level 3), got 3"
+    with pytest.raises(InputError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        named_states.Fig3Options(level=3, coarse_level=3)
+    out = tmp_path / "f"
+    code, line = main_error(
+        capsys, "fig3", "--level", "3", "--coarse-level", "3", "--out", str(out)
+    )
+    assert code != 0 and line == f"fenics-membrane: error: {message}"
+    assert not out.exists()
+    assert named_states.Fig3Options(level=3, coarse_level=0).coarse_level == 0
+
+
+def test_coarse_level_makes_the_seeds_one_run_and_leaves_the_slits_alone(tmp_path):
+    """Without --coarse-level: growth on L − 1 from the seed, then the level-L flow from its
+    shape in DIR/<seed>_L<L−1>. With K: no stage 1; the seed's run has the stage-1 protocol
+    (seed aspect, growth ramp, barrier, remeshing, step cap) on level L grown on K, its error bar
+    on (the last refinement's). The slit starts are the same flow at level L from their start
+    file, named by how the dimple was made."""
+    pt, out = (1.6, 0.7), str(tmp_path)
+    for seed, aspect in named_states.SEEDS.items():
+        s1, s2 = named_states.stage_params(seed, 3, out)
+        none, run = named_states.stage_params(seed, 3, out, coarse_level=1)
+        p1, p2, q = s1(pt), s2(pt), run(pt)
+        assert none is None
+        assert (p1.initial.level, p1.initial.coarse_level, p2.initial.level) == (2, None, 3)
+        assert p2.initial.mesh == os.path.join(out, f"{seed}_L2", "a1.6_v0.7", "shape.vtu")
+        assert (q.initial.level, q.initial.coarse_level, q.initial.mesh) == (3, 1, None)
+        assert q.initial.seed_aspect == aspect and q.output.error_bar
+        # the rest of the protocol is stage 1's
+        assert (
+            q.replace("initial", level=2, coarse_level=None).replace("output", error_bar=False)
+            == p1
+        )
+    for seed in named_states.SLIT_STARTS:
+        _, plain = named_states.stage_params(seed, 3, out)
+        _, coarse = named_states.stage_params(seed, 3, out, coarse_level=2)
+        d = os.path.join(out, f"{seed}_L3", "a1.6_v0.7")
+        assert plain(pt).initial.mesh == os.path.join(d, "start.vtu")
+        assert coarse(pt).initial.mesh == os.path.join(d, "start_c2.vtu")
+        assert coarse(pt).replace("initial", mesh=plain(pt).initial.mesh) == plain(pt)
+
+
+def test_a_fig3_directory_made_without_coarse_level_is_rerun_with_it(tmp_path):
+    """Resume: every final-level run finished without --coarse-level counts as not finished
+    for the same command with it (and back), the slits included (the sweep's parameter check,
+    ``sweep.is_finished``); with the same option it counts as finished."""
+    from fenics_membrane.studies.sweep import _params_key, is_finished
+
+    pt = (1.6, 0.7)
+    for seed in named_states.BRANCHES:
+        plain = named_states.stage_params(seed, 3, str(tmp_path))[1](pt)
+        coarse = named_states.stage_params(seed, 3, str(tmp_path), coarse_level=2)[1](pt)
+        for made, other in ((plain, coarse), (coarse, plain)):
+            d = tmp_path / "runs" / seed
+            d.mkdir(parents=True, exist_ok=True)
+            (d / "summary.json").write_text(json.dumps(FINISHED))
+            (d / "sweep_params.json").write_text(json.dumps(_params_key(made)))
+            assert is_finished(str(d), made) and not is_finished(str(d), other)
+
+
+def test_fig3_coarse_level_tiny(tmp_path, monkeypatch):
+    """One named point, --level 2 --coarse-level 1: the seeds grow on level 1 (42 vertices) and
+    are refined by Newton–KKT to level 2 (162) in DIR/<seed>_L2, with the bar of that refinement
+    (one, no second one from ``output.error_bar``) and no DIR/<seed>_L1; the slit starts run
+    from the level-2 dimple. The CSV's stage1_wall_s is the coarse run's wall_s."""
+    monkeypatch.setattr(named_states, "NAMED_STATES", {(1.02, 0.98): "test"})
+    monkeypatch.setattr(named_states, "GROWTH_RAMP_STEPS", 2)
+    monkeypatch.setattr(named_states, "_pictures", lambda run_dir: None)  # drawn in the test above
+    monkeypatch.setattr(
+        named_states,
+        "slit_start",
+        lambda run_dir, vtu, eps, radius: (
+            shutil.copy(os.path.join(run_dir, "shape.vtu"), vtu) and True
+        ),
+    )
+    opts = named_states.Fig3Options(level=2, coarse_level=1, max_steps=400, out=str(tmp_path))
+    res = named_states.fig3(opts)
+    case = "a1.02_v0.98"
+    assert sorted(os.listdir(tmp_path)) == sorted(
+        [f"{b}_L2" for b in named_states.BRANCHES] + ["named_states.csv", "named_states.md"]
+    )
+    with open(tmp_path / "named_states.csv") as f:
+        table = {r["seed"]: r for r in csv.DictReader(f)}
+    for seed in named_states.SEEDS:
+        j = json.loads((tmp_path / f"{seed}_L2" / case / "summary.json").read_text())
+        assert j["converged"] and j["coarse_level"] == 1 and j["n_vertices"] == 162
+        assert [lv["level"] for lv in j["levels"]] == [1, 2]
+        e1, e2 = j["levels"][0]["e_b"], j["levels"][1]["e_b"]
+        # |e_2 − e_1|/(r − 1), r = 3 (multilevel): the refinement's bar, not one from level 3
+        assert j["e_b_error"] == pytest.approx(abs(e2 - e1) / 2, rel=1e-9)
+        row = table[seed]
+        assert float(row["stage1_wall_s"]) == pytest.approx(j["wall_s"], rel=1e-5)
+        assert float(row["wall_s"]) == pytest.approx(j["wall_s"] + j["refine_s"], rel=1e-5)
+    for start in named_states.SLIT_STARTS:
+        d = tmp_path / f"{start}_L2" / case
+        assert (d / "start_c1.vtu").exists() and not (d / "start.vtu").exists()
+        p = json.loads((d / "sweep_params.json").read_text())["initial"]
+        assert p["mesh"] == str(d / "start_c1.vtu") and p["coarse_level"] is None
+    md = (tmp_path / "named_states.md").read_text()
+    assert "--level 2 --coarse-level 1" in md
+    assert res.message.startswith("fig3: ")
