@@ -138,8 +138,10 @@ def flow_and_finish(prep: Prepared, state: StepState, on_step, show):
     ``finish = "newton"``: the flow (ramp included) to ``newton_from``, Newton to ``tol``; if
     Newton does not converge, the flow goes on from the hand-over state exactly as the flow
     alone would, so the run never ends worse than the flow. A flow that reaches its step limit
-    before the hand-over gets Newton smoothed while far (``newton.smoothed_while_far``) from
-    its last state; if that does not converge either, the run ends as the flow left it.
+    after its growth ramp but before the hand-over gets Newton smoothed while far
+    (``newton.smoothed_while_far``) from its last state; if that does not converge either, or
+    the limit came within the ramp (the targets not yet reached: no growth path to follow),
+    the run ends as the flow left it.
     """
     p, stepper = prep.p, prep.stepper
     if p.stepper.growth == "continuation":
@@ -153,7 +155,9 @@ def flow_and_finish(prep: Prepared, state: StepState, on_step, show):
         x, state = stepper.run(prep.x, state, on_step=on_step, on_progress=show)
     finally:
         stepper.set_params(prep.p.stepper)  # prep.p: with what switched on by itself
-    if not state.converged:  # the step limit before the hand-over
+    if not state.converged and stepper.ramping(state):  # the step limit within the ramp
+        return x, state, NewtonFinish()
+    if not state.converged:  # the step limit after the ramp, before the hand-over
         log.info(
             "the flow stopped at its step limit at stationarity %.2e; Newton–KKT from there, "
             "smoothed while far",

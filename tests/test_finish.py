@@ -137,3 +137,11 @@ def test_a_flow_stopped_at_its_step_limit_is_finished_by_newton_smoothed_while_f
     assert s["converged"] and s["newton_converged"] and s["newton_iterations"] > 1
     assert s["stability"]["kind"] == "minimum"
     assert s["e_b"] == pytest.approx(free_flow["e_b"], abs=5e-3)
+
+
+def test_a_flow_stopped_within_its_growth_ramp_is_not_finished_by_newton(tmp_path):
+    """Ten steps of a 100-step ramp: the targets are not reached, there is no growth path for
+    Newton to follow, and the run ends as the flow left it (not converged)."""
+    s = run(confined(tmp_path, finish="newton", max_steps=10), progress=False)
+    assert s["n_steps"] == 10 and not s["converged"]
+    assert s["newton_iterations"] == 0 and not s["newton_converged"]

@@ -87,7 +87,7 @@ class NewtonParams:
 #: a start far from equilibrium (a refined level, a flow stopped at its step limit): tangential
 #: smoothing after every FAR_SMOOTH_EVERY-th step while the stationarity is above
 #: FAR_SMOOTH_UNTIL (κ/R³), at most FAR_MAX_ITERATIONS (docs/design/multilevel.md)
-FAR_SMOOTH_EVERY, FAR_SMOOTH_UNTIL, FAR_MAX_ITERATIONS = 3, 1.0, 80
+FAR_SMOOTH_EVERY, FAR_SMOOTH_UNTIL, FAR_MAX_ITERATIONS = 3, 1.0, 150
 
 
 def smoothed_while_far(params: NewtonParams) -> NewtonParams:

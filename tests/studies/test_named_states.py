@@ -47,7 +47,8 @@ def test_trough_seed_is_elongated_along_x():
 def test_fig3_two_stages_tiny(tmp_path, monkeypatch):
     """One named point, both seeds, 6 steps per stage on level 2 → 3 (2-step ramp): stage 2
     starts from the subdivided stage-1 shape (4V − 6 vertices unless it remeshed), the slit
-    start from the dimple's stage 2; CSV/markdown/pictures written."""
+    start from the dimple's stage 2; CSV/markdown/pictures written. The flow stops at its step
+    limit after the ramp, so Newton–KKT finishes every run (``finish.flow_and_finish``)."""
     monkeypatch.setattr(named_states, "NAMED_STATES", {(1.02, 0.98): "test"})
     monkeypatch.setattr(named_states, "GROWTH_RAMP_STEPS", 2)  # on the targets after 2-3 steps
     monkeypatch.setattr(
@@ -65,13 +66,12 @@ def test_fig3_two_stages_tiny(tmp_path, monkeypatch):
     res = named_states.fig3(
         named_states.Fig3Options(level=3, workers=2, max_steps=6, out=str(tmp_path))
     )
-    assert not res.ok  # 6 steps: not converged → not valid
+    assert res.ok  # 6 flow steps, then Newton: every run converged and valid
     assert res.files == (str(tmp_path / "named_states.csv"), str(tmp_path / "named_states.md"))
     with open(tmp_path / "named_states.csv") as f:
         table = list(csv.DictReader(f))
-    assert [(r["seed"], r["shape_class"]) for r in table] == [
-        (b, "invalid") for b in named_states.BRANCHES
-    ]
+    assert [r["seed"] for r in table] == list(named_states.BRANCHES)
+    assert all(r["valid"] == "true" and r["shape_class"] != "invalid" for r in table)
     for start in named_states.SLIT_STARTS:
         slit = json.loads((tmp_path / f"{start}_L3" / "a1.02_v0.98" / "summary.json").read_text())
         assert slit["n_steps"] == 6 and slit["a"] == pytest.approx(1.02, rel=1e-9)
@@ -84,7 +84,8 @@ def test_fig3_two_stages_tiny(tmp_path, monkeypatch):
         assert os.path.getsize(s2 / "cuts.png") > 2000 and os.path.getsize(s2 / "shape.png") > 2000
     md = (tmp_path / "named_states.md").read_text()
     assert "## Branches" in md and "trough" in md
-    assert res.message.startswith(f"fig3: 0/{len(named_states.BRANCHES)} runs valid, ")
+    n = len(named_states.BRANCHES)
+    assert res.message.startswith(f"fig3: {n}/{n} runs valid, ")
 
 
 def test_branches_are_ranked_by_total_energy_not_bending_alone(tmp_path):
