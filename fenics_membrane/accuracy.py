@@ -377,9 +377,12 @@ def finest_result(prep, rel, level: Level, run_level: Level):
     terms = sim.penalty_terms(prep.p, state.contact_h)[0]
     newton = rel.newton
     if newton is None and level.solver.startswith("newton"):  # a flow-finished run
-        newton = NewtonFinish(
-            level.iterations, level.factorisations, [], True, level.seconds
-        )  # the Newton–KKT of the finest level
+        newton = NewtonFinish(  # the Newton–KKT of the finest level
+            iterations=level.iterations,
+            factorisations=level.factorisations,
+            converged=True,
+            seconds=level.seconds,
+        )
     if newton is not None:  # the stability of this level, not of the run's
         terms_at = scaled_terms(prep.p, run_level.x, run_level.cells, rel.state.contact_h)
         stability = level_stability(prep.p, x, cells, lam, terms_at(x, cells))
