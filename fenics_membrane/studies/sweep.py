@@ -22,6 +22,7 @@ import logging
 import math
 import multiprocessing
 import os
+import signal
 import threading
 import time
 
@@ -218,13 +219,23 @@ def _worker_init(poll_s: float = 1.0) -> None:
             time.sleep(poll_s)
         ORPHANED.set()
         if RUNNING.is_set():
-            _thread.interrupt_main()
+            _thread.interrupt_main(interrupt_signal())
         t0 = time.monotonic()  # _worker exits once the run has written its files
         while RUNNING.is_set() and time.monotonic() - t0 < ORPHAN_GRACE_S:
             time.sleep(0.1)
         os._exit(130)
 
     threading.Thread(target=watch, daemon=True, name="orphan-watch").start()
+
+
+def interrupt_signal() -> int:
+    """The signal that stops this worker's run: SIGTERM if a Python handler takes it, else SIGINT.
+
+    SIGTERM's handler is ``stop_on_sigterm``'s. ``_thread.interrupt_main`` does nothing for a
+    signal set to SIG_IGN, and a sweep started in the background (``cmd &`` without job
+    control, ``nohup``) ignores SIGINT: an orphaned worker would then run on.
+    """
+    return signal.SIGTERM if callable(signal.getsignal(signal.SIGTERM)) else signal.SIGINT
 
 
 def _log_done(name: str, s: Summary, t0: float) -> None:

@@ -85,12 +85,19 @@ if __name__ == "__main__":   # a free prolate vesicle, level 2, stepping to an u
 """
 
 
-@pytest.mark.parametrize("how", ["kill -9 the sweep", "SIGTERM the group"])
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize(
+    "how", ["kill -9 the sweep", "SIGTERM the group", "kill -9 the sweep started in background"]
+)
 def test_killing_a_sweep_stops_its_worker_with_its_checkpoint(tmp_path, how):
     """``kill -9`` of the sweep's own process (its worker, orphaned, notices), or SIGTERM to the
     whole process group (a scheduler, ``timeout``): the worker stops the point as on Ctrl-C
     (checkpoint and an 'interrupted' summary) and exits, instead of running on alone or dying
-    without its summary (the point's tolerance is out of reach, so only that can end it)."""
+    without its summary (the point's tolerance is out of reach, so only that can end it). Also
+    when the sweep ignores SIGINT, as a background job (``cmd &``, ``nohup``) does."""
     script = tmp_path / "parent.py"
     script.write_text(ORPHANED_PARENT)
     d = tmp_path / "grid" / "a1_v0.9"
@@ -99,10 +106,11 @@ def test_killing_a_sweep_stops_its_worker_with_its_checkpoint(tmp_path, how):
         start_new_session=True,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        preexec_fn=_ignore_sigint if how.endswith("background") else None,
     )
     try:
         assert _wait_for(lambda: (d / "checkpoint.npz").exists(), 180)
-        if how == "kill -9 the sweep":
+        if how.startswith("kill -9"):
             p.kill()
         else:
             os.killpg(p.pid, signal.SIGTERM)
