@@ -321,6 +321,16 @@ def test_the_per_point_log_line_shows_e_b_with_its_error_bar(caplog):
     assert "converged, e_b 1.9760, " in bare and "±" not in bare
 
 
+def test_the_per_point_log_line_counts_a_coarse_level_runs_refinements(caplog):
+    """A coarse-level point's time is its run (wall_s) plus its refinements (refine_s)."""
+    s = {"status": "finished", "converged": True, "e_b": 1.97603, "wall_s": 26.0}
+    with caplog.at_level("INFO", logger=sweep.log.name):
+        sweep._log_done("a1.2_v0.8", Summary.from_json(dict(s, refine_s=14.0)), 0.0)
+        sweep._log_done("a1.3_v0.8", Summary.from_json(s), 0.0)
+    refined, plain = caplog.messages[-2:]
+    assert "finished in 40 s" in refined and "finished in 26 s" in plain
+
+
 def test_phase_params():
     p = phase_diagram.phase_params(level=2, max_steps=7)((1.5, 0.7))
     assert p.contact.enabled and p.stepper.remesh_min_angle_deg == 12 and p.stepper.max_steps == 7
