@@ -345,19 +345,24 @@ class NewtonKKT:
                 alpha *= t.max_step_fraction(x, alpha * d, self.cells)
         return alpha
 
-    def keeps_mesh(self, x_old, x) -> bool:
-        """Whether x (N,3) keeps every triangle's orientation at x_old and the angle floor.
+    def mesh_reference(self, x_old) -> tuple[np.ndarray, float]:
+        """(face area vectors (T,3), angle floor) of the state x_old (N,3) a step starts from.
 
         The floor is min(``min_angle_deg``, the smallest angle at x_old): a step may not make a
         sliver, whose Hessian entries grow as 1/area beyond any inertia shift up to
         ``shift_max`` (docs/design/newton.md).
         """
         c = self.cells
-        n_old, n_new = surface.face_area_vectors(x_old, c), surface.face_area_vectors(x, c)
+        floor = min(self.params.min_angle_deg, smallest_angle_deg(x_old, c))
+        return surface.face_area_vectors(x_old, c), floor
+
+    def keeps_mesh(self, x, reference: tuple[np.ndarray, float]) -> bool:
+        """Whether x (N,3) keeps the orientations and angle floor of ``mesh_reference``'s start."""
+        n_old, floor = reference
+        n_new = surface.face_area_vectors(x, self.cells)
         if not np.all(np.einsum("ij,ij->i", n_new, n_old) > 0):
             return False
-        floor = min(self.params.min_angle_deg, smallest_angle_deg(x_old, c))
-        return smallest_angle_deg(x, c) >= floor
+        return smallest_angle_deg(x, self.cells) >= floor
 
     def merit(self, p: Point, nu: np.ndarray) -> float:
         """ℓ1 merit W + Σ ν_j |c_j|."""
@@ -375,10 +380,11 @@ class NewtonKKT:
         nu = 2.0 * np.abs(lam_new) + 1.0
         phi0, theta0 = self.merit(p, nu), self.theta(p)
         slope = float(p.normal(p.grad_w) @ psi) - float(np.sum(nu * np.abs(p.c)))
+        reference = self.mesh_reference(p.x)
         alpha = self.step_bound(p.x, d)
         while alpha >= prm.min_step:
             x = p.x + alpha * d
-            if self.keeps_mesh(p.x, x):
+            if self.keeps_mesh(x, reference):
                 q = self.point(x, p.lam + alpha * dlam)
                 if math.isfinite(q.energy) and (
                     self.merit(q, nu) <= phi0 + prm.armijo * alpha * min(slope, 0.0)

@@ -348,11 +348,11 @@ def test_a_step_that_makes_a_sliver_or_flips_a_triangle_does_not_keep_the_mesh()
     flipped = x.copy()
     flipped[k] = mid - 0.5 * (x[k] - mid)  # through the opposite edge
     nudged = x + 0.01 * np.random.default_rng(0).standard_normal(x.shape) * 0.1
-    assert solver.keeps_mesh(x, nudged)
-    assert not solver.keeps_mesh(x, sliver)
-    assert not solver.keeps_mesh(x, flipped)
+    start = solver.mesh_reference(x)
+    assert solver.keeps_mesh(nudged, start)
+    assert not solver.keeps_mesh(sliver, start)
+    assert not solver.keeps_mesh(flipped, start)
     # a mesh already below the floor may go on from its own smallest angle, not lower
-    assert solver.keeps_mesh(sliver, sliver)
-    assert NewtonKKT(
-        cells, len(x), 4 * math.pi, None, params=NewtonParams(min_angle_deg=0.0)
-    ).keeps_mesh(x, sliver)
+    assert solver.keeps_mesh(sliver, solver.mesh_reference(sliver))
+    no_floor = NewtonKKT(cells, len(x), 4 * math.pi, None, params=NewtonParams(min_angle_deg=0.0))
+    assert no_floor.keeps_mesh(sliver, no_floor.mesh_reference(x))
