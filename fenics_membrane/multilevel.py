@@ -73,9 +73,8 @@ def converged_coarse(prep, rel) -> Level | None:
             p.target.area,
             p.target.volume,
             terms,
-            "newton (smoothed while far)",
-            0,
-            True,
+            solver="newton (smoothed while far)",
+            smooth_while_far=True,
         )
     except (DivergenceError, SolverError, ArithmeticError) as e:
         log.warning("the coarse run did not converge, nor did Newton–KKT from it: %s", e)

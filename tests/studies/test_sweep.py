@@ -310,24 +310,27 @@ def _md_grid(text: str) -> dict:
     return {r[0].strip(): [c.strip() for c in r[1:]] for r in rows}
 
 
+DONE = {"status": "finished", "converged": True, "e_b": 1.97603, "wall_s": 26.0}
+
+
+def _done_lines(caplog, *extras) -> list[str]:
+    """The sweep's per-point log lines of DONE with each dict of ``extras`` added."""
+    with caplog.at_level("INFO", logger=sweep.log.name):
+        for extra in extras:
+            sweep._log_done("a1.2_v0.8", Summary.from_json(dict(DONE, **extra)), 0.0)
+    return caplog.messages[-len(extras) :]
+
+
 def test_the_per_point_log_line_shows_e_b_with_its_error_bar(caplog):
     """The sweep's line per finished point: e_b ± e_b_error when known, bare e_b otherwise."""
-    s = {"status": "finished", "converged": True, "e_b": 1.97603, "wall_s": 26.0}
-    with caplog.at_level("INFO", logger=sweep.log.name):
-        sweep._log_done("a1.2_v0.8", Summary.from_json(dict(s, e_b_error=0.00031)), 0.0)
-        sweep._log_done("a1.3_v0.8", Summary.from_json(s), 0.0)
-    with_bar, bare = caplog.messages[-2:]
+    with_bar, bare = _done_lines(caplog, {"e_b_error": 0.00031}, {})
     assert f"converged, e_b {plus_minus(1.97603, 0.00031)}, " in with_bar
     assert "converged, e_b 1.9760, " in bare and "±" not in bare
 
 
 def test_the_per_point_log_line_counts_a_coarse_level_runs_refinements(caplog):
     """A coarse-level point's time is its run (wall_s) plus its refinements (refine_s)."""
-    s = {"status": "finished", "converged": True, "e_b": 1.97603, "wall_s": 26.0}
-    with caplog.at_level("INFO", logger=sweep.log.name):
-        sweep._log_done("a1.2_v0.8", Summary.from_json(dict(s, refine_s=14.0)), 0.0)
-        sweep._log_done("a1.3_v0.8", Summary.from_json(s), 0.0)
-    refined, plain = caplog.messages[-2:]
+    refined, plain = _done_lines(caplog, {"refine_s": 14.0}, {})
     assert "finished in 40 s" in refined and "finished in 26 s" in plain
 
 
