@@ -51,6 +51,8 @@ class NewtonFinish:
     stability: dict | None = None
     #: ``stepper.growth = "continuation"``: the path's summary fields (``route.path_fields``)
     path: dict | None = None
+    #: started far from equilibrium (the flow at its step limit; ``newton_finish``)
+    far: bool = False
 
     @classmethod
     def of(cls, res: NewtonResult) -> NewtonFinish:
@@ -62,6 +64,20 @@ class NewtonFinish:
             converged=res.converged,
         )
 
+    def plus(self, later: NewtonFinish) -> NewtonFinish:
+        """This try followed by ``later`` from the same state: counts and seconds summed.
+
+        The histories are joined (its last entry is the final stationarity).
+        """
+        return dataclasses.replace(
+            later,
+            history=self.history + later.history,
+            iterations=self.iterations + later.iterations,
+            factorisations=self.factorisations + later.factorisations,
+            seconds=self.seconds + later.seconds,
+            far=self.far,
+        )
+
 
 def newton_finish(
     prep: Prepared, x, state: StepState, far: bool = False
@@ -69,9 +85,11 @@ def newton_finish(
     """Newton–KKT (``solve.newton``) from the flow's state x (N,3) to ``stepper.tol``.
 
     Starts from the flow's multipliers; the penalty terms are the flow's (a disabled container
-    left out). ``far``: a start far from equilibrium (``newton.smoothed_while_far``). Returns
-    (positions, record) when it converged, (None, record) when it did not within
-    ``stepper.newton_max_iterations`` (``far``: at least ``FAR_MAX_ITERATIONS``) or failed.
+    left out). ``far``: a start far from equilibrium (``newton.smoothed_while_far``), tried from
+    the flow's multipliers, then from x's own least-squares ones (``NewtonKKT.fitted_multipliers``)
+    if that does not converge. Returns (positions, record) when it converged, (None, record)
+    when it did not within ``stepper.newton_max_iterations`` (``far``: at least
+    ``FAR_MAX_ITERATIONS`` per start) or failed; the record sums the tries.
     Why the flow first: docs/design/newton.md#which-fixed-point.
     """
     p, stepper = prep.p, prep.stepper
@@ -79,25 +97,17 @@ def newton_finish(
     terms = [t for t in stepper.penalties if t is not container or p.container.enabled]
     params = NewtonParams(tol=p.stepper.tol, max_iterations=p.stepper.newton_max_iterations)
     params = smoothed_while_far(params) if far else params
-    then = (
-        "the run ends as the flow left it" if far else "the flow goes on from the hand-over state"
-    )
-    t0 = time.perf_counter()
-    try:
-        problem = (x, stepper.cells, p.target.area, p.target.volume, terms)
-        res = newton_relax(*problem, stepper.multipliers(state), params)
-    except (DivergenceError, SolverError) as e:
-        log.warning("Newton–KKT failed (%s); %s", e, then)
-        return None, NewtonFinish(seconds=time.perf_counter() - t0)
-    log.info("Newton–KKT finish:\n%s", format_history(res))
-    record = dataclasses.replace(NewtonFinish.of(res), seconds=time.perf_counter() - t0)
-    if not res.converged:
-        log.warning(
-            "Newton–KKT not converged in %d iterations (stationarity %.2e); %s",
-            record.iterations,
-            record.history[-1],
-            then,
-        )
+    problem = (x, stepper.cells, p.target.area, p.target.volume, terms)
+    starts = (stepper.multipliers(state), None) if far else (stepper.multipliers(state),)
+    record, res = NewtonFinish(far=far), None
+    for lam in starts:
+        res, tried = newton_try(problem, lam, params)
+        record = record.plus(tried)
+        if res is not None and res.converged:
+            break
+    if res is None or not res.converged:
+        then = "the run ends as the flow left it" if far else "the flow goes on"
+        log.warning("Newton–KKT did not converge from the flow's state; %s", then)
         return None, record
     record.stability = final_stability(problem, res)
     state.tension = float(res.multipliers[0])
@@ -107,6 +117,33 @@ def newton_finish(
     state.energy = stepper.total_energy(res.x)
     state.converged = True
     return res.x, record
+
+
+def newton_try(
+    problem: tuple, lam, params: NewtonParams
+) -> tuple[NewtonResult | None, NewtonFinish]:
+    """(result or None if it failed, its record): ``newton_relax(*problem, lam, params)``.
+
+    ``lam``: start multipliers, None for x's least-squares ones.
+    """
+    start = "the flow's multipliers" if lam is not None else "fitted multipliers"
+    x, cells, area, volume, terms = problem
+    t0 = time.perf_counter()
+    try:
+        res = newton_relax(x, cells, area, volume, terms, lam, params)
+    except (DivergenceError, SolverError) as e:
+        log.warning("Newton–KKT from %s failed (%s)", start, e)
+        return None, NewtonFinish(seconds=time.perf_counter() - t0)
+    log.info("Newton–KKT finish from %s:\n%s", start, format_history(res))
+    record = dataclasses.replace(NewtonFinish.of(res), seconds=time.perf_counter() - t0)
+    if not res.converged:
+        log.warning(
+            "Newton–KKT from %s not converged in %d iterations (stationarity %.2e)",
+            start,
+            record.iterations,
+            record.history[-1],
+        )
+    return res, record
 
 
 def final_stability(problem: tuple, res: NewtonResult) -> dict | None:

@@ -62,7 +62,8 @@ def converged_coarse(prep, rel) -> Level | None:
 
     A flow that stops at ``max_steps`` (remeshing back and forth at stationarity 0.1–1) often
     lies within Newton's reach: smoothed while far (``accuracy.newton_level``), as a refined
-    level's last try.
+    level's last try. For a run whose Newton finish has not tried that already
+    (``finish.newton_finish`` with ``far``): ``finish = flow``, or the step limit in the ramp.
     """
     p = prep.p
     terms = scaled_terms(p, rel.x, rel.cells, rel.state.contact_h)(rel.x, rel.cells)
@@ -160,7 +161,8 @@ def ladder(prep, rel, summary):
     e = summary.energies
     coarse = Level(rel.x, rel.cells, e.e_b, e.e_total, rel.multipliers, rel.stationarity)
     reason = unrefined(summary)
-    if reason == NOT_CONVERGED and k0 < ini.level:
+    finish_tried = rel.newton is not None and rel.newton.far  # both starts (``newton_finish``)
+    if reason == NOT_CONVERGED and k0 < ini.level and not finish_tried:
         relaxed = converged_coarse(prep, rel)
         coarse, reason = (coarse, reason) if relaxed is None else (relaxed, None)
     first = {"levels": [level_record(coarse, k0)]}

@@ -139,6 +139,30 @@ def test_a_flow_stopped_at_its_step_limit_is_finished_by_newton_smoothed_while_f
     assert s["e_b"] == pytest.approx(free_flow["e_b"], abs=5e-3)
 
 
+def test_a_far_newton_failing_from_the_flows_multipliers_starts_again_from_fitted_ones(
+    free_flow, tmp_path, monkeypatch
+):
+    """The step-limit case above with the first start (the flow's multipliers) refused: the
+    second, x's least-squares multipliers, converges to the same minimum, and the record sums
+    both tries."""
+    from fenics_membrane import finish
+    from fenics_membrane.errors import DivergenceError
+
+    starts, real = [], finish.newton_relax
+
+    def refusing_the_flows_multipliers(*args):
+        starts.append(args[5])
+        if args[5] is not None:
+            raise DivergenceError("refused by the test")
+        return real(*args)
+
+    monkeypatch.setattr(finish, "newton_relax", refusing_the_flows_multipliers)
+    s = run(free(tmp_path, finish="newton", max_steps=5), progress=False)
+    assert len(starts) == 2 and starts[0] is not None and starts[1] is None
+    assert s["converged"] and s["newton_converged"] and s["stability"]["kind"] == "minimum"
+    assert s["newton_s"] > 0 and s["e_b"] == pytest.approx(free_flow["e_b"], abs=5e-3)
+
+
 def test_a_flow_stopped_within_its_growth_ramp_is_not_finished_by_newton(tmp_path):
     """Ten steps of a 100-step ramp: the targets are not reached, there is no growth path for
     Newton to follow, and the run ends as the flow left it (not converged)."""

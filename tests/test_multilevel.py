@@ -70,6 +70,22 @@ def test_a_coarse_run_stopped_at_max_steps_is_relaxed_by_newton_and_refined(tmp_
     assert abs(s["e_b"] - FREE_NU08) <= s["e_b_error"]  # the bar holds against the reference
 
 
+def test_a_coarse_run_whose_far_newton_finish_failed_is_not_relaxed_twice(tmp_path, monkeypatch):
+    """finish = newton at the step limit tried Newton from both starts already: the ladder
+    does not repeat it, and the unconverged coarse run is not refined."""
+    from fenics_membrane import finish, multilevel
+    from fenics_membrane.errors import DivergenceError
+
+    def refused(*args):
+        raise DivergenceError("refused by the test")
+
+    monkeypatch.setattr(finish, "newton_relax", refused)
+    monkeypatch.setattr(multilevel, "converged_coarse", lambda *a: pytest.fail("relaxed twice"))
+    s, written = coarse_run(tmp_path, 3, 2, stepper={"finish": "newton", "max_steps": 8})
+    assert not s["converged"] and written["n_vertices"] == 162
+    assert written["error_method"] == f"none: {multilevel.NOT_CONVERGED}"
+
+
 @pytest.mark.slow
 def test_a_confined_run_refined_from_level_3_beats_the_level_4_run(tmp_path):
     """(1.2, 0.8) at level 4 grown on level 3 lies within its bar of the reference, and closer
