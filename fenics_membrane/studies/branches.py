@@ -32,6 +32,8 @@ __all__ = [
     "branch_table_lines",
     "neighbour_of",
     "rank_states",
+    "RESCUE_ROUTES",
+    "rescue_runs",
     "route_runs",
 ]
 
@@ -39,6 +41,10 @@ __all__ = [
 BROKEN_SEED_ASPECT = 3.0
 # neighbour routes: name → (grid step in a, grid step in v) from the point to its source
 NEIGHBOURS = {"from_a-": (-1, 0), "from_a+": (1, 0), "from_v-": (0, -1), "from_v+": (0, 1)}
+# the neighbour routes that rescue a point whose own runs are not valid, in the order tried:
+# measured at level 4, (1.7, 0.7) converges from (1.6, 0.7) in 142 s where its growth did not in
+# 1479 s; (1.7, 0.8) does not from (1.6, 0.8) (316 s) but does from (1.7, 0.7) (153 s)
+RESCUE_ROUTES = ("from_a-", "from_v-", "from_v+")
 # two states of one class whose e_total differ by less than this (or their combined error
 # bar) are one branch
 MERGE_TOL = 1e-4
@@ -204,10 +210,13 @@ def _finished_source(run_dir: str, s: Summary | None) -> bool:
 
 
 def _from_neighbour(make, source: str):
-    """make_params of a point grown from the run in ``source`` (its contact switched on there)."""
+    """make_params of a point grown from the run in ``source`` (its contact switched on there).
+
+    On the study's level itself: a coarse level does not apply to a start from a run.
+    """
 
     def make_from(pt):
-        p = make(pt).replace("initial", from_run=source, seed_depth=0.0)
+        p = make(pt).replace("initial", from_run=source, seed_depth=0.0, coarse_level=None)
         try:
             src = saved_params(source)
         except InputError:
@@ -257,3 +266,54 @@ def route_runs(routes, points, make, grown: dict, out: str, grid: dict, a_values
         for pt, s in res.items():
             done[(pt, route)] = (s, os.path.join(d, case_name(pt)))
     return done
+
+
+def rescue_runs(points, make, current: dict, out: str, grid: dict, a_values, v_values) -> dict:
+    """Run the points not valid in ``current`` from a valid neighbour's state.
+
+    Each route of ``RESCUE_ROUTES`` in turn takes the invalid points whose neighbour along it
+    is valid, in rounds until none is left (a point rescued in a round is a source for the
+    next: (1.7, 0.9) from (1.7, 0.8) from (1.7, 0.7)); a point is tried once per route. Each
+    runs in OUT/rescue/<route>/aA_vV/.
+
+    Args:
+        points: the grid's points.
+        make: their make_params (the growth protocol).
+        current: {point: (Summary | None, run_dir)}: each point's current run.
+        out: the study's directory.
+        grid: run_grid's keyword arguments (workers, …).
+        a_values: the grid's areas, ascending.
+        v_values: the grid's volumes, ascending.
+
+    Returns:
+        {point: (Summary, run_dir, route)} of the points a route made valid.
+    """
+    valid = {pt: current[pt][1] for pt in points if invalid_reason(current[pt][0]) is None}
+    rescued: dict = {}
+    for route in RESCUE_ROUTES:
+        d = os.path.join(out, "rescue", route)
+        tried: set = set()
+        while sources := _rescue_sources(points, route, valid, tried, a_values, v_values):
+            log.info("rescue %s: %d point(s) from valid neighbours", route, len(sources))
+            tried |= set(sources)
+            res = run_grid(
+                list(sources), lambda pt, src=sources: _from_neighbour(make, src[pt])(pt), d, **grid
+            )
+            for pt, s in res.items():
+                if invalid_reason(s) is None:
+                    valid[pt] = os.path.join(d, case_name(pt))
+                    rescued[pt] = (s, valid[pt], route)
+    return rescued
+
+
+def _rescue_sources(points, route: str, valid: dict, tried: set, a_values, v_values) -> dict:
+    """{point: its neighbour's run_dir} of the points to try along ``route`` now.
+
+    Those neither valid nor tried along it whose neighbour is valid (``valid``: {point: run_dir}).
+    """
+    sources = {}
+    for pt in points:
+        nb = neighbour_of(pt, route, a_values, v_values)
+        if pt not in valid and pt not in tried and nb in valid:
+            sources[pt] = valid[nb]
+    return sources

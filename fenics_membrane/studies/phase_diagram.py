@@ -554,7 +554,8 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
     """Run the (a, v) grid and write ``OUT/phase_diagram.csv`` and ``OUT/phase_diagram.png``.
 
     The protocol is ``PHASE_PROTOCOL`` (seeded growth; self-contact barrier and remeshing at
-    high growth), then the ``RETRIES`` passes, then the points at the step cap continued
+    high growth), then the ``RETRIES`` passes, then the points still not valid from valid
+    neighbours (``branches.rescue_runs``), then the points at the step cap continued
     (``needs_continue``) to ``opts.continue_factor`` × the cap. With routes beyond growth
     (``opts.routes``) every run also estimates its error bar, the other routes run from the
     growth states (``branches.route_runs``) and each point shows its lowest stable state
@@ -590,6 +591,7 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
         for pt, s in run_grid(points, make, opts.out, **grid).items()
     }
     _retry(points, make, opts, runs, grid)
+    _rescue(points, make, opts, runs, grid)
     _continue_capped(opts, runs, grid)
     ranked = None
     if opts.route_list != ("growth",):
@@ -728,6 +730,19 @@ def _retry(points, make, opts: PhaseDiagramOptions, runs: dict, grid: dict) -> N
         rdir = os.path.join(opts.out, stage)
         for pt, s in run_grid(retry, make_retry, rdir, **grid).items():
             runs[pt] = PointRun(s, os.path.join(rdir, case_name(pt)), stage)
+
+
+def _rescue(points, make, opts: PhaseDiagramOptions, runs: dict, grid: dict) -> None:
+    """Run the points still not valid from valid neighbours (``branches.rescue_runs``).
+
+    ``runs`` ({point: PointRun}) is updated in place for every point a route made valid.
+    """
+    current = {pt: (r.summary, r.run_dir) for pt, r in runs.items()}
+    rescued = branches.rescue_runs(
+        points, make, current, opts.out, grid, opts.a_values, opts.v_values
+    )
+    for pt, (s, run_dir, route) in rescued.items():
+        runs[pt] = PointRun(s, run_dir, f"rescue/{route}")
 
 
 def _continue_capped(opts: PhaseDiagramOptions, runs: dict, grid: dict) -> None:

@@ -15,7 +15,7 @@ import pytest
 
 from fenics_membrane.analysis.error_estimate import plus_minus
 from fenics_membrane.errors import InputError
-from fenics_membrane.studies import phase_diagram, sweep
+from fenics_membrane.studies import branches, phase_diagram, sweep
 from fenics_membrane.studies.options import PhaseDiagramOptions, contact_option
 from fenics_membrane.studies.table1 import table1_params
 from fenics_membrane.summary import Summary
@@ -540,8 +540,9 @@ def test_the_passes_rerun_the_points_they_take_and_the_rows_show_the_last_run(
 ):
     """The whole pass sequence on scripted run ends (no run is made): a self-intersecting
     point goes to contact_retry; the one of those that diverges there to remesh_retry, with
-    remeshing; that one, capped there, continues from its own directory in continued/; every
-    row reports the point's last run and its directory."""
+    remeshing; that one, capped there, is tried from its valid neighbours (rescue/, both stop
+    at their cap too), then continues from its own directory in continued/; every row reports
+    the point's last run and its directory."""
     cross, capped = (1.2, 0.6), (1.3, 0.6)
     valid = {"status": "finished", "converged": True, "self_intersections": 0}
     ends = {
@@ -549,6 +550,8 @@ def test_the_passes_rerun_the_points_they_take_and_the_rows_show_the_last_run(
         ("", capped): dict(valid, self_intersections=3),
         ("contact_retry", capped): {"status": "diverged: step size collapsed", "converged": False},
         ("remesh_retry", capped): {"status": "finished", "converged": False, "n_steps": 1000},
+        ("from_a-", capped): {"status": "finished", "converged": False, "n_steps": 1000},
+        ("from_v+", capped): {"status": "finished", "converged": False, "n_steps": 1000},
     }
     calls, ran = [], {}
 
@@ -567,6 +570,7 @@ def test_the_passes_rerun_the_points_they_take_and_the_rows_show_the_last_run(
         return ran[run_dir]
 
     monkeypatch.setattr(phase_diagram, "run_grid", scripted_run_grid)
+    monkeypatch.setattr(branches, "run_grid", scripted_run_grid)
     monkeypatch.setattr(phase_diagram, "saved_params", scripted_saved_params)
     res = phase_diagram.phase_diagram(
         PhaseDiagramOptions(a="1.2,1.3", v="0.6,0.8", out=str(tmp_path))
@@ -575,11 +579,15 @@ def test_the_passes_rerun_the_points_they_take_and_the_rows_show_the_last_run(
         ("", [(1.2, 0.6), (1.2, 0.8), (1.3, 0.6), (1.3, 0.8)]),
         ("contact_retry", [cross, capped]),
         ("remesh_retry", [capped]),
+        ("from_a-", [capped]),  # rescue/: (1.3, 0.5) is off the grid, so no from_v-
+        ("from_v+", [capped]),
         ("continued", [capped]),
     ]
+    rescue = ran[str(tmp_path / "rescue" / "from_a-" / "a1.3_v0.6")].initial
+    assert rescue.from_run == str(tmp_path / "contact_retry" / "a1.2_v0.6")
+    assert calls[5][2] == {capped: str(tmp_path / "remesh_retry" / "a1.3_v0.6")}
     remeshed = ran[str(tmp_path / "remesh_retry" / "a1.3_v0.6")]
     assert remeshed.contact.enabled and remeshed.stepper.remesh_min_angle_deg == 12.0
-    assert calls[3][2] == {capped: str(tmp_path / "remesh_retry" / "a1.3_v0.6")}
     assert ran[str(tmp_path / "continued" / "a1.3_v0.6")].stepper.max_steps == 5000
     dirs = {(r["a"], r["v"]): os.path.relpath(r["run_dir"], tmp_path) for r in res.rows}
     assert dirs == {
@@ -589,3 +597,38 @@ def test_the_passes_rerun_the_points_they_take_and_the_rows_show_the_last_run(
         (1.3, 0.8): "a1.3_v0.8",
     }
     assert res.ok and all(r["valid"] for r in res.rows)
+
+
+def test_points_not_valid_are_rescued_from_neighbours_made_valid_before_them(tmp_path, monkeypatch):
+    """Scripted run ends: (1.3, 0.6) and (1.3, 0.8) stop at their cap; from their a − Δa
+    neighbours (1.3, 0.6) converges and (1.3, 0.8) does not; (1.3, 0.8) then converges from
+    (1.3, 0.6)'s rescued state (route from_v-), on the study's level (no coarse level), and
+    neither is continued."""
+    capped = {"status": "finished", "converged": False, "n_steps": 1000}
+    valid = {"status": "finished", "converged": True, "self_intersections": 0, "n_steps": 5}
+    ends = {("", (1.3, 0.6)): capped, ("", (1.3, 0.8)): capped, ("from_a-", (1.3, 0.8)): capped}
+    calls, ran = [], {}
+
+    def scripted_run_grid(points, make, out, restarts=None, **grid):
+        stage = "" if out == str(tmp_path) else os.path.basename(out)
+        calls.append((stage, list(points)))
+        for pt in points:
+            ran[os.path.join(out, sweep.case_name(pt))] = make(pt)
+        return {pt: Summary.from_json(ends.get((stage, pt), valid)) for pt in points}
+
+    monkeypatch.setattr(phase_diagram, "run_grid", scripted_run_grid)
+    monkeypatch.setattr(branches, "run_grid", scripted_run_grid)
+    monkeypatch.setattr(phase_diagram, "saved_params", lambda d: ran[d])
+    opts = PhaseDiagramOptions(a="1.2,1.3", v="0.6,0.8", level=4, coarse_level=3, out=str(tmp_path))
+    res = phase_diagram.phase_diagram(opts)
+    assert [c for c in calls if c[0]] == [
+        ("from_a-", [(1.3, 0.6), (1.3, 0.8)]),
+        ("from_v-", [(1.3, 0.8)]),
+    ]
+    second = ran[str(tmp_path / "rescue" / "from_v-" / "a1.3_v0.8")].initial
+    assert second.from_run == str(tmp_path / "rescue" / "from_a-" / "a1.3_v0.6")
+    assert second.coarse_level is None and second.level == 4
+    dirs = {(r["a"], r["v"]): os.path.relpath(r["run_dir"], tmp_path) for r in res.rows}
+    assert dirs[(1.3, 0.6)] == os.path.join("rescue", "from_a-", "a1.3_v0.6")
+    assert dirs[(1.3, 0.8)] == os.path.join("rescue", "from_v-", "a1.3_v0.8")
+    assert res.ok
