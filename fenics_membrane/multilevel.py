@@ -108,14 +108,15 @@ def with_refinement(prep, rel, summary):
 
     The finest relaxed level becomes the run's result (``accuracy.finest_result``: shape,
     energies, measures, stability), with its error bar, ``coarse_level``, ``grown_level``,
-    ``levels`` (one row per relaxed level, coarsest first) and ``refine_s``. When a level's
+    ``levels`` (one row per relaxed level, coarsest first), ``refine_s`` and ``total_s``
+    (the first growth's ``wall_s`` + ``refine_s``, which holds any growth again). When a level's
     state does not relax after its refinement, the run grows again one level finer
     (``regrow``; at ``level`` itself it is the plain run), with a warning.
     """
     ini = prep.p.initial
     if ini.coarse_level is None:
         return prep, rel, summary
-    t0 = time.perf_counter()
+    t0, growth_s = time.perf_counter(), summary["wall_s"] or 0.0
     while True:
         grown = prep.p.initial.start_level
         reached, rel_fine, fine = ladder(prep, rel, summary)
@@ -129,7 +130,8 @@ def with_refinement(prep, rel, summary):
         )
         prep, rel, summary = regrow(prep, grown + 1)
     fields = {"coarse_level": ini.coarse_level, "grown_level": grown}
-    return prep, rel_fine, fine.replace(**fields, refine_s=time.perf_counter() - t0)
+    refine_s = time.perf_counter() - t0
+    return prep, rel_fine, fine.replace(**fields, refine_s=refine_s, total_s=growth_s + refine_s)
 
 
 def regrow(prep, level: int):

@@ -206,6 +206,11 @@ class Convergence:
     refine_s: float | None = _field(
         "wall-clock time of the refinements of a coarse-level run (after wall_s)", "s"
     )
+    total_s: float | None = _field(
+        "wall-clock time of a coarse-level run as a whole: its growth on coarse_level, then "
+        "refine_s (any growth again one level finer included; wall_s is then that growth's)",
+        "s",
+    )
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,7 @@ def test_a_free_run_refined_two_levels_holds_its_bar_against_the_axisymmetric_re
     assert s["e_b_error"] == pytest.approx(abs(rows[2]["e_b"] - rows[1]["e_b"]) / 2, rel=1e-9)
     assert abs(s["e_b"] - FREE_NU08) <= s["e_b_error"]
     assert s["converged"] and s["valid"] and s["refine_s"] > 0
+    assert written["total_s"] == written["wall_s"] + written["refine_s"]  # grown on level 2 once
     assert rows[0]["e_b"] == plain["e_b"]  # the coarse level is the plain level-2 run
     eig, coarse_eig = written["stability"]["eigenvalues"], plain["stability"]["eigenvalues"]
     assert eig != pytest.approx(coarse_eig, rel=1e-2)  # the finest level's own spectrum

@@ -30,7 +30,7 @@ ERROR_BAR = {"e_b_error", "e_total_error", "e_b_extrapolated", "error_method", "
 PATH = {"continuation_points", "continuation_factorisations", "continuation_s", "bifurcations"}
 PATH |= {"continuation_fallback"}
 ADAPT = {"adapt_cycles", "adapt_s"}
-MULTILEVEL = {"coarse_level", "grown_level", "levels", "refine_s"}
+MULTILEVEL = {"coarse_level", "grown_level", "levels", "refine_s", "total_s"}
 # declared after the pin (every run writes finish and growth)
 ADDED = {"finish", "growth"} | NEWTON | ERROR_BAR | PATH | ADAPT | MULTILEVEL
 INTERFACE = set(GOLDEN["summary"]) | {"order_parameter"} | ADDED  # + the held-Q runs' field

@@ -241,11 +241,11 @@ def interrupt_signal() -> int:
 def _log_done(name: str, s: Summary, t0: float) -> None:
     """Log how the point ``name`` ended (``t0``: when it was submitted, for a missing wall_s).
 
-    The time is the run's ``wall_s`` plus, for a coarse-level run, its ``refine_s``.
+    The time is the run's ``wall_s``, for a coarse-level run its ``total_s``.
     """
     c, e, n_si = s.convergence, s.energies, s.contact.self_intersections
-    w = finite_number(c.wall_s)
-    w = w if w is None else w + (finite_number(c.refine_s) or 0.0)
+    w = finite_number(c.total_s)
+    w = finite_number(c.wall_s) if w is None else w
     log.info(
         "%s: %s in %.0f s: %s, e_b %s, %s self-intersections",
         name,

@@ -329,9 +329,10 @@ def test_the_per_point_log_line_shows_e_b_with_its_error_bar(caplog):
 
 
 def test_the_per_point_log_line_counts_a_coarse_level_runs_refinements(caplog):
-    """A coarse-level point's time is its run (wall_s) plus its refinements (refine_s)."""
-    refined, plain = _done_lines(caplog, {"refine_s": 14.0}, {})
-    assert "finished in 40 s" in refined and "finished in 26 s" in plain
+    """A coarse-level point's time is its total_s (growth, then refine_s, which holds a growth
+    again: wall_s is then that growth's and is not counted twice)."""
+    refined, plain = _done_lines(caplog, {"refine_s": 45.0, "total_s": 60.0}, {})
+    assert "finished in 60 s" in refined and "finished in 26 s" in plain
 
 
 def test_phase_params():
