@@ -4,6 +4,9 @@ Every grid point (a, v) is one ``simulation.run`` through ``sweep.run_grid`` (ow
 resumable, worker processes); the table ``phase_diagram.csv`` and the figure are written from
 the run directories. Protocol and its measured reasons: ``PHASE_PROTOCOL`` below,
 docs/reproduce/phase_diagram.md and docs/design/contact.md#a-barrier-not-on-by-default.
+
+Here: the protocol, its passes and the driver. The rows, CSV and markdown are in
+``phase_table``, the figure in ``phase_figure``; their public names are imported from here too.
 """
 
 from __future__ import annotations
@@ -18,17 +21,17 @@ from ..errors import InputError
 from ..params import NO_FOLD_BARRIERS
 from ..summary import Summary
 from . import branches, parallel
-from .error_bar import energy_text
 from .options import CONTINUE_FACTOR, PhaseDiagramOptions, StudyResult, parse_range
-from .sweep import (
-    case_name,
-    finite_number,
-    invalid_reason,
-    protocol_params,
-    run_grid,
-    saved_params,
-    write_csv,
+from .phase_figure import phase_figure, slit_azimuth
+from .phase_table import (
+    PAPER_METASTABLE,
+    PHASE_COLUMNS,
+    phase_rows,
+    two_sphere_nu,
+    write_phase_csv,
+    write_phase_md,
 )
+from .sweep import case_name, finite_number, protocol_params, run_grid, saved_params, write_csv
 
 log = logging.getLogger(__name__)
 
@@ -43,49 +46,12 @@ __all__ = [
     "phase_figure",
     "phase_params",
     "phase_rows",
+    "slit_azimuth",
     "two_sphere_nu",
     "write_phase_csv",
     "write_phase_md",
 ]
 
-# the first seven columns are the table's original ones, in this order; new ones go at the end
-PHASE_COLUMNS = [
-    "a",
-    "v",
-    "shape_class",
-    "e_b",
-    "converged",
-    "self_intersections",
-    "wall_s",
-    "valid",
-    "measured_class",
-    "nu_two_sphere",
-    "reduced_volume",
-    "n_steps",
-    "n_vertices",
-    "stationarity",
-    "sheets",
-    "axisymmetry_deviation",
-    "neck_aspect",
-    "contact_area",
-    "min_gap",
-    "remeshes",
-    "metastable_paper",
-    "status",
-    "reason",
-    "classify_note",
-    "contact_enabled",
-    "tol",
-    "run_dir",
-    "slice_spread",
-    "e_total",
-    "fold_barrier_evaluations",
-    "e_b_error",
-    "e_total_error",
-    "stability",
-    "lowest_eigenvalue",
-    "lowest_mode",
-]
 # Phase-diagram protocol: the Table 1 growth protocol (seed 0.2, ramp 100) plus, for a ≥ 1.4
 # only (``HIGH_GROWTH_FROM``), the self-contact barrier and remeshing below 12°: at a = 1.6 the
 # ramp stalls on collapsing triangles without remeshing, while at a ≤ 1.2 remeshing keeps the
@@ -158,22 +124,6 @@ def continued_params(p, factor: float = CONTINUE_FACTOR):
     return p.replace("stepper", max_steps=int(round(factor * p.stepper.max_steps)))
 
 
-# points where the paper observed a metastable symmetry-broken (ellipsoid-like) state above an
-# axisymmetric global minimum (paper.tex, "High surface growth and symmetry breaking")
-PAPER_METASTABLE = {(1.5, 0.7), (1.6, 0.6)}
-
-
-# ---------------------------------------------------------------- phase diagram
-
-
-def two_sphere_nu(a: float, v: float) -> float | None:
-    """ν of the two-sphere estimate v = 1 − ν(a − 1)^{3/2} (the paper's theoretical estimate).
-
-    The reduced volume the invagination would need; None at a ≤ 1.
-    """
-    return (1 - v) / (a - 1) ** 1.5 if a > 1 else None
-
-
 def phase_params(
     level: int = 3,
     stiffness: float | None = None,
@@ -224,318 +174,6 @@ def phase_params(
     return make
 
 
-def write_phase_csv(rows: list[dict], path: str) -> None:
-    """``phase_diagram.csv``: the rows of ``phase_rows``, the columns ``PHASE_COLUMNS``."""
-    write_csv(rows, path, PHASE_COLUMNS)
-
-
-def write_phase_md(rows: list[dict], path: str, states: list[dict] | None = None) -> None:
-    """``phase_diagram.md``: each point's class and e_b ± e_b_error; the routes' states ranked.
-
-    ``rows``: those of ``phase_rows`` (with ``branches.POINT_COLUMNS`` when ranked);
-    ``states``: every route's state, ranked (``branches.rank_states``), or None (growth only).
-    """
-    L = [
-        "# Morphological phase diagram",
-        "",
-        "Class and e_b of each point's state, ± its estimated discretisation error (e_b_error) "
-        "where the run estimated one; — a state that is not a result, and why; ? a point "
-        "undecided between its two lowest branches.",
-        "",
-        *phase_table_lines(rows),
-    ]
-    if states is not None:
-        L += [
-            "",
-            "## Branches",
-            "",
-            "e_total ± e_total_error of every route's state; **bold** the point's state (the "
-            "lowest branch), the others metastable.",
-            "",
-            *branches.branch_table_lines(states),
-        ]
-    with open(path, "w") as f:
-        f.write("\n".join(L) + "\n")
-
-
-def phase_table_lines(rows: list[dict]) -> list[str]:
-    """The markdown grid of ``phase_rows``: a line per v (highest first), a column per a."""
-    a_values = sorted({r["a"] for r in rows})
-    by = {(r["a"], r["v"]): r for r in rows}
-    L = ["| v \\ a | " + " | ".join(f"{a:g}" for a in a_values) + " |"]
-    L.append("|---" * (len(a_values) + 1) + "|")
-    for v in sorted({r["v"] for r in rows}, reverse=True):
-        cells = [_phase_cell(by.get((a, v))) for a in a_values]
-        L.append(f"| {v:g} | " + " | ".join(cells) + " |")
-    return L
-
-
-def _phase_cell(r: dict | None) -> str:
-    """One point's cell of ``phase_table_lines`` ('' for a point not on the grid)."""
-    if r is None:
-        return ""
-    if not r["valid"]:
-        return f"— ({r['measured_class']}: {r['reason']})".replace("|", "\\|")
-    cls = {"axisymmetric": "axisym."}.get(r["shape_class"], r["shape_class"])
-    text = f"{cls} {energy_text(r['e_b'], r.get('e_b_error'))}"
-    return text + " ?" if r.get("undecided") else text
-
-
-def phase_rows(
-    summaries: dict, metastable=PAPER_METASTABLE, run_dirs: dict | None = None
-) -> list[dict]:
-    """One dict per point of ``summaries`` ({(a, v): Summary or None}) with PHASE_COLUMNS.
-
-    ``shape_class`` is the classifier's class of a valid state (converged, no
-    self-intersections), 'invalid' otherwise (a self-intersecting or unconverged final state is
-    not a result); ``measured_class`` is the classifier's verdict on whatever state the run
-    ended in; ``classify_note`` is the classifier's reason (its six-sheet test already needs a
-    band of lines 0.1 R wide, ``classify.count_sheets``).
-    """
-    return [
-        _phase_row(a, v, s, metastable, (run_dirs or {}).get((a, v)))
-        for (a, v), s in summaries.items()
-    ]
-
-
-def _phase_row(a: float, v: float, s: Summary | None, metastable, run_dir: str | None) -> dict:
-    """The row of ``phase_rows`` of the point (a, v) with summary ``s`` (None: not run)."""
-    reason = invalid_reason(s)
-    s = s or Summary()
-    e, c, k, cl = s.energies, s.convergence, s.contact, s.shape.classification
-    measured = s.shape.shape_class or "unknown"
-    num = {
-        "e_b": e.e_b,
-        "e_total": e.e_total,
-        "wall_s": c.wall_s,
-        "reduced_volume": s.constraints.reduced_volume,
-        "stationarity": c.stationarity,
-        "contact_area": k.contact_area,
-        "min_gap": k.min_gap,
-        "tol": c.tol,
-        "axisymmetry_deviation": cl.axisymmetry_deviation,
-        "neck_aspect": cl.neck_aspect,
-        "slice_spread": cl.slice_spread,
-    }
-    return {
-        "a": a,
-        "v": v,
-        "shape_class": measured if reason is None else "invalid",
-        "measured_class": measured,
-        **{n: finite_number(x) for n, x in num.items()},
-        "converged": bool(c.converged),
-        "self_intersections": k.self_intersections,
-        "valid": reason is None,
-        "reason": reason,
-        "status": c.status,
-        "nu_two_sphere": two_sphere_nu(a, v),
-        "n_steps": c.n_steps,
-        "n_vertices": s.mesh.n_vertices,
-        "sheets": cl.sheets,
-        "remeshes": s.mesh.remeshes,
-        "classify_note": cl.reason,
-        "contact_enabled": k.contact_enabled,
-        "run_dir": run_dir,
-        # evaluations where a fold barrier acted (0: the run is the one without them)
-        "fold_barrier_evaluations": _fold_barrier_evaluations(s),
-        "metastable_paper": any(abs(a - ma) < 1e-9 and abs(v - mv) < 1e-9 for ma, mv in metastable),
-        "e_b_error": finite_number(e.e_b_error),
-        "e_total_error": finite_number(e.e_total_error),
-        **_stability_columns(c.stability),
-    }
-
-
-def _stability_columns(stability: dict | None) -> dict:
-    """{stability: 'minimum' | 'saddle' | None, lowest_eigenvalue, lowest_mode (its m)}.
-
-    From the Newton finish's ``stability`` record (None when Newton did not converge).
-    """
-    if not stability:
-        return {"stability": None, "lowest_eigenvalue": None, "lowest_mode": None}
-    eigenvalues, modes = stability.get("eigenvalues") or [], stability.get("azimuthal_modes") or []
-    return {
-        "stability": stability.get("kind"),
-        "lowest_eigenvalue": finite_number(eigenvalues[0]) if eigenvalues else None,
-        "lowest_mode": modes[0].get("m") if modes else None,
-    }
-
-
-def _fold_barrier_evaluations(s: Summary) -> int | None:
-    """fold_pair_evaluations + hinge_active_evaluations + hinge_refused_steps of a summary.
-
-    None for summaries written before the counts existed.
-    """
-    k = s.contact
-    fold, active, refused = (
-        k.fold_pair_evaluations,
-        k.hinge_active_evaluations,
-        k.hinge_refused_steps,
-    )
-    if fold is None or active is None or refused is None:
-        return None
-    return fold + active + refused
-
-
-def slit_azimuth(run: dict) -> float:
-    """Azimuth of the vertical plane perpendicular to the slit (``analysis.slice_frame``).
-
-    The plane through the axis and the *short* principal direction of the horizontal section at
-    the neck (0 for a round neck or when there is no neck).
-    """
-    import numpy as np
-
-    from ..analysis.measures import slice_frame as _frame
-    from ..geometry.slice import slice_plane
-
-    shape = Summary.from_json(run["summary"]).shape
-    axis, z = shape.axis, shape.z_neck
-    if axis is None or z is None:
-        return 0.0
-    e, u0, w0 = _frame(axis, 0.0)
-    loops = slice_plane(run["x"], run["cells"], z * e, e)
-    if not loops:
-        return 0.0
-    loop = min(loops, key=lambda lp: np.linalg.norm(lp.mean(0) - (lp.mean(0) @ e) * e))
-    c = loop - loop.mean(0)
-    c2 = np.column_stack([c @ u0, c @ w0])
-    val, vec = np.linalg.eigh(c2.T @ c2 / len(c2))
-    if val[1] < 1.3**2 * max(val[0], 1e-300):
-        return 0.0
-    d = vec[:, 0]  # short axis of the neck section
-    return float(np.arctan2(d[1], d[0]))
-
-
-PHASE_STYLE = {
-    "axisymmetric": "black",
-    "ellipsoid-like": "0.4",
-    "stomatocyte-like": "0.7",
-    "no-invagination": "tab:blue",
-    "unknown": "tab:blue",
-    "invalid": "red",
-}
-
-
-def phase_figure(
-    rows: list[dict],
-    png: str,
-    scale: float = 0.042,
-    nus=(1.0, 0.65, 0.59),
-    overlays: list[dict] | None = None,
-) -> str:
-    """Fig. 2: each state's vertical slice (every loop) at its (a, v), drawn into ``png``.
-
-    ``scale`` per unit length, coloured by its class (black axisymmetric, dark grey
-    ellipsoid-like, light grey stomatocyte-like); the slice of a non-axisymmetric state lies in
-    the plane through the axis perpendicular to the slit-like neck. Dotted: a point where the
-    paper saw a metastable ellipsoid-like state; red dashed with a cross: invalid state (not
-    converged or self-intersecting; its measured class in the label). Grey lines:
-    v = 1 − ν(a − 1)^{3/2} for ``nus``. ``overlays``: more states drawn over the rows' (each
-    with its ``linestyle``: the metastable states of a ranked diagram, dotted); a row whose
-    ``undecided`` is true is marked with a '?'.
-    """
-    import numpy as np
-
-    from ..plotting.figures import pyplot
-
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(9.6, 6.2))
-    a_all = [r["a"] for r in rows] or [1.0, 1.7]
-    v_all = [r["v"] for r in rows] or [0.5, 0.9]
-    aa = np.linspace(1.0, max(a_all) + 0.1, 300)
-    for nu, ls in zip(nus, (":", "--", "-."), strict=False):
-        ax.plot(
-            aa,
-            1 - nu * (aa - 1) ** 1.5,
-            color="tab:orange",
-            lw=0.8,
-            ls=ls,
-            label=f"v = 1 − {nu:g}(a−1)^{{3/2}}",
-        )
-    seen: set = set()
-    for r in rows:
-        _draw_state(ax, r, _state_loops(r), scale, seen)
-        if r.get("undecided"):
-            ax.text(r["a"] + scale, r["v"] + scale, "?", color="tab:orange", fontsize=9)
-    for r in overlays or []:
-        _draw_state(ax, r, _state_loops(r), scale, seen)
-    ax.set_xlim(min(a_all) - 0.08, max(a_all) + 0.08)
-    ax.set_ylim(min(v_all) - 0.08, max(v_all) + 0.08)
-    ax.set_aspect("equal")
-    ax.set_xlabel("scaled area a")
-    ax.set_ylabel("scaled volume v")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
-    ax.set_title(
-        "morphological phase diagram (dotted slice: paper's metastable point)"
-        if overlays is None
-        else "phase diagram, lowest state per point (dotted: metastable; ?: undecided)",
-        fontsize=9,
-    )
-    fig.tight_layout()
-    fig.savefig(png, dpi=150)
-    plt.close(fig)
-    return png
-
-
-def _state_loops(r: dict) -> list:
-    """The loops (each (M, 2)) of the vertical slice of the state of row ``r``.
-
-    None for a failed run (no shape.vtu) or an unreadable shape (then with a warning).
-    """
-    from ..analysis.measures import vertical_profile
-    from ..plotting.figures import load_run
-
-    if not (r.get("run_dir") and os.path.exists(os.path.join(r["run_dir"], "shape.vtu"))):
-        return []
-    try:
-        run = load_run(r["run_dir"])
-    except InputError as e:  # an unreadable shape: say so, and draw the cross
-        log.warning("%s: slice not drawn: %s", r["run_dir"], e)
-        return []
-    axis = Summary.from_json(run["summary"]).shape.axis or [0.0, 0.0, 1.0]
-    broken = r.get("measured_class") in ("ellipsoid-like", "stomatocyte-like")
-    return vertical_profile(run["x"], run["cells"], axis, slit_azimuth(run) if broken else 0.0)
-
-
-def _draw_state(ax, r: dict, loops: list, scale: float, seen: set) -> None:
-    """Draw the slice ``loops`` of row ``r`` at its (a, v), a red cross if there are none.
-
-    ``seen``: the legend labels drawn so far (updated).
-    """
-    import numpy as np
-
-    if not loops:  # nothing to draw: a failed run, or a slice that misses the surface
-        ax.plot(r["a"], r["v"], "x", color="red", ms=6)
-        return
-    cls = r.get("shape_class") or "unknown"
-    lab = cls if cls != "invalid" else "invalid (not a result)"
-    ls = "--" if cls == "invalid" else (":" if r.get("metastable_paper") else "-")
-    if r.get("linestyle"):  # a ranked diagram's states: its winners solid, metastable dotted
-        ls = r["linestyle"]
-        lab = f"{cls} (metastable)" if ls == ":" else lab
-    for k, rz in enumerate(loops):  # every loop: a fold's sheets off the plane's neck are apart
-        P = np.vstack([rz, rz[:1]])
-        ax.plot(
-            r["a"] + scale * P[:, 0],
-            r["v"] + scale * P[:, 1],
-            color=PHASE_STYLE.get(cls, "tab:blue"),
-            lw=1.0 if cls != "invalid" else 0.6,
-            ls=ls,
-            label=None if (lab in seen or k) else lab,
-        )
-    seen.add(lab)
-    if cls == "invalid":
-        ax.plot(r["a"], r["v"], "x", color="red", ms=4)
-        ax.text(
-            r["a"],
-            r["v"] - 1.25 * scale,
-            (r.get("measured_class") or "?")[:5],
-            fontsize=5,
-            color="red",
-            ha="center",
-            va="top",
-        )
-
-
 def _grid_points(a_values, v_values) -> tuple[list, list[str]]:
     """The points (a, v) of the grid with v/a^(3/2) <= 1, and a note for each one left out."""
     points, notes = [], []
@@ -569,17 +207,7 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
     t0 = time.perf_counter()
     root = parallel.is_world_root()
     points, notes = _grid_points(opts.a_values, opts.v_values)
-    make = phase_params(
-        opts.level,
-        opts.stiffness,
-        opts.max_steps,
-        opts.contact_rule,
-        opts.remesh,
-        fold_barriers=opts.fold_barriers,
-        coarse_level=opts.coarse_level,
-    )
-    if opts.route_list != ("growth",):  # the ranking compares states within their error bars
-        make = _with_error_bar(make)
+    make = _point_params(opts)
     grid: dict = {
         "workers": opts.workers,
         "accept_diverged": True,
@@ -599,8 +227,41 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
     n_bad = sum(not r["valid"] for r in rows)
     if not root:
         return StudyResult(ok=n_bad == 0, message="", rows=rows)
-    csv_path = os.path.join(opts.out, "phase_diagram.csv")
-    png = os.path.join(opts.out, "phase_diagram.png")
+    files = _write_results(opts.out, rows, ranked, run_dirs)
+    wall = time.perf_counter() - t0
+    _append_wall(opts, len(rows), wall)
+    csv_path, md, png = (os.path.join(opts.out, f"phase_diagram.{x}") for x in ("csv", "md", "png"))
+    line = (
+        f"phase-diagram: {len(rows) - n_bad}/{len(rows)} points valid, {wall:.0f} s; "
+        f"{csv_path}, {md}, {png}"
+    )
+    return StudyResult(ok=n_bad == 0, rows=rows, files=files, message="\n".join(notes + [line]))
+
+
+def _point_params(opts: PhaseDiagramOptions):
+    """The make_params of ``opts``' points (``phase_params``; with its error bar when ranked)."""
+    make = phase_params(
+        opts.level,
+        opts.stiffness,
+        opts.max_steps,
+        opts.contact_rule,
+        opts.remesh,
+        fold_barriers=opts.fold_barriers,
+        coarse_level=opts.coarse_level,
+    )
+    if opts.route_list != ("growth",):  # the ranking compares states within their error bars
+        make = _with_error_bar(make)
+    return make
+
+
+def _write_results(out: str, rows: list[dict], ranked, run_dirs: dict) -> tuple[str, ...]:
+    """Write OUT/phase_diagram.csv, .png (and branches.csv when ranked), .md; their paths.
+
+    ``ranked``: what ``_rank_routes`` returns, or None (growth only). A figure that cannot be
+    drawn is a warning, not an error.
+    """
+    csv_path = os.path.join(out, "phase_diagram.csv")
+    png = os.path.join(out, "phase_diagram.png")
     files: tuple[str, ...] = (csv_path, png)
     overlays: list[dict] | None = None
     if ranked is None:
@@ -608,8 +269,8 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
     else:
         overlays = _add_branch_columns(rows, *ranked)
         write_csv(rows, csv_path, PHASE_COLUMNS + branches.POINT_COLUMNS)
-        files += (_write_branches(ranked[1], opts.out),)
-    md = os.path.join(opts.out, "phase_diagram.md")
+        files += (_write_branches(ranked[1], out),)
+    md = os.path.join(out, "phase_diagram.md")
     write_phase_md(rows, md, None if ranked is None else ranked[1])
     files += (md,)
     for r in rows:
@@ -618,12 +279,16 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
         phase_figure(rows, png, overlays=overlays)
     except Exception as e:
         log.warning("phase diagram figure not drawn: %s", e)
-    wall = time.perf_counter() - t0
+    return files
+
+
+def _append_wall(opts: PhaseDiagramOptions, n_points: int, wall: float) -> None:
+    """Append the sweep's wall time (s) and its workers and ranks to OUT/sweep_wall.json."""
     with open(os.path.join(opts.out, "sweep_wall.json"), "a") as f:
         f.write(
             json.dumps(
                 {
-                    "points": len(rows),
+                    "points": n_points,
                     "wall_s": wall,
                     "workers": opts.workers,
                     "mpi_ranks": parallel.world_size(),
@@ -632,11 +297,6 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
             )
             + "\n"
         )
-    line = (
-        f"phase-diagram: {len(rows) - n_bad}/{len(rows)} points valid, {wall:.0f} s; "
-        f"{csv_path}, {md}, {png}"
-    )
-    return StudyResult(ok=n_bad == 0, rows=rows, files=files, message="\n".join(notes + [line]))
 
 
 def _with_error_bar(make):
