@@ -13,7 +13,7 @@ A run directory holds ``shape.vtu`` (point data ``energy_density`` = 2H², ``mea
   tip, up and down the left side) (Fig. 2 inset). Sign: the tool's H = −κ⃗·ω/2 with ω the
   outward normal, +1 on the unit sphere (so + on the container, − on the invagination); the
   paper's inset has the opposite sign.
-(The phase-diagram figure, Fig. 2, is ``phase_diagram.phase_figure``.)
+(The phase-diagram figure, Fig. 2, is ``studies.phase_figure.phase_figure``.)
 The 3D picture is ``plotting.render.render_shape`` (container as a wireframe), in a subprocess.
 """
 

@@ -32,7 +32,7 @@ DIR/named_states.md (the table, the two branches' energies per point, the pictur
 e_total ± their two-level errors: the level-L runs have ``output.error_bar`` on, as Table 1's;
 a coarse-level run keeps the bar of its last refinement) and per run
 ``shape.png`` (3D) and ``cuts.png``: the vertical cuts across the slit-like neck (the plane
-through the axis and the neck section's short axis, ``phase_diagram.slit_azimuth``) and along
+through the axis and the neck section's short axis, ``phase_figure.slit_azimuth``) and along
 it — the paper's Fig. 3 (c)/(d) views.
 """
 

@@ -529,7 +529,7 @@ def test_phase_figure_marks_runs_it_cannot_draw_and_says_why(tmp_path, monkeypat
         {"a": 1.2, "v": 0.8, "shape_class": "invalid", "run_dir": str(failed)},
         {"a": 1.3, "v": 0.8, "shape_class": "axisymmetric", "run_dir": str(broken)},
     ]
-    with caplog.at_level(logging.WARNING, logger="fenics_membrane.studies.phase_diagram"):
+    with caplog.at_level(logging.WARNING, logger="fenics_membrane.studies.phase_figure"):
         phase_diagram.phase_figure(rows, str(tmp_path / "pd.png"))
     assert drawn.count("red") == 2 and _is_png(tmp_path / "pd.png")
     warned = [r.getMessage() for r in caplog.records]
