@@ -20,6 +20,7 @@ not move; measured cost and accuracy against the run at level L: docs/design/mul
 from __future__ import annotations
 
 import logging
+import os
 import time
 
 from .accuracy import Level, finest_result, level_relaxer, newton_level, refine_until, scaled_terms
@@ -130,8 +131,24 @@ def with_refinement(prep, rel, summary):
         )
         prep, rel, summary = regrow(prep, grown + 1)
     fields = {"coarse_level": ini.coarse_level, "grown_level": grown}
+    if fine["levels"] and len(fine["levels"]) > 1:
+        write_refined_checkpoint(prep.p, rel_fine)
     refine_s = time.perf_counter() - t0
     return prep, rel_fine, fine.replace(**fields, refine_s=refine_s, total_s=growth_s + refine_s)
+
+
+def write_refined_checkpoint(p, rel) -> None:
+    """OUT/checkpoint.npz of the refined result ``rel``, as a run on its own level would leave it.
+
+    So that ``--from`` this run (a phase-diagram neighbour route) starts from the state the
+    run reports, not from its coarse level's; its parameters carry no coarse level, so a
+    restart from it goes on at the refined level (``resumed_params``).
+    """
+    from .io import write_checkpoint
+
+    plain = p.replace("initial", coarse_level=None)
+    path = os.path.join(p.output.out, "checkpoint.npz")
+    write_checkpoint(path, rel.x, rel.cells, rel.state.to_dict(), plain.to_dict())
 
 
 def regrow(prep, level: int):

@@ -10,6 +10,7 @@ import json
 import pytest
 
 from fenics_membrane.errors import InputError
+from fenics_membrane.io import read_checkpoint
 from fenics_membrane.params import RunParams
 from fenics_membrane.studies.options import Table1Options
 
@@ -49,6 +50,9 @@ def test_a_free_run_refined_two_levels_holds_its_bar_against_the_axisymmetric_re
     assert abs(s["e_b"] - FREE_NU08) <= s["e_b_error"]
     assert s["converged"] and s["valid"] and s["refine_s"] > 0
     assert written["total_s"] == written["wall_s"] + written["refine_s"]  # grown on level 2 once
+    x, cells, state, params = read_checkpoint(str(tmp_path / "ml"))  # what --from starts from
+    assert len(x) == 2562 and len(cells) == 5120 and params["initial"]["coarse_level"] is None
+    assert state["contact_h"] == pytest.approx(written["contact_h"], rel=1e-12)
     assert rows[0]["e_b"] == plain["e_b"]  # the coarse level is the plain level-2 run
     eig, coarse_eig = written["stability"]["eigenvalues"], plain["stability"]["eigenvalues"]
     assert eig != pytest.approx(coarse_eig, rel=1e-2)  # the finest level's own spectrum
