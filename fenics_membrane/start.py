@@ -30,7 +30,7 @@ from .errors import InputError
 from .geometry import surface
 from .geometry.intersection import count_self_intersections
 from .geometry.remesh import refine_uniform
-from .io import read_checkpoint, read_surface
+from .io import read_checkpoint, read_summary, read_surface
 from .model.contact import SelfContact
 from .params import ContactParams, RunParams
 from .solve.stepper import StepState
@@ -214,6 +214,7 @@ def start(p: RunParams, restart: str | None):
         if not os.path.exists(os.path.join(source, "checkpoint.npz")):
             raise InputError(f"--from {source}: no checkpoint.npz (not a run directory)")
         x, cells, state_d, _ = read_checkpoint(p.initial.from_run)
+        warn_if_not_the_result(source, len(x))
         mean_edge = float(surface.edge_lengths(x, cells).mean())
         return x, cells, None, p.contact.length or state_d.get("contact_h") or mean_edge
     x, cells = initial_surface(p)
@@ -223,6 +224,22 @@ def start(p: RunParams, restart: str | None):
     x = perturbed_start(p, x, cells)
     check_feasible(p, x, cells)
     return x, cells, None, contact_h
+
+
+def warn_if_not_the_result(source: str, n_vertices: int) -> None:
+    """Warn when ``source``'s checkpoint (n_vertices) is not the state its summary reports.
+
+    A coarse-level run made before refined results were checkpointed left its coarse level's.
+    """
+    reported = read_summary(source).get("n_vertices")
+    if reported is not None and reported != n_vertices:
+        log.warning(
+            "--from %s: its checkpoint holds %d vertices, its result %d (a coarse level's state "
+            "from an older run); starting from the checkpoint",
+            source,
+            n_vertices,
+            reported,
+        )
 
 
 def check_gaps_open(p: RunParams, contact: SelfContact, x, cells) -> None:

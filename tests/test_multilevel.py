@@ -162,3 +162,18 @@ def test_a_restart_refines_from_the_level_its_checkpoint_grew_on(tmp_path):
         write_checkpoint(str(tmp_path / "checkpoint.npz"), x, cells, {}, grown.to_dict())
         assert resumed_params(asked, str(tmp_path)).initial.coarse_level == saved
     assert resumed_params(asked, None) is asked
+
+
+def test_a_run_from_an_older_coarse_level_run_warns_its_checkpoint_is_not_the_result(
+    tmp_path, caplog
+):
+    """A summary that reports 2562 vertices beside a 642-vertex checkpoint (a coarse-level run
+    made before refined results were checkpointed): the start says so; a match says nothing."""
+    from fenics_membrane.start import warn_if_not_the_result
+
+    (tmp_path / "summary.json").write_text(json.dumps({"n_vertices": 2562}))
+    with caplog.at_level("WARNING"):
+        warn_if_not_the_result(str(tmp_path), 2562)
+        assert not caplog.messages
+        warn_if_not_the_result(str(tmp_path), 642)
+    assert "642 vertices, its result 2562" in caplog.text

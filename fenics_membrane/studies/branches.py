@@ -41,9 +41,8 @@ __all__ = [
 BROKEN_SEED_ASPECT = 3.0
 # neighbour routes: name → (grid step in a, grid step in v) from the point to its source
 NEIGHBOURS = {"from_a-": (-1, 0), "from_a+": (1, 0), "from_v-": (0, -1), "from_v+": (0, 1)}
-# the neighbour routes that rescue a point whose own runs are not valid, in the order tried:
-# measured at level 4, (1.7, 0.7) converges from (1.6, 0.7) in 142 s where its growth did not in
-# 1479 s; (1.7, 0.8) does not from (1.6, 0.8) (316 s) but does from (1.7, 0.7) (153 s)
+# the neighbour routes that rescue a point whose own runs are not valid, in the order tried
+# (evidence: docs/reproduce/phase_diagram.md, the protocol)
 RESCUE_ROUTES = ("from_a-", "from_v-", "from_v+")
 # two states of one class whose e_total differ by less than this (or their combined error
 # bar) are one branch
