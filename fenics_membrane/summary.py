@@ -125,8 +125,9 @@ class Convergence:
         "hand-over)"
     )
     newton_iterations: int | None = _field(
-        "Newton–KKT iterations (0: the flow never reached the hand-over, its state already met "
-        "tol as on the restart of a Newton-finished run, or Newton stopped on an error, logged)",
+        "Newton–KKT iterations, of every try (0: the flow never reached the hand-over, its "
+        "state already met tol as on the restart of a Newton-finished run, or Newton stopped on "
+        "an error, logged)",
         "",
         NEWTON,
     )
@@ -135,7 +136,8 @@ class Convergence:
     )
     newton_history: list | None = _field(
         "stationarity before each Newton–KKT iteration and after the last (the first column of "
-        "the residual table, docs/method.md §9)",
+        "the residual table, docs/method.md §9); a finish from the step limit that tried the "
+        "flow's multipliers, then fitted ones, lists both tries, each from its start",
         "κ/R³",
         NEWTON,
     )
