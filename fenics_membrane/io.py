@@ -142,6 +142,34 @@ def read_checkpoint(path: str) -> tuple[np.ndarray, np.ndarray, dict, dict]:
         raise InputError(f"checkpoint {path} is unreadable: {e}") from None
 
 
+#: a coarse-level run's checkpoint of its coarse level (``checkpoint.npz`` is its result's)
+COARSE_CHECKPOINT = "checkpoint_coarse.npz"
+
+
+def source_checkpoint(run_dir: str, coarse_level: int | None) -> str:
+    """The checkpoint a run ``--from run_dir`` starts from.
+
+    Its result's (``checkpoint.npz``); with ``coarse_level`` K, the level-K state the run in
+    ``run_dir`` grew before its refinements (``COARSE_CHECKPOINT``).
+
+    Raises:
+        InputError: with ``coarse_level``, ``run_dir`` kept no level-K state.
+    """
+    if coarse_level is None:
+        return os.path.join(run_dir, "checkpoint.npz")
+    path = os.path.join(run_dir, COARSE_CHECKPOINT)
+    saved = None
+    if os.path.exists(path):
+        saved = read_checkpoint(path)[3].get("initial", {}).get("coarse_level")
+    if saved != coarse_level:
+        kept = "no coarse level's state" if saved is None else f"the state of level {saved}"
+        raise InputError(
+            f"--from {run_dir} --coarse-level {coarse_level}: that run kept {kept}; give the "
+            "coarse level it grew on, or no --coarse-level to start from its result"
+        )
+    return path
+
+
 def _jsonable(v):
     if isinstance(v, dict):
         return {k: _jsonable(w) for k, w in v.items()}
@@ -206,6 +234,7 @@ LOCK_NAME = ".fenics-membrane.lock"
 RUN_FILES = (
     "summary.json",
     "checkpoint.npz",
+    COARSE_CHECKPOINT,
     "shape.vtu",
     "shape.png",
     "trajectory.pvd",

@@ -21,10 +21,12 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import time
 
 from .accuracy import Level, finest_result, level_relaxer, newton_level, refine_until, scaled_terms
 from .errors import DivergenceError, SolverError
+from .io import COARSE_CHECKPOINT
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +49,8 @@ def level_record(level: Level, icosphere_level: int) -> dict:
 
 
 NOT_CONVERGED = "the coarse run did not converge"
+#: a run directory's checkpoint (the result's state)
+CHECKPOINT = "checkpoint.npz"
 
 
 def unrefined(summary) -> str | None:
@@ -112,24 +116,28 @@ def with_refinement(prep, rel, summary):
     ``levels`` (one row per relaxed level, coarsest first), ``refine_s`` and ``total_s``
     (the first growth's ``wall_s`` + ``refine_s``, which holds any growth again). When a level's
     state does not relax after its refinement, the run grows again one level finer
-    (``regrow``; at ``level`` itself it is the plain run), with a warning.
+    (``regrow``; at ``level`` itself it is the plain run), with a warning. The coarse level's
+    checkpoint stays as OUT/``COARSE_CHECKPOINT``; OUT/``CHECKPOINT`` becomes the result's.
     """
     ini = prep.p.initial
     if ini.coarse_level is None:
         return prep, rel, summary
+    out = prep.p.output.out
+    shutil.copyfile(os.path.join(out, CHECKPOINT), os.path.join(out, COARSE_CHECKPOINT))
     t0, growth_s = time.perf_counter(), summary["wall_s"] or 0.0
     while True:
         grown = prep.p.initial.start_level
         reached, rel_fine, fine = ladder(prep, rel, summary)
         if reached == ini.level or unrefined(summary) is not None:
             break
+        finer = ini.level if ini.from_run else grown + 1  # --from: only its result is there
         log.warning(
             "level %d's state did not refine to level %d; growing again on level %d",
             grown,
             reached + 1,
-            grown + 1,
+            finer,
         )
-        prep, rel, summary = regrow(prep, grown + 1)
+        prep, rel, summary = regrow(prep, finer)
     fields = {"coarse_level": ini.coarse_level, "grown_level": grown}
     if fine["levels"] and len(fine["levels"]) > 1:
         write_refined_checkpoint(prep.p, rel_fine)
@@ -147,14 +155,15 @@ def write_refined_checkpoint(p, rel) -> None:
     from .io import write_checkpoint
 
     plain = p.replace("initial", coarse_level=None)
-    path = os.path.join(p.output.out, "checkpoint.npz")
+    path = os.path.join(p.output.out, CHECKPOINT)
     write_checkpoint(path, rel.x, rel.cells, rel.state.to_dict(), plain.to_dict())
 
 
 def regrow(prep, level: int):
     """(prep, rel, summary) of the run grown again on icosphere ``level`` (on this rank alone).
 
-    At the run's own level it is the plain run (``coarse_level`` unset).
+    At the run's own level it is the plain run (``coarse_level`` unset; ``--from`` another
+    run: from that run's result).
     """
     from mpi4py import MPI
 

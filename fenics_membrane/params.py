@@ -173,8 +173,9 @@ class InitialParams:
                 f"0..{self.level - 1}, below level = {self.level}, got {self.coarse_level}",
             )
             _check(
-                not (self.mesh or self.from_run),
-                "coarse_level refines an icosphere start: it does not apply to --mesh or --from",
+                not self.mesh,
+                "coarse_level refines an icosphere start (or, with --from, the coarse level "
+                "of the run it starts from): it does not apply to --mesh",
             )
         if self.aspect is not None:
             _positive("aspect", self.aspect, "spheroid axis ratio c/a")

@@ -30,7 +30,7 @@ import numpy as np
 from .errors import DivergenceError, SolverError
 from .finish import NewtonFinish, flow_and_finish
 from .geometry import surface
-from .io import read_checkpoint
+from .io import read_checkpoint, source_checkpoint
 from .simulation import Prepared
 from .solve.continuation import (
     ContinuationParams,
@@ -50,9 +50,10 @@ SNAP_BELOW = 0.02
 
 def start_multipliers(prep: Prepared, state: StepState) -> np.ndarray:
     """(λ_A, λ_V) of the start: the stepper state's on a restart, else the source run's."""
-    if state.step > 0 or not prep.p.initial.from_run:
+    source, coarse = prep.p.initial.from_run, prep.p.initial.coarse_level
+    if state.step > 0 or not source:
         return np.array([state.tension, -state.pressure])
-    st = read_checkpoint(prep.p.initial.from_run)[2]
+    st = read_checkpoint(source_checkpoint(source, coarse))[2]
     return np.array([st.get("tension", 0.0), -st.get("pressure", 0.0)])
 
 

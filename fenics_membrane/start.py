@@ -30,7 +30,7 @@ from .errors import InputError
 from .geometry import surface
 from .geometry.intersection import count_self_intersections
 from .geometry.remesh import refine_uniform
-from .io import read_checkpoint, read_summary, read_surface
+from .io import read_checkpoint, read_summary, read_surface, source_checkpoint
 from .model.contact import SelfContact
 from .params import ContactParams, RunParams
 from .solve.stepper import StepState
@@ -210,11 +210,12 @@ def start(p: RunParams, restart: str | None):
         contact_h = state.contact_h or float(surface.edge_lengths(x, cells).mean())  # older ckpt
         return x, cells, state, contact_h
     if p.initial.from_run:  # a converged neighbour, as it is (its model's contact length)
-        source = p.initial.from_run
+        source, coarse = p.initial.from_run, p.initial.coarse_level
         if not os.path.exists(os.path.join(source, "checkpoint.npz")):
             raise InputError(f"--from {source}: no checkpoint.npz (not a run directory)")
-        x, cells, state_d, _ = read_checkpoint(p.initial.from_run)
-        warn_if_not_the_result(source, len(x))
+        x, cells, state_d, _ = read_checkpoint(source_checkpoint(source, coarse))
+        if coarse is None:
+            warn_if_not_the_result(source, len(x))
         mean_edge = float(surface.edge_lengths(x, cells).mean())
         return x, cells, None, p.contact.length or state_d.get("contact_h") or mean_edge
     x, cells = initial_surface(p)

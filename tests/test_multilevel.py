@@ -177,3 +177,19 @@ def test_a_run_from_an_older_coarse_level_run_warns_its_checkpoint_is_not_the_re
         assert not caplog.messages
         warn_if_not_the_result(str(tmp_path), 642)
     assert "642 vertices, its result 2562" in caplog.text
+
+
+def test_a_run_from_a_coarse_level_run_grows_on_its_coarse_state_and_refines(tmp_path):
+    """--from a level-4 run grown on level 2, with --coarse-level 2: the flow starts from the
+    162-vertex state the source kept (not its 2562-vertex result) and the ladder refines it;
+    its own bar holds against the axisymmetric ν = 0.8 reference. Another coarse level is
+    refused, naming the one kept."""
+    coarse_run(tmp_path / "src", 4, 2, target={"v": 0.79})
+    s, written = coarse_run(
+        tmp_path / "next", 4, 2, initial={"from_run": str(tmp_path / "src"), "shape": "sphere"}
+    )
+    rows = [(r["level"], r["n_vertices"]) for r in written["levels"]]
+    assert rows == [(2, 162), (3, 642), (4, 2562)]
+    assert s["converged"] and s["valid"] and abs(s["e_b"] - FREE_NU08) <= s["e_b_error"]
+    with pytest.raises(InputError, match="kept the state of level 2"):
+        coarse_run(tmp_path / "bad", 4, 1, initial={"from_run": str(tmp_path / "src")})

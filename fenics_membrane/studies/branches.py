@@ -14,6 +14,7 @@ import logging
 import os
 
 from ..errors import InputError
+from ..io import source_checkpoint
 from ..summary import Summary
 from .error_bar import energy_text
 from .options import ROUTES
@@ -211,11 +212,16 @@ def _finished_source(run_dir: str, s: Summary | None) -> bool:
 def _from_neighbour(make, source: str):
     """make_params of a point grown from the run in ``source`` (its contact switched on there).
 
-    On the study's level itself: a coarse level does not apply to a start from a run.
+    With the study's coarse level K: from the level-K state ``source`` kept, if it did (its
+    growth, then the refinements); else from its result, on the study's level.
     """
 
     def make_from(pt):
-        p = make(pt).replace("initial", from_run=source, seed_depth=0.0, coarse_level=None)
+        p = make(pt).replace("initial", from_run=source, seed_depth=0.0)
+        try:
+            source_checkpoint(source, p.initial.coarse_level)
+        except InputError:  # no level-K state kept there (it grew again, or an older run)
+            p = p.replace("initial", coarse_level=None)
         try:
             src = saved_params(source)
         except InputError:

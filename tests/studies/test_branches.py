@@ -5,6 +5,7 @@ import csv
 import json
 import os
 
+import numpy as np
 import pytest
 
 from fenics_membrane.analysis.error_estimate import plus_minus
@@ -214,3 +215,20 @@ def test_the_ranked_figure_draws_metastable_states_dotted_and_marks_undecided(
     slices = [s for s in styles if s[0] != "tab:orange"]  # not the ν curves
     assert slices == [("black", "-")] * 2 + [("0.4", ":")] * 2
     assert texts == ["?"]
+
+
+def test_a_neighbour_route_grows_on_the_coarse_state_its_source_kept_else_on_the_level(tmp_path):
+    """With the study's coarse level 3: from a source that kept a level-3 checkpoint the route
+    keeps coarse level 3; from one that kept none (it grew again on level 4) it runs on level
+    4 from the source's result."""
+    from fenics_membrane.io import COARSE_CHECKPOINT, write_checkpoint
+
+    make = phase_diagram.phase_params(level=4, coarse_level=3)
+    kept, none = tmp_path / "kept", tmp_path / "none"
+    kept.mkdir()
+    none.mkdir()
+    x, cells = np.eye(3), np.array([[0, 1, 2]])
+    params = make((1.6, 0.8)).to_dict()
+    write_checkpoint(str(kept / COARSE_CHECKPOINT), x, cells, {}, params)
+    assert branches._from_neighbour(make, str(kept))((1.7, 0.8)).initial.coarse_level == 3
+    assert branches._from_neighbour(make, str(none))((1.7, 0.8)).initial.coarse_level is None
