@@ -214,4 +214,6 @@ def _phase_cell(r: dict | None) -> str:
         return f"— ({r['measured_class']}: {r['reason']})".replace("|", "\\|")
     cls = {"axisymmetric": "axisym."}.get(r["shape_class"], r["shape_class"])
     text = f"{cls} {energy_text(r['e_b'], r.get('e_b_error'))}"
+    if r.get("stability") == "saddle":  # converged, but not a minimum (design/newton.md)
+        text += " (saddle)"
     return text + " ?" if r.get("undecided") else text

@@ -284,14 +284,19 @@ def test_phase_rows_csv_synthetic(tmp_path):
     assert by[(1.2, 0.8)]["neck_aspect"] == "1.05" and by[(1.2, 0.8)]["sheets"] == "4"
 
 
+SADDLE = {"kind": "saddle", "negative": 1, "eigenvalues": [-1.7, 106.1]}
+
+
 def test_the_markdown_grid_shows_e_b_with_its_error_bar_where_the_run_estimated_one(tmp_path):
     """phase_diagram.md on synthetic summaries: e_b ± e_b_error where the summary has the
-    error (the digits of ``run``), the bare e_b where it has none, why for an invalid state."""
+    error (the digits of ``run``), the bare e_b where it has none, why for an invalid state,
+    a converged saddle marked so."""
     base = {"status": "finished", "converged": True, "self_intersections": 0, "e_b": 2.1}
     summ = {
         (1.2, 0.8): dict(base, shape_class="axisymmetric", e_b=1.97603, e_b_error=0.00031),
         (1.5, 0.8): dict(base, shape_class="ellipsoid-like"),
         (1.2, 0.9): dict(base, shape_class="axisymmetric", converged=False),
+        (1.5, 0.9): dict(base, shape_class="stomatocyte-like", stability=SADDLE),
     }
     rows = phase_diagram.phase_rows({pt: Summary.from_json(s) for pt, s in summ.items()})
     phase_diagram.write_phase_md(rows, str(tmp_path / "pd.md"))
@@ -300,7 +305,7 @@ def test_the_markdown_grid_shows_e_b_with_its_error_bar_where_the_run_estimated_
     assert grid["0.8"] == [f"axisym. {plus_minus(1.97603, 0.00031)}", "ellipsoid-like 2.1000"]
     assert " ± " in grid["0.8"][0] and "±" not in grid["0.8"][1]
     assert grid["0.9"][0].startswith("— (axisymmetric: not converged")
-    assert grid["0.9"][1] == ""  # (1.5, 0.9) is not on the grid
+    assert grid["0.9"][1] == "stomatocyte-like 2.1000 (saddle)"
     assert [k for k in grid if k[:2] == "0."] == ["0.9", "0.8"]  # highest v first
 
 
