@@ -82,7 +82,8 @@ def _add_surface_options(s) -> None:
         type=number(int),
         metavar="K",
         help="grow and relax on icosphere level K < --level, then refine 1-to-4 up to --level "
-        "with Newton-KKT at each level; the result carries the error bar of its last refinement",
+        "with Newton-KKT at each level; the result carries the error bar of its last "
+        "refinement. With --from: grow on the level-K state that run kept",
     )
     _field(s, "--mesh", "initial.mesh", help="initial mesh file (meshio/gmsh formats)")
     _field(
