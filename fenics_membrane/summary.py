@@ -498,7 +498,13 @@ RUN_FILES = [
     (
         "checkpoint.npz",
         "x (N,3), cells (T,3), state (the stepper's StepState as JSON), params "
-        "(RunParams as JSON); every output.checkpoint_every steps and at the end: `run --restart`",
+        "(RunParams as JSON); every output.checkpoint_every steps and at the end: `run --restart`, "
+        "`run --from`; a coarse-level run's is its result's (the finest level reached)",
+    ),
+    (
+        "checkpoint_coarse.npz",
+        "a coarse-level run's checkpoint of the level it grew on (initial.coarse_level): "
+        "`run --from RUN_DIR --coarse-level K` grows on it",
     ),
     (
         "trajectory.pvd",
