@@ -129,10 +129,14 @@ def write_checkpoint(path: str, x, cells, state: dict, params: dict) -> None:
     os.replace(tmp, path)
 
 
+#: a run directory's checkpoint: the state to restart from, the run's result at its end
+CHECKPOINT = "checkpoint.npz"
+
+
 def read_checkpoint(path: str) -> tuple[np.ndarray, np.ndarray, dict, dict]:
     """(x (N,3), cells (T,3), stepper state, parameters) of a checkpoint file or run directory."""
     if os.path.isdir(path):
-        path = os.path.join(path, "checkpoint.npz")
+        path = os.path.join(path, CHECKPOINT)
     if not os.path.exists(path):
         raise InputError(f"no checkpoint to restart from: {path}")
     try:
@@ -142,7 +146,7 @@ def read_checkpoint(path: str) -> tuple[np.ndarray, np.ndarray, dict, dict]:
         raise InputError(f"checkpoint {path} is unreadable: {e}") from None
 
 
-#: a coarse-level run's checkpoint of its coarse level (``checkpoint.npz`` is its result's)
+#: a coarse-level run's checkpoint of its coarse level (``CHECKPOINT`` is its result's)
 COARSE_CHECKPOINT = "checkpoint_coarse.npz"
 
 
@@ -156,7 +160,7 @@ def source_checkpoint(run_dir: str, coarse_level: int | None) -> str:
         InputError: with ``coarse_level``, ``run_dir`` kept no level-K state.
     """
     if coarse_level is None:
-        return os.path.join(run_dir, "checkpoint.npz")
+        return os.path.join(run_dir, CHECKPOINT)
     path = os.path.join(run_dir, COARSE_CHECKPOINT)
     saved = None
     if os.path.exists(path):
@@ -233,7 +237,7 @@ LOCK_NAME = ".fenics-membrane.lock"
 #: the files a run writes into its directory (removed when another case overwrites it)
 RUN_FILES = (
     "summary.json",
-    "checkpoint.npz",
+    CHECKPOINT,
     COARSE_CHECKPOINT,
     "shape.vtu",
     "shape.png",
@@ -348,7 +352,7 @@ def stored_case(out: str) -> dict | None:
     Raises:
         InputError: ``out`` holds run files but no readable checkpoint (``RUN_FILES``).
     """
-    ckpt = os.path.join(out, "checkpoint.npz")
+    ckpt = os.path.join(out, CHECKPOINT)
     if os.path.exists(ckpt):
         return read_checkpoint(ckpt)[3]
     if any(os.path.exists(os.path.join(out, f)) for f in ("summary.json", "shape.vtu")):

@@ -26,7 +26,7 @@ import time
 
 from .accuracy import Level, finest_result, level_relaxer, newton_level, refine_until, scaled_terms
 from .errors import DivergenceError, SolverError
-from .io import COARSE_CHECKPOINT
+from .io import CHECKPOINT, COARSE_CHECKPOINT
 
 log = logging.getLogger(__name__)
 
@@ -49,8 +49,6 @@ def level_record(level: Level, icosphere_level: int) -> dict:
 
 
 NOT_CONVERGED = "the coarse run did not converge"
-#: a run directory's checkpoint (the result's state)
-CHECKPOINT = "checkpoint.npz"
 
 
 def unrefined(summary) -> str | None:
@@ -139,7 +137,7 @@ def with_refinement(prep, rel, summary):
         )
         prep, rel, summary = regrow(prep, finer)
     fields = {"coarse_level": ini.coarse_level, "grown_level": grown}
-    if fine["levels"] and len(fine["levels"]) > 1:
+    if reached > grown:  # a refined level is the result
         write_refined_checkpoint(prep.p, rel_fine)
     refine_s = time.perf_counter() - t0
     return prep, rel_fine, fine.replace(**fields, refine_s=refine_s, total_s=growth_s + refine_s)

@@ -30,7 +30,7 @@ from .errors import InputError
 from .geometry import surface
 from .geometry.intersection import count_self_intersections
 from .geometry.remesh import refine_uniform
-from .io import read_checkpoint, read_summary, read_surface, source_checkpoint
+from .io import CHECKPOINT, read_checkpoint, read_summary, read_surface, source_checkpoint
 from .model.contact import SelfContact
 from .params import ContactParams, RunParams
 from .solve.stepper import StepState
@@ -138,7 +138,7 @@ def contact_length(p: RunParams, x, cells) -> float:
     mean_edge = float(surface.edge_lengths(x, cells).mean())
     mesh = p.initial.mesh
     source = os.path.dirname(os.path.abspath(mesh)) if mesh else ""
-    if mesh and os.path.exists(os.path.join(source, "checkpoint.npz")):
+    if mesh and os.path.exists(os.path.join(source, CHECKPOINT)):
         h = read_checkpoint(source)[2].get("contact_h", 0.0)
         if h > 0:
             x_file, cells_file = read_surface(mesh)
@@ -211,7 +211,7 @@ def start(p: RunParams, restart: str | None):
         return x, cells, state, contact_h
     if p.initial.from_run:  # a converged neighbour, as it is (its model's contact length)
         source, coarse = p.initial.from_run, p.initial.coarse_level
-        if not os.path.exists(os.path.join(source, "checkpoint.npz")):
+        if not os.path.exists(os.path.join(source, CHECKPOINT)):
             raise InputError(f"--from {source}: no checkpoint.npz (not a run directory)")
         x, cells, state_d, _ = read_checkpoint(source_checkpoint(source, coarse))
         if coarse is None:

@@ -131,9 +131,9 @@ def _read_frame(path: str) -> tuple[np.ndarray, np.ndarray, dict]:
 
 def container_radius(run_dir: str) -> float:
     """R of the run's container from its checkpoint's parameters (0: none; 1 if unknown)."""
-    from ..io import read_checkpoint
+    from ..io import CHECKPOINT, read_checkpoint
 
-    ckpt = os.path.join(run_dir, "checkpoint.npz")
+    ckpt = os.path.join(run_dir, CHECKPOINT)
     if not os.path.exists(ckpt):
         return 1.0
     try:

@@ -26,6 +26,7 @@ Why each rule: docs/design/stepping.md.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import asdict, dataclass, field
@@ -96,6 +97,16 @@ class StepState:
     def to_dict(self):
         """The state as a plain dict (checkpoints)."""
         return asdict(self)
+
+    def copy(self) -> StepState:
+        """A copy that later steps do not change (they append to its lists and dict)."""
+        return dataclasses.replace(
+            self,
+            remesh_jumps=list(self.remesh_jumps),
+            barrier_counts=dict(self.barrier_counts),
+            engaged=list(self.engaged),
+            history=list(self.history),
+        )
 
 
 class Rejection(Enum):
@@ -246,6 +257,14 @@ class Stepper:
         self.model, self.cells = model, model.cells
         self.schemes = {name: cls() for name, cls in SCHEMES.items()}  # fresh CSR patterns
         self.mixer.reset()
+
+    def use_mesh(self, x, cells) -> np.ndarray:
+        """Go back to the mesh of an earlier step (x (N,3), cells); returns x in its dof order.
+
+        For an interrupt that came within a remesh, after the new mesh was adopted.
+        """
+        self._use(self.model_factory(x, cells))
+        return self.model.mesh.x0.copy()
 
     # ------------------------------------------------------------------ remeshing
     def maybe_remesh(self, x, state: StepState) -> np.ndarray:

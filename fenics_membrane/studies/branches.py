@@ -14,7 +14,7 @@ import logging
 import os
 
 from ..errors import InputError
-from ..io import source_checkpoint
+from ..io import CHECKPOINT, source_checkpoint
 from ..summary import Summary
 from .error_bar import energy_text
 from .options import ROUTES
@@ -205,7 +205,7 @@ def _finished_source(run_dir: str, s: Summary | None) -> bool:
     return (
         s is not None
         and s.convergence.status == "finished"
-        and os.path.exists(os.path.join(run_dir, "checkpoint.npz"))
+        and os.path.exists(os.path.join(run_dir, CHECKPOINT))
     )
 
 

@@ -21,13 +21,13 @@ import os
 import time
 
 from ..errors import InputError
-from ..io import read_checkpoint
+from ..io import CHECKPOINT, read_checkpoint
 from ..summary import Summary
 from .options import StatusOptions, StudyResult
 
 __all__ = ["StatusOptions", "run_dirs", "run_status", "status", "status_line", "tally"]
 
-SUMMARY, CHECKPOINT = "summary.json", "checkpoint.npz"
+SUMMARY = "summary.json"
 PHASES = {"bgn": "BGN steps", "normal": "normal-only steps"}
 
 

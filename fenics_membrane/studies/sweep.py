@@ -27,6 +27,7 @@ import threading
 import time
 
 from ..errors import InputError
+from ..io import CHECKPOINT
 from ..params import RunParams
 from ..summary import Summary
 from . import parallel
@@ -108,7 +109,7 @@ def _own_checkpoint(case_dir: str, p: RunParams, source: str | None) -> str | No
     parameters (a sweep interrupted while it ran), newer than its source's checkpoint when it is
     a continuation.
     """
-    ckpt = os.path.join(case_dir, "checkpoint.npz")
+    ckpt = os.path.join(case_dir, CHECKPOINT)
     if (
         os.path.exists(ckpt)
         and os.path.exists(os.path.join(case_dir, "sweep_params.json"))
@@ -272,7 +273,7 @@ def _newer_than_source(path: str, source: str | None) -> bool:
     """
     if source is None:
         return True
-    src = os.path.join(source, "checkpoint.npz")
+    src = os.path.join(source, CHECKPOINT)
     return os.path.exists(src) and os.path.getmtime(path) >= os.path.getmtime(src)
 
 

@@ -179,6 +179,90 @@ def test_a_run_interrupted_after_a_checkpoint_resumes_to_the_same_run(tmp_path, 
     assert res["e_b"] == pytest.approx(ref["e_b"], abs=1e-12)
 
 
+def _interrupted_run(out, params, monkeypatch, where, interrupting):
+    """(summary, checkpoint) of ``params(out)`` run with ``Stepper.where`` replaced by
+    ``interrupting(real)``, which raises KeyboardInterrupt somewhere."""
+    from fenics_membrane import simulation
+    from fenics_membrane.io import read_checkpoint
+    from fenics_membrane.solve.stepper import Stepper
+
+    monkeypatch.setattr(Stepper, where, interrupting(getattr(Stepper, where)))
+    part = simulation.run(params(out), progress=False)
+    monkeypatch.undo()
+    return part, read_checkpoint(str(out))
+
+
+def test_an_interrupt_within_a_step_keeps_the_last_accepted_step(tmp_path, monkeypatch):
+    """Ctrl-C after the stepper booked step 7 (its count, ramp progress, multipliers) but
+    before the step was handed over: the checkpoint holds step 6's shape *and* state, so the
+    restart retraces the uninterrupted run (same steps, e_b to round-off; early steps have no
+    Anderson history to lose)."""
+    from fenics_membrane import simulation
+
+    def params(out):
+        return RunParams.from_dict(
+            {
+                "target": {"a": 1.0, "v": 0.9},
+                "initial": {"shape": "prolate", "level": 2},
+                "container": {"enabled": False},
+                "output": {"out": str(out), "picture": False},
+            }
+        )
+
+    def interrupting(real):
+        def update_phase(self, state, *args):
+            if state.step == 7:
+                raise KeyboardInterrupt
+            return real(self, state, *args)
+
+        return update_phase
+
+    ref = simulation.run(params(tmp_path / "ref"), progress=False)
+    out = tmp_path / "part"
+    part, (_, _, state, _) = _interrupted_run(
+        out, params, monkeypatch, "_update_phase", interrupting
+    )
+    assert part["status"] == "interrupted" and part["n_steps"] == 6 == state["step"]
+    res = simulation.run(params(out), restart=str(out), progress=False)
+    assert res["converged"] and res["n_steps"] == ref["n_steps"]
+    assert res["e_b"] == pytest.approx(ref["e_b"], abs=1e-12)
+
+
+def test_an_interrupt_within_a_remesh_keeps_the_mesh_before_it(tmp_path, monkeypatch):
+    """Ctrl-C after the stepper adopted a remeshed mesh but before the step was handed over:
+    the checkpoint holds the last step's vertices with *their* triangles (not the new mesh's),
+    and the restart remeshes again and converges to the uninterrupted run's e_b."""
+    from fenics_membrane import simulation
+
+    def params(out):
+        return RunParams.from_dict(
+            {
+                "target": {"a": 1.2, "v": 0.85},
+                "initial": {"level": 2, "seed_depth": 0.2},
+                "stepper": {"remesh_min_angle_deg": 30.0},
+                "output": {"out": str(out), "picture": False},
+            }
+        )
+
+    def interrupting(real):
+        def adopt_mesh(self, xn, cn, *args):
+            self._use(self.model_factory(xn, cn))
+            raise KeyboardInterrupt
+
+        return adopt_mesh
+
+    ref = simulation.run(params(tmp_path / "ref"), progress=False)
+    out = tmp_path / "part"
+    part, (x, cells, state, _) = _interrupted_run(
+        out, params, monkeypatch, "_adopt_mesh", interrupting
+    )
+    assert part["status"] == "interrupted" and state["remeshes"] == 0
+    assert part["n_vertices"] == len(x) == 162 == cells.max() + 1
+    res = simulation.run(params(out), restart=str(out), progress=False)
+    assert ref["remeshes"] > 0 and res["converged"]
+    assert res["e_b"] == pytest.approx(ref["e_b"], abs=1e-8)
+
+
 def test_restarted_contact_run_keeps_its_barrier_range(tmp_path):
     """d̂ = distance·h with h the mean edge of the *starting* mesh, saved in the checkpoint: a
     restart (whose mesh has grown) must not re-derive it from the restart mesh. The fold
