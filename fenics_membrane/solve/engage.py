@@ -116,17 +116,6 @@ def _largest_chord(a, b) -> float:
     return float(np.linalg.norm(a - b, axis=1).max())
 
 
-def copy_state(state: StepState) -> StepState:
-    """A copy of ``state`` whose lists and dicts are its own."""
-    return dataclasses.replace(
-        state,
-        history=list(state.history),
-        remesh_jumps=list(state.remesh_jumps),
-        barrier_counts=dict(state.barrier_counts),
-        engaged=list(state.engaged),
-    )
-
-
 class AutoEngage:
     """The automatic rule of one run; ``on_change(section, changes, terms)`` follows it.
 
@@ -194,7 +183,7 @@ class AutoEngage:
         return self._engage_remesh(stepper, state, x)
 
     def _keep(self, what: str, stepper: Stepper, x, state: StepState) -> None:
-        self.snapshots[what] = Snapshot(x.copy(), stepper.model, copy_state(state), self.clock)
+        self.snapshots[what] = Snapshot(x.copy(), stepper.model, state.copy(), self.clock)
 
     def _go_back(self, what: str, stepper: Stepper, state: StepState, event: list):
         """Restore the snapshot of ``what`` (None: stay) and record ``event``; its positions."""
@@ -204,7 +193,7 @@ class AutoEngage:
         if snap is not None:
             stepper.restore(snap.model)
             for f in dataclasses.fields(state):
-                setattr(state, f.name, getattr(copy_state(snap.state), f.name))
+                setattr(state, f.name, getattr(snap.state.copy(), f.name))
             later = [k for k, s in self.snapshots.items() if s.clock > snap.clock]
             for k in later:  # taken after the state gone back to: not in this run's past
                 del self.snapshots[k]
