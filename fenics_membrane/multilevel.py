@@ -51,8 +51,14 @@ def level_record(level: Level, icosphere_level: int) -> dict:
 NOT_CONVERGED = "the coarse run did not converge"
 
 
+INTERRUPTED = "the run was interrupted"
+
+
 def unrefined(summary) -> str | None:
-    """Why a coarse run is not refined (None: it is): not converged, or it intersects itself."""
+    """Why a coarse run is not refined (None: it is): interrupted (it stops there, its
+    checkpoint the coarse level's, to resume), not converged, or it intersects itself."""
+    if summary.convergence.status == "interrupted":
+        return INTERRUPTED
     if summary.contact.self_intersections:
         return "the coarse run's final shape intersects itself"
     if not summary.convergence.converged:

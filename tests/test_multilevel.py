@@ -91,6 +91,37 @@ def test_a_coarse_run_whose_far_newton_finish_failed_is_not_relaxed_twice(tmp_pa
     assert written["error_method"] == f"none: {multilevel.NOT_CONVERGED}"
 
 
+def test_an_interrupted_coarse_run_stops_there_and_resumes_to_the_refined_result(
+    tmp_path, monkeypatch
+):
+    """Ctrl-C during the coarse level's flow: the run stops there (no Newton on the interrupted
+    state, no refinement), its checkpoint is the coarse level's, and the restart finishes the
+    flow and refines as the uninterrupted run does (same e_b to round-off)."""
+    from fenics_membrane import multilevel
+    from fenics_membrane.solve.stepper import Stepper
+
+    ref, _ = coarse_run(tmp_path / "ref", 3, 2, stepper={"finish": "flow"})
+    real = Stepper._update_phase
+
+    def interrupted(self, state, *args):
+        if state.step == 6:
+            raise KeyboardInterrupt
+        return real(self, state, *args)
+
+    monkeypatch.setattr(Stepper, "_update_phase", interrupted)
+    monkeypatch.setattr(multilevel, "converged_coarse", lambda *a: pytest.fail("relaxed"))
+    part, written = coarse_run(tmp_path / "part", 3, 2, stepper={"finish": "flow"})
+    monkeypatch.undo()
+    assert part["status"] == "interrupted" and written["n_vertices"] == 162
+    x, _, _, saved = read_checkpoint(str(tmp_path / "part"))
+    assert len(x) == 162 and saved["initial"]["coarse_level"] == 2
+    from fenics_membrane.simulation import run
+
+    res = run(RunParams.from_dict(saved), restart=str(tmp_path / "part"), progress=False)
+    assert res["converged"] and res["n_vertices"] == 642
+    assert res["e_b"] == pytest.approx(ref["e_b"], abs=1e-9)
+
+
 @pytest.mark.slow
 def test_a_confined_run_refined_from_level_3_beats_the_level_4_run(tmp_path):
     """(1.2, 0.8) at level 4 grown on level 3 lies within its bar of the reference, and closer
