@@ -154,17 +154,21 @@ def source_checkpoint(run_dir: str, coarse_level: int | None) -> str:
     """The checkpoint a run ``--from run_dir`` starts from.
 
     Its result's (``checkpoint.npz``); with ``coarse_level`` K, the level-K state the run in
-    ``run_dir`` grew before its refinements (``COARSE_CHECKPOINT``).
+    ``run_dir`` grew before its refinements (``COARSE_CHECKPOINT``), or its result when it is a
+    plain run on level K.
 
     Raises:
         InputError: with ``coarse_level``, ``run_dir`` kept no level-K state.
     """
+    result = os.path.join(run_dir, CHECKPOINT)
     if coarse_level is None:
-        return os.path.join(run_dir, CHECKPOINT)
+        return result
     path = os.path.join(run_dir, COARSE_CHECKPOINT)
     saved = None
     if os.path.exists(path):
         saved = read_checkpoint(path)[3].get("initial", {}).get("coarse_level")
+    if saved != coarse_level and plain_level(result) == coarse_level:
+        return result
     if saved != coarse_level:
         kept = "no coarse level's state" if saved is None else f"the state of level {saved}"
         raise InputError(
@@ -172,6 +176,17 @@ def source_checkpoint(run_dir: str, coarse_level: int | None) -> str:
             "coarse level it grew on, or no --coarse-level to start from its result"
         )
     return path
+
+
+def plain_level(checkpoint: str) -> int | None:
+    """The icosphere level of the plain run that wrote ``checkpoint``.
+
+    None for a coarse-level run's checkpoint, or when there is none.
+    """
+    if not os.path.exists(checkpoint):
+        return None
+    initial = read_checkpoint(checkpoint)[3].get("initial", {})
+    return None if initial.get("coarse_level") is not None else initial.get("level")
 
 
 def _jsonable(v):

@@ -55,8 +55,11 @@ INTERRUPTED = "the run was interrupted"
 
 
 def unrefined(summary) -> str | None:
-    """Why a coarse run is not refined (None: it is): interrupted (it stops there, its
-    checkpoint the coarse level's, to resume), not converged, or it intersects itself."""
+    """Why a coarse run is not refined (None: it is).
+
+    Interrupted (it stops there, with the coarse level's checkpoint to resume from), not
+    converged, or its final shape intersects itself.
+    """
     if summary.convergence.status == "interrupted":
         return INTERRUPTED
     if summary.contact.self_intersections:

@@ -92,8 +92,10 @@ def held_order(p: RunParams, x, cells):
 
 
 def _progress(state, max_steps, stream=None):
-    """A progress bar on a terminal (``stream``, default: sys.stderr as it is now), else a log
-    line every 50 steps."""
+    """A progress bar on a terminal, else a log line every 50 steps.
+
+    ``stream``: default sys.stderr as it is at the call (a replaced and closed one stays behind).
+    """
     stream = sys.stderr if stream is None else stream
     if not stream.isatty():
         if state.step % 50 == 0:

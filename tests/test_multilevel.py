@@ -224,3 +224,16 @@ def test_a_run_from_a_coarse_level_run_grows_on_its_coarse_state_and_refines(tmp
     assert s["converged"] and s["valid"] and abs(s["e_b"] - FREE_NU08) <= s["e_b_error"]
     with pytest.raises(InputError, match="kept the state of level 2"):
         coarse_run(tmp_path / "bad", 4, 1, initial={"from_run": str(tmp_path / "src")})
+
+
+def test_a_run_from_a_plain_run_on_the_coarse_level_grows_on_its_result(tmp_path):
+    """--from a plain level-2 run with --coarse-level 2: that run's result is its level-2
+    state, so the flow starts there and the ladder refines it to level 3. A plain run on
+    another level is refused."""
+    coarse_run(tmp_path / "plain", 2, None, target={"v": 0.79})
+    source = {"from_run": str(tmp_path / "plain"), "shape": "sphere"}
+    s, written = coarse_run(tmp_path / "next", 3, 2, initial=source)
+    assert [(r["level"], r["n_vertices"]) for r in written["levels"]] == [(2, 162), (3, 642)]
+    assert s["converged"] and s["valid"]
+    with pytest.raises(InputError, match="kept no coarse level's state"):
+        coarse_run(tmp_path / "bad", 4, 3, initial=source)
