@@ -26,7 +26,7 @@ import time
 
 from .accuracy import Level, finest_result, level_relaxer, newton_level, refine_until, scaled_terms
 from .errors import DivergenceError, SolverError
-from .io import CHECKPOINT, COARSE_CHECKPOINT
+from .io import CHECKPOINT, COARSE_CHECKPOINT, plain_level
 
 log = logging.getLogger(__name__)
 
@@ -123,8 +123,10 @@ def with_refinement(prep, rel, summary):
     ``levels`` (one row per relaxed level, coarsest first), ``refine_s`` and ``total_s``
     (the first growth's ``wall_s`` + ``refine_s``, which holds any growth again). When a level's
     state does not relax after its refinement, the run grows again one level finer
-    (``regrow``; at ``level`` itself it is the plain run), with a warning. The coarse level's
-    checkpoint stays as OUT/``COARSE_CHECKPOINT``; OUT/``CHECKPOINT`` becomes the result's.
+    (``regrow``; at ``level`` itself it is the plain run), with a warning; a run ``--from``
+    another grows again only from a result on ``level`` (else it ends where it got). The
+    coarse level's checkpoint stays as OUT/``COARSE_CHECKPOINT``; OUT/``CHECKPOINT`` becomes
+    the result's.
     """
     ini = prep.p.initial
     if ini.coarse_level is None:
@@ -136,6 +138,17 @@ def with_refinement(prep, rel, summary):
         grown = prep.p.initial.start_level
         reached, rel_fine, fine = ladder(prep, rel, summary)
         if reached == ini.level or unrefined(summary) is not None:
+            break
+        if ini.from_run and plain_level(os.path.join(ini.from_run, CHECKPOINT)) != ini.level:
+            log.warning(
+                "level %d's state did not refine to level %d, and --from %s holds no level-%d "
+                "state to grow again from: the run ends on level %d",
+                grown,
+                reached + 1,
+                ini.from_run,
+                ini.level,
+                reached,
+            )
             break
         finer = ini.level if ini.from_run else grown + 1  # --from: only its result is there
         log.warning(

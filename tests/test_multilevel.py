@@ -237,3 +237,27 @@ def test_a_run_from_a_plain_run_on_the_coarse_level_grows_on_its_result(tmp_path
     assert s["converged"] and s["valid"]
     with pytest.raises(InputError, match="kept no coarse level's state"):
         coarse_run(tmp_path / "bad", 4, 3, initial=source)
+
+
+def test_a_run_from_a_coarse_state_that_does_not_refine_ends_there(tmp_path, monkeypatch, caplog):
+    """--from a plain level-2 run with --coarse-level 2 --level 3, its refinement refused: the
+    source holds no level-3 state to grow again from, so the run ends on level 2 with a
+    warning, and says so (it does not grow "level 3" on the source's 162-vertex mesh)."""
+    from fenics_membrane import multilevel
+    from fenics_membrane.errors import DivergenceError
+
+    def refused(*args, **kwargs):
+        def relax_level(coarse):
+            raise DivergenceError("refused by the test")
+
+        return relax_level
+
+    coarse_run(tmp_path / "plain", 2, None, target={"v": 0.79})
+    monkeypatch.setattr(multilevel, "level_relaxer", refused)
+    monkeypatch.setattr(multilevel, "regrow", lambda *a: pytest.fail("grown again"))
+    source = {"from_run": str(tmp_path / "plain"), "shape": "sphere"}
+    s, written = coarse_run(tmp_path / "next", 3, 2, initial=source)
+    assert [(r["level"], r["n_vertices"]) for r in written["levels"]] == [(2, 162)]
+    assert written["n_vertices"] == 162 and written["grown_level"] == 2
+    assert written["error_method"].startswith("none: the refined state did not relax")
+    assert "holds no level-3 state to grow again from" in caplog.text

@@ -53,6 +53,8 @@ def _levels_note(s: dict) -> str:
     rows = s.get("levels") or []
     if not rows:
         return ""
+    if len(rows) == 1:
+        return f" at level {rows[0]['level']}, not refined ({rows[0]['n_vertices']} vertices)"
     return (
         f" at level {rows[0]['level']}, refined to level {rows[-1]['level']} "
         f"({rows[-1]['n_vertices']} vertices, {s.get('refine_s') or 0.0:.1f} s)"
