@@ -35,6 +35,16 @@ class Parser(argparse.ArgumentParser):
         raise InputError(message)
 
 
+def coarse_level_value(text: str) -> int | str:
+    """The argparse type of ``phase-diagram --coarse-level``: an integer, 'auto' or 'none'."""
+    if text in ("auto", "none"):
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer, auto or none: {text!r}") from None
+
+
 def number(kind):
     """The argparse type of an int or float option: 'not an integer: 'x'' on a bad value.
 

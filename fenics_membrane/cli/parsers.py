@@ -18,7 +18,7 @@ from ..studies.options import (
     StatusOptions,
     Table1Options,
 )
-from .arguments import PROG, Parser, number
+from .arguments import PROG, Parser, coarse_level_value, number
 from .commands import (
     cmd_analyse,
     cmd_check,
@@ -158,9 +158,10 @@ def add_phase_diagram_parser(sub) -> None:
     )
     d.add_argument(
         "--coarse-level",
-        type=number(int),
+        type=coarse_level_value,
         metavar="K",
-        help="grow each point on level K, then refine to --level (as run)",
+        help="grow each point on level K, then refine to --level (as run); auto: level 3 "
+        "at --level 4 and finer, else none; none: grow on --level (default %(default)s)",
     )
     d.add_argument("--out", help="output directory (default %(default)s)")
 

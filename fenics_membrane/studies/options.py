@@ -45,6 +45,22 @@ Grid = str | Sequence[float]
 ROUTES = ("growth", "neighbours", "broken")
 
 
+#: ``phase-diagram --coarse-level auto`` (its default): every point of a grid at level 4 or
+#: finer grows on this level and is refined (level 4: 34 of 35 points in 32 min on 2 cores,
+#: where the points grown on level 4 would take hours; docs/reproduce/phase_diagram.md)
+AUTO_COARSE_LEVEL = 3
+
+
+def resolved_coarse_level(coarse_level: int | str | None, level: int) -> int | None:
+    """The coarse level of ``--coarse-level`` K, "auto" or "none" at ``--level`` ``level``.
+
+    "auto": ``AUTO_COARSE_LEVEL`` below a finer ``level``, else none; "none" or None: none.
+    """
+    if coarse_level == "auto":
+        return AUTO_COARSE_LEVEL if isinstance(level, int) and level > AUTO_COARSE_LEVEL else None
+    return None if coarse_level == "none" else coarse_level  # type: ignore[return-value]
+
+
 def check_coarse_level(coarse_level: int | None, level: int) -> None:
     """Refuse a ``--coarse-level`` that is not an integer below ``--level`` (InputError)."""
     if coarse_level is None:
@@ -187,8 +203,9 @@ class PhaseDiagramOptions:
     remesh: float | None = None  # remesh below this angle in degrees (None: the protocol's)
     fold_barriers: bool = True  # barriers on folds and hinges wherever contact is on
     routes: str = "growth"  # routes per point, comma-separated ROUTES (growth: one state each)
-    #: grow each point on this coarser level, then refine to ``level`` (run --coarse-level)
-    coarse_level: int | None = None
+    #: grow each point on this coarser level, then refine to ``level`` (run --coarse-level);
+    #: "auto": ``AUTO_COARSE_LEVEL`` at level 4 and finer; "none" or None: grow on ``level``
+    coarse_level: int | str | None = "auto"
     out: str = "results/phase_diagram"  # output directory
 
     def __post_init__(self):
@@ -201,13 +218,23 @@ class PhaseDiagramOptions:
         check_workers(self.workers)
         contact_option(self.contact)
         _check_run_fields(self.level, self.stiffness, self.max_steps)
-        check_coarse_level(self.coarse_level, self.level)
+        c = self.coarse_level
+        _check(
+            not isinstance(c, str) or c in ("auto", "none"),
+            f"--coarse-level must be an integer, auto or none, got {c!r}",
+        )
+        check_coarse_level(self.grown_on, self.level)
         bad = [r for r in self.route_list if r not in ROUTES]
         _check(
             isinstance(self.routes, str) and not bad and "growth" in self.route_list,
             f"--routes {self.routes!r}: expected growth and any of {', '.join(ROUTES[1:])}, "
             "comma-separated (the other routes start from the growth states)",
         )
+
+    @property
+    def grown_on(self) -> int | None:
+        """The level every point grows on before its refinement (None: on ``level`` itself)."""
+        return resolved_coarse_level(self.coarse_level, self.level)
 
     @property
     def route_list(self) -> tuple[str, ...]:

@@ -249,7 +249,7 @@ def _point_params(opts: PhaseDiagramOptions):
         opts.contact_rule,
         opts.remesh,
         fold_barriers=opts.fold_barriers,
-        coarse_level=opts.coarse_level,
+        coarse_level=opts.grown_on,
     )
     if opts.route_list != ("growth",):  # the ranking compares states within their error bars
         make = _with_error_bar(make)

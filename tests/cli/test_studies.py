@@ -20,6 +20,11 @@ STUDIES = [
         "Fig3Options",
         {"level": 3, "coarse_level": 2},
     ),
+    (
+        ["phase-diagram", "--level", "4", "--coarse-level", "none"],
+        "PhaseDiagramOptions",
+        {"level": 4, "coarse_level": "none"},
+    ),
     (["stability", "D"], "StabilityOptions", {"run_dir": "D"}),
     (["profile", "D", "--q", "0.1"], "ProfileOptions", {"run_dir": "D", "q": "0.1"}),
     (["status", "D"], "StatusOptions", {"dirs": ["D"]}),

@@ -132,6 +132,20 @@ def test_defaults():
     assert math.isfinite(ProfileOptions("r", q="0.1").q_values[0])
 
 
+def test_the_phase_diagram_grows_on_level_3_at_level_4_unless_told_otherwise():
+    """--coarse-level auto (the default): level 3 under a grid at level 4 or finer, none at
+    level 3 or coarser; none (or None) grows on --level itself; an integer is taken as given."""
+    assert PhaseDiagramOptions(level=4).grown_on == 3 == PhaseDiagramOptions(level=5).grown_on
+    assert PhaseDiagramOptions().grown_on is None and PhaseDiagramOptions(level=2).grown_on is None
+    assert PhaseDiagramOptions(level=4, coarse_level="none").grown_on is None
+    assert PhaseDiagramOptions(level=4, coarse_level=None).grown_on is None
+    assert PhaseDiagramOptions(level=5, coarse_level=4).grown_on == 4
+    with pytest.raises(InputError, match="an integer, auto or none, got 'coarse'"):
+        PhaseDiagramOptions(level=4, coarse_level="coarse")
+    with pytest.raises(InputError, match="below --level 4"):
+        PhaseDiagramOptions(level=4, coarse_level=4)
+
+
 def test_records_are_frozen():
     with pytest.raises(AttributeError):
         Table1Options().level = 3
