@@ -48,7 +48,7 @@ from .params import RunParams
 from .run_summary import reanalyse as reanalyse
 from .run_summary import shape_report as shape_report
 from .run_summary import summarise
-from .solve.engage import AutoEngage, explain_divergence
+from .solve.engage import AutoEngage, explain_divergence, from_the_start
 from .solve.solver import LinearSolver
 from .solve.stepper import Stepper, StepState
 from .start import check_gaps_open, start
@@ -330,6 +330,30 @@ def relax(prep: Prepared, restart: str | None = None, progress: bool = True) -> 
     return Relaxed(x, cells, model, state, status, t_run, stationarity, lam, kappa, newton)
 
 
+def retried_from_the_start(p: RunParams, prep: Prepared, rel: Relaxed, progress: bool):
+    """(prep, rel) of ``p`` run again from its start, what switched on by itself on from step 0.
+
+    When the run's step size collapsed after something had switched on
+    (``engage.from_the_start``); else (prep, rel) as they are. The summary's times are then
+    the second run's.
+    """
+    collapsed = rel.status.startswith("diverged: step size collapsed")
+    again = from_the_start(p, rel.state.engaged) if collapsed else None
+    if again is None:
+        return prep, rel
+    switched = sorted({event[0] for event in rel.state.engaged})
+    log.warning(
+        "%s after %s switched on by itself (%.0f s); running again from the start with %s "
+        "on from step 0",
+        rel.status.removeprefix("diverged: ").split(" at a = ")[0],
+        " and ".join(switched),
+        rel.t_run,
+        " and ".join(switched),
+    )
+    prep = prepare(again, None, prep.comm, time.perf_counter())
+    return prep, relax(prep, None, progress)
+
+
 def write(p: RunParams, rel: Relaxed, summary: Summary) -> None:
     """Write shape.vtu (2H², H = −κ⃗·ω/2 and ω at the vertices), shape.png, summary.json.
 
@@ -384,6 +408,8 @@ def run(p: RunParams, restart: str | None = None, progress: bool = True, comm=No
 
         prep = prepare(resumed_params(p, restart), restart, comm, t_start)
         rel = relax(prep, restart, progress)
+        if restart is None:
+            prep, rel = retried_from_the_start(p, prep, rel, progress)
         summary = summarise(prep, rel)
         if summary is None:
             return comm.bcast(None, root=0)

@@ -315,6 +315,23 @@ WHY = {
 }
 
 
+def from_the_start(p: RunParams, engaged) -> RunParams | None:
+    """``p`` with what switched on by itself in a run (``StepState.engaged``) on from step 0.
+
+    None when nothing did. For a run whose step size collapsed after that: level-3 (1.7, 0.9)
+    stopped at the angle floor with remeshing from step 20 and the barrier from step 30, and
+    converges with both from step 0 (docs/design/auto.md).
+    """
+    switched = {event[0] for event in engaged}
+    if not switched:
+        return None
+    if "contact" in switched:
+        p = p.replace("contact", enabled=True)
+    if "remesh" in switched:
+        p = p.replace("stepper", remesh_min_angle_deg=REMESH_ANGLE_DEG)
+    return p
+
+
 def advice(p: RunParams, reason: Rejection | None, engaged=()) -> str:
     """What to try after a run of ``p`` whose steps ended on ``reason``: options to rerun with.
 

@@ -357,3 +357,63 @@ def test_a_point_not_reached_ends_with_the_reason(tmp_path):
     assert "rerun with --remesh 12" in s["status"]
     assert not s["converged"] and s["a"] < 1.6 - 1e-3
     assert math.isfinite(s["e_b"])
+
+
+def _collapsing_once(monkeypatch, at_step: int, engaged: list) -> list:
+    """Make the first run's step ``at_step`` collapse, with ``engaged`` recorded as what had
+    switched on by itself before it; the list of the runs' starts (their contact switch)."""
+    from fenics_membrane import simulation
+    from fenics_membrane.solve.stepper import Stepper
+
+    real_step, real_prepare, starts = Stepper.step, simulation.prepare, []
+
+    def step(self, x, state):
+        if len(starts) == 1 and state.step + 1 == at_step:
+            state.engaged = [list(e) for e in engaged]
+            raise StepCollapse(f"step size collapsed at step {at_step} (forced)", None)
+        return real_step(self, x, state)
+
+    def prepare(p, *args):
+        starts.append(p.contact.enabled)
+        return real_prepare(p, *args)
+
+    monkeypatch.setattr(Stepper, "step", step)
+    monkeypatch.setattr(simulation, "prepare", prepare)
+    return starts
+
+
+def _free_prolate(out) -> RunParams:
+    return RunParams.from_dict(
+        {
+            "target": {"a": 1.0, "v": 0.9},
+            "initial": {"shape": "prolate", "level": 2},
+            "container": {"enabled": False},
+            "output": {"out": str(out), "picture": False, "trajectory_every": 0},
+        }
+    )
+
+
+def test_a_run_that_collapses_after_contact_switched_on_runs_again_with_it_from_the_start(
+    tmp_path, monkeypatch, caplog
+):
+    """The step size collapses at step 11, after the barrier had switched on by itself: the
+    run goes again from its start with the barrier on from step 0, and that run's state is the
+    result (converged; nothing switched on by itself in it)."""
+    from fenics_membrane.io import read_checkpoint
+    from fenics_membrane.simulation import run
+
+    starts = _collapsing_once(monkeypatch, 11, [["contact", 9, 10, 3]])
+    s = run(_free_prolate(tmp_path), progress=False)
+    assert starts == [False, True]
+    assert s["converged"] and s["contact_enabled"] and s["status"] == "finished"
+    _, _, state, params = read_checkpoint(str(tmp_path))
+    assert state["engaged"] == [] and params["contact"]["enabled"]
+    assert "running again from the start with contact on from step 0" in caplog.text
+
+
+def test_a_run_that_collapses_with_nothing_switched_on_is_not_run_again(tmp_path, monkeypatch):
+    from fenics_membrane.simulation import run
+
+    starts = _collapsing_once(monkeypatch, 11, [])
+    s = run(_free_prolate(tmp_path), progress=False)
+    assert starts == [False] and s["status"].startswith("diverged: step size collapsed")
