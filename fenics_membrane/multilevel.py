@@ -48,9 +48,8 @@ def level_record(level: Level, icosphere_level: int) -> dict:
     }
 
 
+#: why a coarse run is not refined (``unrefined``)
 NOT_CONVERGED = "the coarse run did not converge"
-
-
 INTERRUPTED = "the run was interrupted"
 
 
