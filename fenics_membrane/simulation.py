@@ -342,13 +342,15 @@ def retried_from_the_start(p: RunParams, prep: Prepared, rel: Relaxed, progress:
     if again is None:
         return prep, rel
     switched = sorted({event[0] for event in rel.state.engaged})
+    what = " and ".join(switched)
     log.warning(
-        "%s after %s switched on by itself (%.0f s); running again from the start with %s "
+        "%s after %s had switched on by %s (%.0f s); running again from the start with %s "
         "on from step 0",
         rel.status.removeprefix("diverged: ").split(" at a = ")[0],
-        " and ".join(switched),
+        what,
+        "themselves" if len(switched) > 1 else "itself",
         rel.t_run,
-        " and ".join(switched),
+        what,
     )
     prep = prepare(again, None, prep.comm, time.perf_counter())
     return prep, relax(prep, None, progress)
