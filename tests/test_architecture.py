@@ -9,8 +9,8 @@ Layers, lowest first (docs/design/layout.md):
     solve                    schemes, linear solver, stepper, remesh policy
     plotting                 pictures (never imports dolfinx)
     simulation, start,       one run; its start and checks of it; its end (the flow or
-    finish, accuracy, route  Newton–KKT); its error bar (a second, refined level); growth by
-                             continuation from a converged neighbour
+    finish, run_summary,     Newton–KKT); its summary; its error bar (a second, refined
+    accuracy, route          level); growth by continuation from a converged neighbour
     studies                  multi-run studies
     cli                      the command line
 
@@ -37,6 +37,7 @@ LAYERS = {
     "simulation": 6,
     "start": 6,
     "finish": 6,
+    "run_summary": 6,
     "accuracy": 6,
     "route": 6,
     "multilevel": 6,
