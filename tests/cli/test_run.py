@@ -525,3 +525,16 @@ def test_a_restart_from_a_checkpoint_file_in_the_current_directory(tmp_path, mon
     )
     assert "summary: ./summary.json" in capsys.readouterr().out
     assert json.loads((tmp_path / "summary.json").read_text())["n_steps"] == 4
+
+
+def test_the_end_line_says_how_far_a_coarse_level_run_was_refined():
+    """' at level 2, refined to level 4 (2562 vertices, …)'; a ladder of one row (the coarse
+    state did not refine) says 'not refined', never 'refined to level 2'."""
+    from fenics_membrane.cli.commands import _levels_note
+
+    rows = [{"level": 2, "n_vertices": 162}, {"level": 4, "n_vertices": 2562}]
+    assert _levels_note({"levels": rows, "refine_s": 3.21}) == (
+        " at level 2, refined to level 4 (2562 vertices, 3.2 s)"
+    )
+    assert _levels_note({"levels": rows[:1]}) == " at level 2, not refined (162 vertices)"
+    assert _levels_note({}) == ""
