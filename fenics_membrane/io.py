@@ -146,6 +146,11 @@ def read_checkpoint(path: str) -> tuple[np.ndarray, np.ndarray, dict, dict]:
         raise InputError(f"checkpoint {path} is unreadable: {e}") from None
 
 
+def checkpoint_initial(path: str) -> dict:
+    """The ``initial`` section of the parameters saved in the checkpoint ``path`` ({} if none)."""
+    return read_checkpoint(path)[3].get("initial", {})
+
+
 #: a coarse-level run's checkpoint of its coarse level (``CHECKPOINT`` is its result's)
 COARSE_CHECKPOINT = "checkpoint_coarse.npz"
 
@@ -166,7 +171,7 @@ def source_checkpoint(run_dir: str, coarse_level: int | None) -> str:
     path = os.path.join(run_dir, COARSE_CHECKPOINT)
     saved = None
     if os.path.exists(path):
-        saved = read_checkpoint(path)[3].get("initial", {}).get("coarse_level")
+        saved = checkpoint_initial(path).get("coarse_level")
     if saved != coarse_level and plain_level(result) == coarse_level:
         return result
     if saved != coarse_level:
@@ -185,7 +190,7 @@ def plain_level(checkpoint: str) -> int | None:
     """
     if not os.path.exists(checkpoint):
         return None
-    initial = read_checkpoint(checkpoint)[3].get("initial", {})
+    initial = checkpoint_initial(checkpoint)
     return None if initial.get("coarse_level") is not None else initial.get("level")
 
 

@@ -26,7 +26,7 @@ import time
 
 from .accuracy import Level, finest_result, level_relaxer, newton_level, refine_until, scaled_terms
 from .errors import DivergenceError, SolverError
-from .io import CHECKPOINT, COARSE_CHECKPOINT, plain_level
+from .io import CHECKPOINT, COARSE_CHECKPOINT, checkpoint_initial, plain_level
 
 log = logging.getLogger(__name__)
 
@@ -105,9 +105,7 @@ def resumed_params(p, restart: str | None):
     """
     if not restart or p.initial.coarse_level is None:
         return p
-    from .io import read_checkpoint
-
-    saved = read_checkpoint(restart)[3].get("initial", {}).get("coarse_level")
+    saved = checkpoint_initial(restart).get("coarse_level")
     if saved == p.initial.coarse_level:
         return p
     log.info("restart: the checkpoint grew on level %s; refining from there", saved)
