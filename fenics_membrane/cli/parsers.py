@@ -136,8 +136,8 @@ def add_phase_diagram_parser(sub) -> None:
         "--continue-factor",
         type=number(float),
         metavar="F",
-        help="points at the step limit continue to F × the limit "
-        "(default %(default)g; 1: no continuation)",
+        help="points at the step limit that no rescue route could start continue to F × "
+        "the limit (default %(default)g; 1: no continuation)",
     )
     d.add_argument("--stiffness", type=number(float), help="container penalty μ_c")
     d.add_argument(

@@ -273,13 +273,15 @@ def route_runs(routes, points, make, grown: dict, out: str, grid: dict, a_values
     return done
 
 
-def rescue_runs(points, make, current: dict, out: str, grid: dict, a_values, v_values) -> dict:
+def rescue_runs(points, make, current: dict, out: str, grid: dict, a_values, v_values):
     """Run the points not valid in ``current`` from a valid neighbour's state.
 
-    Each route of ``RESCUE_ROUTES`` in turn takes the invalid points whose neighbour along it
-    is valid, in rounds until none is left (a point rescued in a round is a source for the
-    next: (1.7, 0.9) from (1.7, 0.8) from (1.7, 0.7)); a point is tried once per route. Each
-    runs in OUT/rescue/<route>/aA_vV/.
+    In rounds until none is left (``_rescue_round``): each round gives every point still not
+    valid its first route of ``RESCUE_ROUTES`` not yet tried whose neighbour is valid, and its
+    next ones while ``grid['workers']`` would otherwise idle; a point rescued in a round is a
+    source for the next ((1.7, 0.9) from (1.7, 0.8) from (1.7, 0.7)). Of the routes that made a
+    point valid in one round, the first in ``RESCUE_ROUTES`` order is kept. Each runs in
+    OUT/rescue/<route>/aA_vV/.
 
     Args:
         points: the grid's points.
@@ -291,34 +293,64 @@ def rescue_runs(points, make, current: dict, out: str, grid: dict, a_values, v_v
         v_values: the grid's volumes, ascending.
 
     Returns:
-        {point: (Summary, run_dir, route)} of the points a route made valid.
+        ({point: (Summary, run_dir, route)} of the points a route made valid, the set of
+        points some route was run for).
     """
     valid = {pt: current[pt][1] for pt in points if invalid_reason(current[pt][0]) is None}
+    tried: dict = {route: set() for route in RESCUE_ROUTES}
     rescued: dict = {}
-    for route in RESCUE_ROUTES:
-        d = os.path.join(out, "rescue", route)
-        tried: set = set()
-        while sources := _rescue_sources(points, route, valid, tried, a_values, v_values):
-            log.info("rescue %s: %d point(s) from valid neighbours", route, len(sources))
-            tried |= set(sources)
-            res = run_grid(
-                list(sources), lambda pt, src=sources: _from_neighbour(make, src[pt])(pt), d, **grid
-            )
-            for pt, s in res.items():
-                if invalid_reason(s) is None:
-                    valid[pt] = os.path.join(d, case_name(pt))
-                    rescued[pt] = (s, valid[pt], route)
-    return rescued
+    d = os.path.join(out, "rescue")
+    width = grid.get("workers", 1)
+    while jobs := _rescue_round(points, valid, tried, width, a_values, v_values):
+        log.info(
+            "rescue: %s from valid neighbours",
+            ", ".join(f"{case_name(pt)} {route}" for pt, route in jobs),
+        )
+        res = run_grid(
+            list(jobs),
+            lambda job: _from_neighbour(make, jobs[job])(job[0]),
+            d,
+            name=_rescue_dir,
+            **grid,
+        )
+        for route in RESCUE_ROUTES:  # the first route that made a point valid is kept
+            for (pt, r), s in res.items():
+                tried[r].add(pt)
+                if r == route and pt not in valid and invalid_reason(s) is None:
+                    valid[pt] = os.path.join(d, _rescue_dir((pt, r)))
+                    rescued[pt] = (s, valid[pt], r)
+    return rescued, set().union(*tried.values())
 
 
-def _rescue_sources(points, route: str, valid: dict, tried: set, a_values, v_values) -> dict:
-    """{point: its neighbour's run_dir} of the points to try along ``route`` now.
+def _rescue_dir(job) -> str:
+    """<route>/aA_vV: the directory, under OUT/rescue, of the rescue ``job`` (point, route)."""
+    pt, route = job
+    return os.path.join(route, case_name(pt))
 
-    Those neither valid nor tried along it whose neighbour is valid (``valid``: {point: run_dir}).
+
+def _rescue_round(points, valid: dict, tried: dict, width: int, a_values, v_values) -> dict:
+    """{(point, route): the neighbour's run_dir}: the rescue runs of the next round.
+
+    Every point neither valid nor out of routes gets its first untried route (``tried``:
+    {route: points}) whose neighbour is valid (``valid``: {point: run_dir}); while there are
+    fewer runs than ``width`` (the workers), each such point its next route too, and so on.
     """
-    sources = {}
+    options = {}  # point: [(route, source)] in RESCUE_ROUTES order
     for pt in points:
-        nb = neighbour_of(pt, route, a_values, v_values)
-        if pt not in valid and pt not in tried and nb in valid:
-            sources[pt] = valid[nb]
-    return sources
+        if pt in valid:
+            continue
+        nbs = {route: neighbour_of(pt, route, a_values, v_values) for route in RESCUE_ROUTES}
+        options[pt] = [
+            (route, valid[nb])
+            for route, nb in nbs.items()
+            if pt not in tried[route] and nb in valid
+        ]
+    jobs: dict = {}
+    for depth in range(len(RESCUE_ROUTES)):
+        if depth and len(jobs) >= width:
+            break
+        for pt, routes in options.items():
+            if depth < len(routes) and (depth == 0 or len(jobs) < width):
+                route, source = routes[depth]
+                jobs[(pt, route)] = source
+    return jobs

@@ -33,9 +33,10 @@ __all__ = [
     "parse_range",
 ]
 
-# A point of the phase diagram that reached its step cap without converging continues from its
-# checkpoint up to CONTINUE_FACTOR × the cap (on the level-3 grid some points converge only
-# there, between 1.1 and 3 times the cap; docs/reproduce/phase_diagram.md).
+# A point of the phase diagram that reached its step cap without converging, and that no rescue
+# route could start, continues from its checkpoint up to CONTINUE_FACTOR × the cap (on the
+# level-3 grid some points converged only there, between 1.1 and 3 times the cap, before the
+# rescue routes existed; docs/reproduce/phase_diagram.md).
 CONTINUE_FACTOR = 5.0
 
 Grid = str | Sequence[float]

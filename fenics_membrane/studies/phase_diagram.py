@@ -90,9 +90,12 @@ RETRIES = [
         PHASE_PROTOCOL["high_growth"],
     ),
 ]
-# Last pass: a point that reached its step cap without converging continues from its
-# checkpoint, with the parameters it ran with, up to CONTINUE_FACTOR × the cap (the default of
-# ``PhaseDiagramOptions.continue_factor``, with its evidence), in OUT/continued/.
+# Last pass: a point that reached its step cap without converging, and that no rescue route
+# could start (no valid neighbour), continues from its checkpoint, with the parameters it ran
+# with, up to CONTINUE_FACTOR × the cap (the default of ``PhaseDiagramOptions.continue_factor``,
+# with its evidence), in OUT/continued/. A point the rescue routes tried is not continued: on
+# the level-3 grid the rescue left no point for it, and at level 4 (1.7, 0.8)'s three routes
+# ended at the cap (docs/reproduce/phase_diagram.md, cost).
 CONTINUE_DIR = "continued"
 
 
@@ -174,6 +177,17 @@ def phase_params(
     return make
 
 
+def largest_growth_first(points) -> list:
+    """``points`` (a, v) in the order a worker pool should start them: a, then v, descending.
+
+    The large invaginations cost the most (at level 4: 556–914 s at (1.6, 0.9) and a = 1.7,
+    v ≥ 0.7, against 5–105 s elsewhere); started last, as the grid's own order does, they
+    finish alone on one core. Measured times of the level-4 grid replayed on two workers:
+    2138 s to the end of the first pass in grid order, 1836 s in this one (ideal: 1829 s).
+    """
+    return sorted(points, key=lambda pt: (-pt[0], -pt[1]))
+
+
 def _grid_points(a_values, v_values) -> tuple[list, list[str]]:
     """The points (a, v) of the grid with v/a^(3/2) <= 1, and a note for each one left out."""
     points, notes = [], []
@@ -193,8 +207,9 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
 
     The protocol is ``PHASE_PROTOCOL`` (seeded growth; self-contact barrier and remeshing at
     high growth), then the ``RETRIES`` passes, then the points still not valid from valid
-    neighbours (``branches.rescue_runs``), then the points at the step cap continued
-    (``needs_continue``) to ``opts.continue_factor`` × the cap. With routes beyond growth
+    neighbours (``branches.rescue_runs``), then the points at the step cap that no rescue route
+    tried continued (``needs_continue``) to ``opts.continue_factor`` × the cap. The first pass
+    starts the points of largest growth first (``largest_growth_first``). With routes beyond growth
     (``opts.routes``) every run also estimates its error bar, the other routes run from the
     growth states (``branches.route_runs``) and each point shows its lowest stable state
     (``branches.rank_states``), with OUT/branches.csv. Resumable: points that finished
@@ -214,13 +229,11 @@ def phase_diagram(opts: PhaseDiagramOptions) -> StudyResult:
         "accept_diverged": True,
         "ranks_per_point": opts.ranks_per_point,
     }
-    runs = {
-        pt: PointRun(s, os.path.join(opts.out, case_name(pt)))
-        for pt, s in run_grid(points, make, opts.out, **grid).items()
-    }
+    grown = run_grid(largest_growth_first(points), make, opts.out, **grid)
+    runs = {pt: PointRun(grown[pt], os.path.join(opts.out, case_name(pt))) for pt in points}
     _retry(points, make, opts, runs, grid)
-    _rescue(points, make, opts, runs, grid)
-    _continue_capped(opts, runs, grid)
+    tried = _rescue(points, make, opts, runs, grid)
+    _continue_capped(opts, runs, grid, skip=tried)
     ranked = None
     if opts.route_list != ("growth",):
         ranked = _rank_routes(opts, points, make, runs, grid)
@@ -392,21 +405,23 @@ def _retry(points, make, opts: PhaseDiagramOptions, runs: dict, grid: dict) -> N
             runs[pt] = PointRun(s, os.path.join(rdir, case_name(pt)), stage)
 
 
-def _rescue(points, make, opts: PhaseDiagramOptions, runs: dict, grid: dict) -> None:
+def _rescue(points, make, opts: PhaseDiagramOptions, runs: dict, grid: dict) -> set:
     """Run the points still not valid from valid neighbours (``branches.rescue_runs``).
 
     ``runs`` ({point: PointRun}) is updated in place for every point a route made valid.
+    Returns the points some route started from a neighbour (made valid or not).
     """
     current = {pt: (r.summary, r.run_dir) for pt, r in runs.items()}
-    rescued = branches.rescue_runs(
+    rescued, tried = branches.rescue_runs(
         points, make, current, opts.out, grid, opts.a_values, opts.v_values
     )
     for pt, (s, run_dir, route) in rescued.items():
         runs[pt] = PointRun(s, run_dir, f"rescue/{route}")
+    return tried
 
 
-def _continue_capped(opts: PhaseDiagramOptions, runs: dict, grid: dict) -> None:
-    """Continue the points whose current run ended at its step cap (``needs_continue``).
+def _continue_capped(opts: PhaseDiagramOptions, runs: dict, grid: dict, skip=()) -> None:
+    """Continue the points not in ``skip`` whose run ended at its step cap (``needs_continue``).
 
     Each goes on from its checkpoint, with the parameters it ran with, to
     ``opts.continue_factor`` × the cap, in OUT/continued/; ``runs`` ({point: PointRun}) is
@@ -415,6 +430,8 @@ def _continue_capped(opts: PhaseDiagramOptions, runs: dict, grid: dict) -> None:
     factor = opts.continue_factor
     ran_with = {}  # the parameters each point's current run was made with (retries changed some)
     for pt, r in runs.items():
+        if pt in skip:
+            continue
         try:
             ran_with[pt] = saved_params(r.run_dir)
         except InputError:  # no run there (a worker that died) or an unreadable record

@@ -8,6 +8,7 @@ import os
 import pytest
 
 from fenics_membrane.errors import InputError
+from fenics_membrane.params import RunParams
 from fenics_membrane.studies import branches, phase_diagram, sweep
 from fenics_membrane.studies.options import PhaseDiagramOptions
 from fenics_membrane.summary import Summary
@@ -129,68 +130,109 @@ def test_capped_point_continues_and_a_rerun_source_is_continued_again(tmp_path):
     assert sweep._continued_after(str(cont), None)
 
 
-def test_the_passes_rerun_the_points_they_take_and_the_rows_show_the_last_run(
-    tmp_path, monkeypatch
-):
-    """The whole pass sequence on scripted run ends (no run is made): a self-intersecting
-    point goes to contact_retry; the one of those that diverges there to remesh_retry, with
-    remeshing; that one, capped there, is tried from its valid neighbours (rescue/, both stop
-    at their cap too), then continues from its own directory in continued/; every row reports
-    the point's last run and its directory."""
-    cross, capped = (1.2, 0.6), (1.3, 0.6)
-    valid = {"status": "finished", "converged": True, "self_intersections": 0}
-    ends = {
-        ("", cross): dict(valid, self_intersections=14),
-        ("", capped): dict(valid, self_intersections=3),
-        ("contact_retry", capped): {"status": "diverged: step size collapsed", "converged": False},
-        ("remesh_retry", capped): {"status": "finished", "converged": False, "n_steps": 1000},
-        ("from_a-", capped): {"status": "finished", "converged": False, "n_steps": 1000},
-        ("from_v+", capped): {"status": "finished", "converged": False, "n_steps": 1000},
-    }
+def _scripted_grid(tmp_path, ends: dict, default: dict):
+    """(run_grid, saved_params, calls, ran): a run_grid that makes no run.
+
+    Each point (or rescue job (point, route)) ends as ``ends[(stage, point)]`` (else
+    ``default``), stage "" for the first pass, else the pass's directory name or the rescue
+    route; ``calls`` lists (stage, jobs, restarts) per call, ``ran`` {run_dir: RunParams}.
+    """
     calls, ran = [], {}
 
-    def scripted_run_grid(points, make, out, restarts=None, **grid):
-        stage = "" if out == str(tmp_path) else os.path.basename(out)  # "": the first pass
+    def scripted_run_grid(points, make, out, restarts=None, name=sweep.case_name, **grid):
+        stage = "" if out == str(tmp_path) else os.path.basename(out)
         calls.append((stage, list(points), dict(restarts or {})))
-        for pt in points:
-            ran[os.path.join(out, sweep.case_name(pt))] = make(pt)
-        return {
-            pt: Summary.from_json(ends.get((stage, pt), dict(valid, n_steps=5))) for pt in points
-        }
+        done = {}
+        for key in points:
+            ran[os.path.join(out, name(key))] = make(key)
+            at = (key[1], key[0]) if stage == "rescue" else (stage, key)
+            done[key] = Summary.from_json(ends.get(at, default))
+        return done
 
     def scripted_saved_params(run_dir):
         if run_dir not in ran:
             raise InputError(run_dir)
         return ran[run_dir]
 
-    monkeypatch.setattr(phase_diagram, "run_grid", scripted_run_grid)
-    monkeypatch.setattr(branches, "run_grid", scripted_run_grid)
-    monkeypatch.setattr(phase_diagram, "saved_params", scripted_saved_params)
+    return scripted_run_grid, scripted_saved_params, calls, ran
+
+
+def _script(monkeypatch, tmp_path, ends: dict, default: dict):
+    """``_scripted_grid`` patched into the phase diagram and its rescue: (calls, ran)."""
+    run, saved, calls, ran = _scripted_grid(tmp_path, ends, default)
+    monkeypatch.setattr(phase_diagram, "run_grid", run)
+    monkeypatch.setattr(branches, "run_grid", run)
+    monkeypatch.setattr(phase_diagram, "saved_params", saved)
+    return calls, ran
+
+
+VALID = {"status": "finished", "converged": True, "self_intersections": 0, "n_steps": 5}
+CAPPED = {"status": "finished", "converged": False, "n_steps": 1000}
+
+
+def test_the_passes_rerun_the_points_they_take_and_the_rows_show_the_last_run(
+    tmp_path, monkeypatch
+):
+    """The whole pass sequence on scripted run ends (no run is made), largest growth first: a
+    self-intersecting point goes to contact_retry; the one of those that diverges there to
+    remesh_retry, with remeshing; that one, capped there, is tried from its valid neighbours,
+    both routes at once on two workers (rescue/, both stop at their cap too), and is not
+    continued; every row reports the point's last run and its directory."""
+    cross, capped = (1.2, 0.6), (1.3, 0.6)
+    ends = {
+        ("", cross): dict(VALID, self_intersections=14),
+        ("", capped): dict(VALID, self_intersections=3),
+        ("contact_retry", capped): {"status": "diverged: step size collapsed", "converged": False},
+        ("remesh_retry", capped): CAPPED,
+        ("from_a-", capped): CAPPED,
+        ("from_v+", capped): CAPPED,
+    }
+    calls, ran = _script(monkeypatch, tmp_path, ends, VALID)
     res = phase_diagram.phase_diagram(
-        PhaseDiagramOptions(a="1.2,1.3", v="0.6,0.8", out=str(tmp_path))
+        PhaseDiagramOptions(a="1.2,1.3", v="0.6,0.8", workers=2, out=str(tmp_path))
     )
     assert [(c[0], c[1]) for c in calls] == [
-        ("", [(1.2, 0.6), (1.2, 0.8), (1.3, 0.6), (1.3, 0.8)]),
+        ("", [(1.3, 0.8), (1.3, 0.6), (1.2, 0.8), (1.2, 0.6)]),
         ("contact_retry", [cross, capped]),
         ("remesh_retry", [capped]),
-        ("from_a-", [capped]),  # rescue/: (1.3, 0.5) is off the grid, so no from_v-
-        ("from_v+", [capped]),
-        ("continued", [capped]),
+        ("rescue", [(capped, "from_a-"), (capped, "from_v+")]),  # (1.3, 0.5): off the grid
     ]
     rescue = ran[str(tmp_path / "rescue" / "from_a-" / "a1.3_v0.6")].initial
     assert rescue.from_run == str(tmp_path / "contact_retry" / "a1.2_v0.6")
-    assert calls[5][2] == {capped: str(tmp_path / "remesh_retry" / "a1.3_v0.6")}
     remeshed = ran[str(tmp_path / "remesh_retry" / "a1.3_v0.6")]
     assert remeshed.contact.enabled and remeshed.stepper.remesh_min_angle_deg == 12.0
-    assert ran[str(tmp_path / "continued" / "a1.3_v0.6")].stepper.max_steps == 5000
     dirs = {(r["a"], r["v"]): os.path.relpath(r["run_dir"], tmp_path) for r in res.rows}
     assert dirs == {
         (1.2, 0.6): os.path.join("contact_retry", "a1.2_v0.6"),
         (1.2, 0.8): "a1.2_v0.8",
-        (1.3, 0.6): os.path.join("continued", "a1.3_v0.6"),
+        (1.3, 0.6): os.path.join("remesh_retry", "a1.3_v0.6"),
         (1.3, 0.8): "a1.3_v0.8",
     }
-    assert res.ok and all(r["valid"] for r in res.rows)
+    assert not res.ok and [r["valid"] for r in res.rows].count(False) == 1
+
+
+def test_a_capped_point_no_route_can_start_continues_from_its_last_run(tmp_path, monkeypatch):
+    """Scripted: (1.3, 0.6) self-intersects, diverges with the barrier, stops at the cap with
+    remeshing; (1.3, 0.8) stops at the cap. Neither has a valid neighbour, so both continue
+    (5× the cap), each from its own last run's directory."""
+    low, high = (1.3, 0.6), (1.3, 0.8)
+    ends = {
+        ("", low): dict(VALID, self_intersections=3),
+        ("contact_retry", low): {"status": "diverged: step size collapsed", "converged": False},
+        ("remesh_retry", low): CAPPED,
+        ("", high): CAPPED,
+    }
+    calls, ran = _script(monkeypatch, tmp_path, ends, VALID)
+    res = phase_diagram.phase_diagram(PhaseDiagramOptions(a="1.3", v="0.6,0.8", out=str(tmp_path)))
+    assert [c[0] for c in calls] == ["", "contact_retry", "remesh_retry", "continued"]
+    assert calls[-1][2] == {
+        low: str(tmp_path / "remesh_retry" / "a1.3_v0.6"),
+        high: str(tmp_path / "a1.3_v0.8"),
+    }
+    assert ran[str(tmp_path / "continued" / "a1.3_v0.6")].stepper.max_steps == 5000
+    dirs = {(r["a"], r["v"]): os.path.relpath(r["run_dir"], tmp_path) for r in res.rows}
+    assert dirs == {pt: os.path.join("continued", sweep.case_name(pt)) for pt in (low, high)}
+    assert res.ok
 
 
 def test_points_not_valid_are_rescued_from_neighbours_made_valid_before_them(tmp_path, monkeypatch):
@@ -198,26 +240,13 @@ def test_points_not_valid_are_rescued_from_neighbours_made_valid_before_them(tmp
     neighbours (1.3, 0.6) converges and (1.3, 0.8) does not; (1.3, 0.8) then converges from
     (1.3, 0.6)'s rescued state (route from_v-), on the study's level (no coarse level), and
     neither is continued."""
-    capped = {"status": "finished", "converged": False, "n_steps": 1000}
-    valid = {"status": "finished", "converged": True, "self_intersections": 0, "n_steps": 5}
-    ends = {("", (1.3, 0.6)): capped, ("", (1.3, 0.8)): capped, ("from_a-", (1.3, 0.8)): capped}
-    calls, ran = [], {}
-
-    def scripted_run_grid(points, make, out, restarts=None, **grid):
-        stage = "" if out == str(tmp_path) else os.path.basename(out)
-        calls.append((stage, list(points)))
-        for pt in points:
-            ran[os.path.join(out, sweep.case_name(pt))] = make(pt)
-        return {pt: Summary.from_json(ends.get((stage, pt), valid)) for pt in points}
-
-    monkeypatch.setattr(phase_diagram, "run_grid", scripted_run_grid)
-    monkeypatch.setattr(branches, "run_grid", scripted_run_grid)
-    monkeypatch.setattr(phase_diagram, "saved_params", lambda d: ran[d])
+    ends = {("", (1.3, 0.6)): CAPPED, ("", (1.3, 0.8)): CAPPED, ("from_a-", (1.3, 0.8)): CAPPED}
+    calls, ran = _script(monkeypatch, tmp_path, ends, VALID)
     opts = PhaseDiagramOptions(a="1.2,1.3", v="0.6,0.8", level=4, coarse_level=3, out=str(tmp_path))
     res = phase_diagram.phase_diagram(opts)
-    assert [c for c in calls if c[0]] == [
-        ("from_a-", [(1.3, 0.6), (1.3, 0.8)]),
-        ("from_v-", [(1.3, 0.8)]),
+    assert [c[:2] for c in calls if c[0]] == [
+        ("rescue", [((1.3, 0.6), "from_a-"), ((1.3, 0.8), "from_a-")]),
+        ("rescue", [((1.3, 0.8), "from_v-")]),
     ]
     second = ran[str(tmp_path / "rescue" / "from_v-" / "a1.3_v0.8")].initial
     assert second.from_run == str(tmp_path / "rescue" / "from_a-" / "a1.3_v0.6")
@@ -226,3 +255,34 @@ def test_points_not_valid_are_rescued_from_neighbours_made_valid_before_them(tmp
     assert dirs[(1.3, 0.6)] == os.path.join("rescue", "from_a-", "a1.3_v0.6")
     assert dirs[(1.3, 0.8)] == os.path.join("rescue", "from_v-", "a1.3_v0.8")
     assert res.ok
+
+
+def test_a_rescue_round_fills_idle_workers_with_the_next_routes_and_keeps_the_first(
+    tmp_path, monkeypatch
+):
+    """One point, (1.5, 0.7), not valid, with its three rescue neighbours valid. On one worker
+    the routes run one per round, in RESCUE_ROUTES order, up to the first that converges; on
+    three, all in one round, and of the two that converge the earlier route is kept."""
+    pts = [(a, v) for a in (1.4, 1.5) for v in (0.6, 0.7, 0.8)]
+    current = {pt: (Summary.from_json(VALID), f"/src/{sweep.case_name(pt)}") for pt in pts}
+    target = (1.5, 0.7)
+    current[target] = (Summary.from_json(CAPPED), "/own")
+    ends = {("from_a-", target): CAPPED}
+    for workers, rounds in (
+        (1, [["from_a-"], ["from_v-"]]),
+        (3, [["from_a-", "from_v-", "from_v+"]]),
+    ):
+        run, _, calls, _ = _scripted_grid(tmp_path, ends, VALID)
+        monkeypatch.setattr(branches, "run_grid", run)
+        rescued, tried = branches.rescue_runs(
+            pts,
+            lambda pt: RunParams(),
+            current,
+            str(tmp_path),
+            {"workers": workers},
+            (1.4, 1.5),
+            (0.6, 0.7, 0.8),
+        )
+        assert [[r for _, r in c[1]] for c in calls] == rounds
+        assert tried == {target} and rescued[target][2] == "from_v-"
+        assert rescued[target][1] == str(tmp_path / "rescue" / "from_v-" / "a1.5_v0.7")
