@@ -40,7 +40,8 @@ from .model.mesh import MembraneMesh
 from .solve.newton import NewtonParams, newton_relax, smoothed_while_far
 from .solve.remesh_policy import RemeshParams, RemeshPolicy
 from .solve.solver import LinearSolver
-from .solve.stepper import Stepper, StepState
+from .solve.step_records import StepState
+from .solve.stepper import Stepper
 
 log = logging.getLogger(__name__)
 

@@ -26,7 +26,7 @@ from .solve.newton import (
     newton_relax,
     smoothed_while_far,
 )
-from .solve.stepper import StepState
+from .solve.step_records import StepState
 
 if TYPE_CHECKING:
     from .simulation import Prepared

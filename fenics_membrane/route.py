@@ -39,7 +39,7 @@ from .solve.continuation import (
     continue_path,
     write_path_csv,
 )
-from .solve.stepper import StepState
+from .solve.step_records import StepState
 
 log = logging.getLogger(__name__)
 

@@ -50,7 +50,8 @@ from .run_summary import shape_report as shape_report
 from .run_summary import summarise
 from .solve.engage import AutoEngage, explain_divergence, from_the_start
 from .solve.solver import LinearSolver
-from .solve.stepper import Stepper, StepState
+from .solve.step_records import StepState
+from .solve.stepper import Stepper
 from .start import check_gaps_open, start
 from .start import contact_length as contact_length
 from .start import initial_surface as initial_surface

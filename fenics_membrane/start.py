@@ -33,7 +33,7 @@ from .geometry.remesh import refine_uniform
 from .io import CHECKPOINT, read_checkpoint, read_summary, read_surface, source_checkpoint
 from .model.contact import SelfContact
 from .params import ContactParams, RunParams
-from .solve.stepper import StepState
+from .solve.step_records import StepState
 
 log = logging.getLogger(__name__)
 

@@ -34,7 +34,8 @@ from ..model.bending import DiscreteModel
 from ..model.contact import SelfContact
 from ..model.hinge import HingeBarrier
 from ..params import RunParams
-from .stepper import Rejection, StepCollapse, Stepper, StepState
+from .step_records import Rejection, StepCollapse, StepState
+from .stepper import Stepper
 
 log = logging.getLogger(__name__)
 

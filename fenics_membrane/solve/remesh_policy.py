@@ -31,7 +31,7 @@ from ..params import StepperParams
 from .acceleration import project_constraints
 
 if TYPE_CHECKING:
-    from .stepper import StepState
+    from .step_records import StepState
 
 log = logging.getLogger(__name__)
 

@@ -26,7 +26,7 @@ from fenics_membrane.solve.engage import (
     explain_divergence,
 )
 from fenics_membrane.solve.remesh_policy import RemeshParams, RemeshPolicy
-from fenics_membrane.solve.stepper import Rejection, StepCollapse, StepState
+from fenics_membrane.solve.step_records import Rejection, StepCollapse, StepState
 
 
 class FakeStepper(SimpleNamespace):

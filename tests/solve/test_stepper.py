@@ -583,7 +583,7 @@ def test_a_bgn_snap_that_inverts_a_triangle_at_every_tau_switches_to_normal_step
     """A BGN trial that inverts a triangle whatever τ, with a displacement within max_displacement
     (its τ-independent snap), is treated like a too-large snap: retried SNAP_REJECTS_TO_NORMAL + 1
     times, then taken normal-only (cutting τ alone ends in a collapsed step size)."""
-    from fenics_membrane.solve.stepper import SNAP_REJECTS_TO_NORMAL
+    from fenics_membrane.solve.step_records import SNAP_REJECTS_TO_NORMAL
 
     def swap_two_corners(xn, x0, cells):  # the corners swapped: that triangle inverted
         i, j = cells[0][:2]
@@ -601,7 +601,7 @@ def test_a_bgn_snap_too_large_at_every_tau_switches_to_normal_steps():
     """A BGN trial whose displacement exceeds max_displacement and does not shrink with τ (its
     tangential snap) is retried SNAP_REJECTS_TO_NORMAL + 1 times, then the step is taken
     normal-only (cutting τ alone ends in a collapsed step size)."""
-    from fenics_membrane.solve.stepper import SNAP_REJECTS_TO_NORMAL
+    from fenics_membrane.solve.step_records import SNAP_REJECTS_TO_NORMAL
 
     def push_by_0_8_h(xn, x0, cells):  # a snap of 0.8 h
         h = surface.edge_lengths(x0, cells).mean()
@@ -676,7 +676,7 @@ def test_a_failed_solve_is_a_non_finite_trial_retried_at_a_smaller_tau():
     """A linear solve that fails (SolverError) rejects the trial as non-finite; the step is
     retried at τ/4 and taken there, as an unbroken solve at that τ is."""
     from fenics_membrane.errors import SolverError
-    from fenics_membrane.solve.stepper import Rejection
+    from fenics_membrane.solve.step_records import Rejection
 
     st, x, state = _free_sphere_stepper()
     state.tau = 4e-3

@@ -12,7 +12,7 @@ from fenics_membrane.errors import InputError
 from fenics_membrane.geometry import surface
 from fenics_membrane.io import write_checkpoint, write_summary
 from fenics_membrane.params import RunParams
-from fenics_membrane.solve.stepper import StepState
+from fenics_membrane.solve.step_records import StepState
 from fenics_membrane.studies.status import run_dirs, run_status, status_line
 
 
