@@ -276,12 +276,12 @@ def route_runs(routes, points, make, grown: dict, out: str, grid: dict, a_values
 def rescue_runs(points, make, current: dict, out: str, grid: dict, a_values, v_values):
     """Run the points not valid in ``current`` from a valid neighbour's state.
 
-    In rounds until none is left (``_rescue_round``): each round gives every point still not
-    valid its first route of ``RESCUE_ROUTES`` not yet tried whose neighbour is valid, and its
-    next ones while ``grid['workers']`` would otherwise idle; a point rescued in a round is a
-    source for the next ((1.7, 0.9) from (1.7, 0.8) from (1.7, 0.7)). Of the routes that made a
-    point valid in one round, the first in ``RESCUE_ROUTES`` order is kept. Each runs in
-    OUT/rescue/<route>/aA_vV/.
+    In rounds until none is left (``_rescue_round``): each round queues, for every point still
+    not valid, each route of ``RESCUE_ROUTES`` not yet tried whose neighbour is valid, first
+    routes first; a route starts when a worker comes free, unless another route has made its
+    point valid by then. A point rescued in a round is a source for the next ((1.7, 0.9) from
+    (1.7, 0.8) from (1.7, 0.7)). Of the routes that made a point valid in one round, the first
+    in ``RESCUE_ROUTES`` order is kept. Each runs in OUT/rescue/<route>/aA_vV/.
 
     Args:
         points: the grid's points.
@@ -300,8 +300,7 @@ def rescue_runs(points, make, current: dict, out: str, grid: dict, a_values, v_v
     tried: dict = {route: set() for route in RESCUE_ROUTES}
     rescued: dict = {}
     d = os.path.join(out, "rescue")
-    width = grid.get("workers", 1)
-    while jobs := _rescue_round(points, valid, tried, width, a_values, v_values):
+    while jobs := _rescue_round(points, valid, tried, a_values, v_values):
         log.info(
             "rescue: %s from valid neighbours",
             ", ".join(f"{case_name(pt)} {route}" for pt, route in jobs),
@@ -311,15 +310,25 @@ def rescue_runs(points, make, current: dict, out: str, grid: dict, a_values, v_v
             lambda job: _from_neighbour(make, jobs[job])(job[0]),
             d,
             name=_rescue_dir,
+            wanted=_not_yet_rescued,
             **grid,
         )
+        for job in jobs:
+            tried[job[1]].add(job[0])
         for route in RESCUE_ROUTES:  # the first route that made a point valid is kept
             for (pt, r), s in res.items():
-                tried[r].add(pt)
                 if r == route and pt not in valid and invalid_reason(s) is None:
                     valid[pt] = os.path.join(d, _rescue_dir((pt, r)))
                     rescued[pt] = (s, valid[pt], r)
     return rescued, set().union(*tried.values())
+
+
+def _not_yet_rescued(job, done: dict) -> bool:
+    """Whether the rescue ``job`` (point, route) is still needed.
+
+    It is unless a route in ``done`` ({(point, route): Summary}) has made its point valid.
+    """
+    return not any(j[0] == job[0] and invalid_reason(s) is None for j, s in done.items())
 
 
 def _rescue_dir(job) -> str:
@@ -328,12 +337,12 @@ def _rescue_dir(job) -> str:
     return os.path.join(route, case_name(pt))
 
 
-def _rescue_round(points, valid: dict, tried: dict, width: int, a_values, v_values) -> dict:
+def _rescue_round(points, valid: dict, tried: dict, a_values, v_values) -> dict:
     """{(point, route): the neighbour's run_dir}: the rescue runs of the next round.
 
-    Every point neither valid nor out of routes gets its first untried route (``tried``:
-    {route: points}) whose neighbour is valid (``valid``: {point: run_dir}); while there are
-    fewer runs than ``width`` (the workers), each such point its next route too, and so on.
+    For every point not valid (``valid``: {point: run_dir}), each route not yet tried
+    (``tried``: {route: points}) whose neighbour is valid; every point's first such route
+    comes before any point's second, and so on.
     """
     options = {}  # point: [(route, source)] in RESCUE_ROUTES order
     for pt in points:
@@ -347,10 +356,8 @@ def _rescue_round(points, valid: dict, tried: dict, width: int, a_values, v_valu
         ]
     jobs: dict = {}
     for depth in range(len(RESCUE_ROUTES)):
-        if depth and len(jobs) >= width:
-            break
         for pt, routes in options.items():
-            if depth < len(routes) and (depth == 0 or len(jobs) < width):
+            if depth < len(routes):
                 route, source = routes[depth]
                 jobs[(pt, route)] = source
     return jobs

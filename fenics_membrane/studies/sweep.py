@@ -286,6 +286,7 @@ def run_grid(
     ranks_per_point: int = 1,
     restarts: dict | None = None,
     name=case_name,
+    wanted=None,
 ) -> dict:
     """Run ``make_params(point)`` (a RunParams) for every point in ``OUT/name(point)``.
 
@@ -294,12 +295,15 @@ def run_grid(
     their source's checkpoint was written) are skipped (resumable; with ``accept_diverged`` also
     points whose run diverged); a point whose run was interrupted goes on from its own
     checkpoint (``_own_checkpoint``). Serially the runs go to a pool of ``workers`` spawned
-    processes; under mpirun to the MPI groups of ``ranks_per_point`` ranks (``parallel``).
+    processes, in the order of ``points``, one per free worker; under mpirun to the MPI groups
+    of ``ranks_per_point`` ranks (``parallel``). With ``wanted(point, done)`` a point is run
+    only if, when a worker comes free for it, ``wanted`` says so given the summaries ``done``
+    so far ({point: Summary}, finished earlier ones included); MPI groups run every point.
 
     Returns:
         {point: Summary} in the order of ``points``, on every rank (a failed point has a
         summary with status 'error: …'; a finished point whose summary.json has become
-        unreadable since, None).
+        unreadable since, None); a point ``wanted`` declined is left out.
     """
     check_workers(workers)
     mpi = parallel.world_size() > 1 or ranks_per_point != 1
@@ -319,8 +323,10 @@ def run_grid(
         results, todo, restarts = parallel.broadcast((results, todo, restarts))
         results.update(_run_on_groups(todo, make_params, out, restarts, name, group))
     elif todo:
-        results.update(_run_on_workers(todo, make_params, out, restarts, name, workers))
-    return {pt: results[pt] for pt in points}
+        results.update(
+            _run_on_workers(todo, make_params, out, restarts, name, workers, wanted, results)
+        )
+    return {pt: results[pt] for pt in points if pt in results}
 
 
 def _sort_out(
@@ -371,33 +377,45 @@ def _run_on_groups(todo: list, make_params, out: str, restarts: dict, name, grou
     return {pt: done[pt] for pt in todo}
 
 
-def _run_on_workers(todo: list, make_params, out: str, restarts: dict, name, workers: int) -> dict:
-    """Run ``todo`` in a pool of ``workers`` spawned processes: {point: summary}."""
-    jobs = [
-        (
-            pt,
-            make_params(pt).replace("output", out=os.path.join(out, name(pt))),
-            os.path.join(out, name(pt)),
-        )
-        for pt in todo
-    ]
-    log.info("running %d point(s) with %d worker(s)", len(jobs), workers)
+def _run_on_workers(
+    todo: list, make_params, out: str, restarts: dict, name, workers: int, wanted, earlier: dict
+) -> dict:
+    """Run ``todo`` in a pool of ``workers`` spawned processes: {point: summary}.
+
+    A point is submitted when a worker comes free (in ``todo``'s order), and only if
+    ``wanted(point, done)`` (when given) accepts it; ``done`` holds ``earlier``'s summaries and
+    those finished here so far.
+    """
+    pending = list(todo)
+    log.info("running %d point(s) with %d worker(s)", len(pending), workers)
     ctx = multiprocessing.get_context("spawn")
-    results, t0, futs = {}, {}, {}
+    results: dict = {}
+    t0: dict = {}
+    running: dict = {}
     with cf.ProcessPoolExecutor(
-        max_workers=min(workers, len(jobs)), mp_context=ctx, initializer=_worker_init
+        max_workers=min(workers, len(pending)), mp_context=ctx, initializer=_worker_init
     ) as ex:
-        for pt, p, d in jobs:
-            futs[ex.submit(_worker, p.to_dict(), d, None, restarts.get(pt))] = pt
-            t0[pt] = time.perf_counter()
-        for fut in cf.as_completed(futs):
-            pt = futs[fut]
-            try:
-                s = fut.result()
-            except Exception as e:  # worker process died
-                s = Summary.of_status(f"error: worker died: {e}")
-            results[pt] = s
-            _log_done(name(pt), s, t0[pt])
+        while pending or running:
+            while pending and len(running) < workers:
+                pt = pending.pop(0)
+                if wanted is not None and not wanted(pt, {**earlier, **results}):
+                    log.info("%s: not needed any more, skipped", name(pt))
+                    continue
+                d = os.path.join(out, name(pt))
+                p = make_params(pt).replace("output", out=d)
+                running[ex.submit(_worker, p.to_dict(), d, None, restarts.get(pt))] = pt
+                t0[pt] = time.perf_counter()
+            if not running:
+                break
+            finished, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+            for fut in finished:
+                pt = running.pop(fut)
+                try:
+                    s = fut.result()
+                except Exception as e:  # worker process died
+                    s = Summary.of_status(f"error: worker died: {e}")
+                results[pt] = s
+                _log_done(name(pt), s, t0[pt])
     return results
 
 

@@ -135,18 +135,25 @@ def _scripted_grid(tmp_path, ends: dict, default: dict):
 
     Each point (or rescue job (point, route)) ends as ``ends[(stage, point)]`` (else
     ``default``), stage "" for the first pass, else the pass's directory name or the rescue
-    route; ``calls`` lists (stage, jobs, restarts) per call, ``ran`` {run_dir: RunParams}.
+    route; the points start ``workers`` at a time, all runs taking equally long, each only if
+    ``wanted`` accepts it then; ``calls`` lists (stage, jobs run, restarts) per call, ``ran``
+    {run_dir: RunParams}.
     """
     calls, ran = [], {}
 
-    def scripted_run_grid(points, make, out, restarts=None, name=sweep.case_name, **grid):
+    def scripted_run_grid(
+        points, make, out, restarts=None, name=sweep.case_name, wanted=None, workers=1, **grid
+    ):
         stage = "" if out == str(tmp_path) else os.path.basename(out)
-        calls.append((stage, list(points), dict(restarts or {})))
-        done = {}
-        for key in points:
-            ran[os.path.join(out, name(key))] = make(key)
-            at = (key[1], key[0]) if stage == "rescue" else (stage, key)
-            done[key] = Summary.from_json(ends.get(at, default))
+        done: dict = {}
+        for start in range(0, len(points), workers):  # runs of equal length, workers at once
+            before = dict(done)
+            for key in points[start : start + workers]:
+                if wanted is None or wanted(key, before):
+                    ran[os.path.join(out, name(key))] = make(key)
+                    at = (key[1], key[0]) if stage == "rescue" else (stage, key)
+                    done[key] = Summary.from_json(ends.get(at, default))
+        calls.append((stage, list(done), dict(restarts or {})))
         return done
 
     def scripted_saved_params(run_dir):
@@ -257,20 +264,22 @@ def test_points_not_valid_are_rescued_from_neighbours_made_valid_before_them(tmp
     assert res.ok
 
 
-def test_a_rescue_round_fills_idle_workers_with_the_next_routes_and_keeps_the_first(
+def test_a_rescue_round_queues_every_route_and_keeps_the_first_that_converges(
     tmp_path, monkeypatch
 ):
-    """One point, (1.5, 0.7), not valid, with its three rescue neighbours valid. On one worker
-    the routes run one per round, in RESCUE_ROUTES order, up to the first that converges; on
-    three, all in one round, and of the two that converge the earlier route is kept."""
+    """One point, (1.5, 0.7), not valid, with its three rescue neighbours valid; from (1.4, 0.7)
+    it stops at the cap, from the other two it converges. One round queues the three routes in
+    RESCUE_ROUTES order: on one worker from_v+ is not started, because from_v- has made the
+    point valid by then; on three all start at once, and of the two that converge the earlier
+    route is kept."""
     pts = [(a, v) for a in (1.4, 1.5) for v in (0.6, 0.7, 0.8)]
     current = {pt: (Summary.from_json(VALID), f"/src/{sweep.case_name(pt)}") for pt in pts}
     target = (1.5, 0.7)
     current[target] = (Summary.from_json(CAPPED), "/own")
     ends = {("from_a-", target): CAPPED}
-    for workers, rounds in (
-        (1, [["from_a-"], ["from_v-"]]),
-        (3, [["from_a-", "from_v-", "from_v+"]]),
+    for workers, started in (
+        (1, ["from_a-", "from_v-"]),
+        (3, ["from_a-", "from_v-", "from_v+"]),
     ):
         run, _, calls, _ = _scripted_grid(tmp_path, ends, VALID)
         monkeypatch.setattr(branches, "run_grid", run)
@@ -283,6 +292,6 @@ def test_a_rescue_round_fills_idle_workers_with_the_next_routes_and_keeps_the_fi
             (1.4, 1.5),
             (0.6, 0.7, 0.8),
         )
-        assert [[r for _, r in c[1]] for c in calls] == rounds
+        assert [[r for _, r in c[1]] for c in calls] == [started]
         assert tried == {target} and rescued[target][2] == "from_v-"
         assert rescued[target][1] == str(tmp_path / "rescue" / "from_v-" / "a1.5_v0.7")

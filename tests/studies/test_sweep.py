@@ -1,11 +1,13 @@
 """The grid runner: finished points skipped, interrupted ones resumed from their checkpoint, a
 killed sweep stopping its workers, and the per-point log line."""
 
+import concurrent.futures as cf
 import json
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -36,6 +38,63 @@ def test_finished_case_is_skipped(tmp_path, monkeypatch):
     assert not sweep.is_finished(str(done), make((1.2, 0.8)).replace("container", stiffness=1e4))
     (done / "summary.json").write_text(json.dumps(dict(FINISHED, status="interrupted")))
     assert not sweep.is_finished(str(done))
+
+
+class _Threads(cf.ThreadPoolExecutor):
+    """A thread pool in the place of the process pool (the patched ``_worker`` is seen)."""
+
+    def __init__(self, max_workers, mp_context=None, initializer=None):
+        super().__init__(max_workers)
+
+
+def test_wanted_decides_when_a_worker_comes_free_and_declined_points_are_left_out(
+    tmp_path, monkeypatch
+):
+    """One worker, runs replaced by a stand-in: each point is offered to ``wanted`` in the
+    given order, with the summaries so far (the one finished earlier included); the one it
+    declines is not run and not in the result."""
+    make = table1_params(level=2, max_steps=5)
+    first = tmp_path / sweep.case_name((1.1, 0.8))
+    first.mkdir()
+    (first / "summary.json").write_text(json.dumps(FINISHED))
+    (first / "sweep_params.json").write_text(json.dumps(sweep._params_key(make((1.1, 0.8)))))
+    started, seen = [], {}
+
+    def stand_in(params, run_dir, comm=None, restart=None):
+        started.append(os.path.basename(run_dir))
+        return Summary.from_json(FINISHED)
+
+    def wanted(pt, done):
+        seen[pt] = list(done)
+        return pt != (1.4, 0.8)
+
+    monkeypatch.setattr(sweep.cf, "ProcessPoolExecutor", _Threads)
+    monkeypatch.setattr(sweep, "_worker", stand_in)
+    pts = [(1.1, 0.8), (1.3, 0.8), (1.4, 0.8), (1.2, 0.8)]
+    out = sweep.run_grid(pts, make, str(tmp_path), workers=1, wanted=wanted)
+    assert started == ["a1.3_v0.8", "a1.2_v0.8"]
+    assert list(out) == [(1.1, 0.8), (1.3, 0.8), (1.2, 0.8)]
+    assert seen == {
+        (1.3, 0.8): [(1.1, 0.8)],
+        (1.4, 0.8): [(1.1, 0.8), (1.3, 0.8)],
+        (1.2, 0.8): [(1.1, 0.8), (1.3, 0.8)],
+    }
+
+
+def test_two_workers_run_two_points_at_once(tmp_path, monkeypatch):
+    """Two workers, two stand-in runs that each wait for the other to have started (a barrier
+    with a timeout): both finish, so both ran at the same time."""
+    together = threading.Barrier(2, timeout=20)
+
+    def stand_in(params, run_dir, comm=None, restart=None):
+        together.wait()
+        return Summary.from_json(FINISHED)
+
+    monkeypatch.setattr(sweep.cf, "ProcessPoolExecutor", _Threads)
+    monkeypatch.setattr(sweep, "_worker", stand_in)
+    pts = [(1.2, 0.8), (1.3, 0.8)]
+    out = sweep.run_grid(pts, table1_params(level=2, max_steps=5), str(tmp_path), workers=2)
+    assert [s["status"] for s in out.values()] == ["finished", "finished"]
 
 
 def test_a_point_interrupted_mid_run_goes_on_from_its_checkpoint(small_run, tmp_path, monkeypatch):
