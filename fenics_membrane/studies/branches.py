@@ -42,10 +42,9 @@ __all__ = [
 BROKEN_SEED_ASPECT = 3.0
 # neighbour routes: name → (grid step in a, grid step in v) from the point to its source
 NEIGHBOURS = {"from_a-": (-1, 0), "from_a+": (1, 0), "from_v-": (0, -1), "from_v+": (0, 1)}
-# the neighbour routes that rescue a point whose own runs are not valid, in the order tried:
-# growth from a − Δa first, shrinking from a + Δa last (evidence: docs/reproduce/phase_diagram.md,
-# the protocol)
-RESCUE_ROUTES = ("from_a-", "from_v-", "from_v+", "from_a+")
+# the neighbour routes that rescue a point whose own runs are not valid, in the order tried
+# (evidence: docs/reproduce/phase_diagram.md, the protocol)
+RESCUE_ROUTES = ("from_a-", "from_v-", "from_v+")
 # two states of one class whose e_total differ by less than this (or their combined error
 # bar) are one branch
 MERGE_TOL = 1e-4

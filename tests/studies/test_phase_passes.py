@@ -295,17 +295,3 @@ def test_a_rescue_round_queues_every_route_and_keeps_the_first_that_converges(
         assert [[r for _, r in c[1]] for c in calls] == [started]
         assert tried == {target} and rescued[target][2] == "from_v-"
         assert rescued[target][1] == str(tmp_path / "rescue" / "from_v-" / "a1.5_v0.7")
-
-
-def test_a_point_whose_only_valid_neighbour_is_a_plus_delta_a_is_rescued_from_it(
-    tmp_path, monkeypatch
-):
-    """Scripted: on the grid a ∈ {1.5, 1.6}, v = 0.9, (1.5, 0.9) stops at its cap and
-    (1.6, 0.9) converges; a − Δa and v ± Δv are off the grid, so the last rescue route,
-    from a + Δa (a shrinking membrane), starts it from (1.6, 0.9)'s state."""
-    calls, ran = _script(monkeypatch, tmp_path, {("", (1.5, 0.9)): CAPPED}, VALID)
-    res = phase_diagram.phase_diagram(PhaseDiagramOptions(a="1.5,1.6", v="0.9", out=str(tmp_path)))
-    assert [c[:2] for c in calls if c[0]] == [("rescue", [((1.5, 0.9), "from_a+")])]
-    start = ran[str(tmp_path / "rescue" / "from_a+" / "a1.5_v0.9")].initial
-    assert start.from_run == str(tmp_path / "a1.6_v0.9")
-    assert res.ok
