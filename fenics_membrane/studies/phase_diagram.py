@@ -94,8 +94,9 @@ RETRIES = [
 # could start (no valid neighbour), continues from its checkpoint, with the parameters it ran
 # with, up to CONTINUE_FACTOR × the cap (the default of ``PhaseDiagramOptions.continue_factor``,
 # with its evidence), in OUT/continued/. A point the rescue routes tried is not continued: on
-# the level-3 grid the rescue left no point for it, and at level 4 (1.7, 0.8)'s three routes
-# ended at the cap (docs/reproduce/phase_diagram.md, cost).
+# the level-3 grid the rescue left no point for it, and at level 4 continuing its level-3 state
+# would cost about as much as the routes, before any level-4 solve (docs/reproduce/
+# phase_diagram.md, the protocol).
 CONTINUE_DIR = "continued"
 
 
