@@ -58,7 +58,7 @@ def phase_figure(
             color="tab:orange",
             lw=0.8,
             ls=ls,
-            label=f"v = 1 − {nu:g}(a−1)^{{3/2}}",
+            label=f"v = 1 − {nu:g}(a−1)$^{{3/2}}$",
         )
     seen: set = set()
     for r in rows:
