@@ -213,8 +213,10 @@ def ladder(prep, rel, summary):
     first = {"levels": [level_record(coarse, k0)]}
     if reason is not None or k0 == ini.level:
         why = {} if reason is None else {"error_method": f"none: {reason}"}
-        if reason is not None:
+        if reason is not None and k0 < ini.level:
             log.warning("not refined to level %d: %s", ini.level, reason)
+        elif reason is not None:  # a run grown again on its own level (``regrow``)
+            log.warning("level %d: %s", k0, reason.replace("the coarse run", "the run"))
         return k0, rel, summary.replace(**first, **why)
     relax_level = level_relaxer(
         prep.p, coarse.x, coarse.cells, rel.state.contact_h, SMOOTH_PASSES, flow_fallback=False

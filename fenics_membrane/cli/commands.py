@@ -54,7 +54,13 @@ def _levels_note(s: dict) -> str:
     if not rows:
         return ""
     if len(rows) == 1:
-        return f" at level {rows[0]['level']}, not refined ({rows[0]['n_vertices']} vertices)"
+        first, coarse = rows[0], s.get("coarse_level")
+        if coarse is not None and first["level"] > coarse:
+            return (
+                f" at level {first['level']}, grown again there (level {coarse}'s state did not "
+                f"refine; {first['n_vertices']} vertices)"
+            )
+        return f" at level {first['level']}, not refined ({first['n_vertices']} vertices)"
     return (
         f" at level {rows[0]['level']}, refined to level {rows[-1]['level']} "
         f"({rows[-1]['n_vertices']} vertices, {s.get('refine_s') or 0.0:.1f} s)"
@@ -70,13 +76,39 @@ def _e_b_text(s: dict) -> str:
     return f"{plus_minus(s['e_b'], s['e_b_error'])} ({s['error_method']}, {s['error_s']:.1f} s)"
 
 
+def not_converged_hint(s: dict, out: str) -> str:
+    """What to try after a run that finished unconverged ('' for any other end).
+
+    Such a run stopped at its step limit (or its refinement ladder ended on an unconverged
+    level): its checkpoint holds the last state, so a restart with more steps goes on from
+    there, and Newton–KKT can end a flow that is close (``--finish newton``).
+    """
+    if s["converged"] or s["status"] != "finished":
+        return ""
+    text = (
+        f"not converged: stationarity {s['stationarity']:.2e} is above tol {s['tol']:.0e} "
+        f"after {s['n_steps']} steps. To go on from the last state: "
+        f"{PROG} run --restart {out} --max-steps {2 * max(s['n_steps'], 1)}"
+    )
+    if s.get("finish") != "newton":
+        text += "; to end it by Newton–KKT, add --finish newton"
+    return text
+
+
 def cmd_run(args) -> int:
-    """``run``: relax one membrane; 0 finished, 1 not converged or failed, 130 interrupted."""
+    """``run``: relax one membrane; 0 finished, 1 failed, 130 interrupted.
+
+    Finished includes a run stopped unconverged at its step limit (summary.json says so), which
+    prints a second line saying what to try (``not_converged_hint``).
+    """
     p = params_from_args(args)
     out = p.output.out
     s = _relax(args, p)
     if is_root():
         print(_result_line(s))
+        hint = not_converged_hint(s, out)
+        if hint:
+            print(hint)
         png = os.path.join(out, "shape.png")
         picture = f"  picture: {png}" if p.output.picture and os.path.exists(png) else ""
         print(f"summary: {os.path.join(out, 'summary.json')}{picture}")

@@ -538,3 +538,23 @@ def test_the_end_line_says_how_far_a_coarse_level_run_was_refined():
     )
     assert _levels_note({"levels": rows[:1]}) == " at level 2, not refined (162 vertices)"
     assert _levels_note({}) == ""
+    grown_again = {"levels": [{"level": 4, "n_vertices": 3541}], "coarse_level": 3}
+    assert _levels_note(grown_again) == (
+        " at level 4, grown again there (level 3's state did not refine; 3541 vertices)"
+    )
+
+
+def test_an_unconverged_run_says_how_to_go_on(tmp_path, capsys):
+    """A run stopped at its step limit prints a line with the restart command (more steps)
+    and Newton's finish; following it converges the run."""
+    from fenics_membrane import cli as cli_module
+
+    out = str(tmp_path / "r")
+    assert cli_module.main(FREE_RUN + ["--max-steps", "2", "--no-picture", "--out", out]) == 0
+    hint = capsys.readouterr().out.splitlines()[1]
+    assert hint.startswith("not converged: stationarity") and "--finish newton" in hint
+    command = hint.split("To go on from the last state: fenics-membrane ")[1].split(";")[0]
+    assert command == f"run --restart {out} --max-steps 4"
+    assert cli_module.main(command.split() + ["--finish", "newton", "--quiet"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("converged") and not lines[1].startswith("not converged")
