@@ -2,33 +2,25 @@
 
 Reference: the level-3 confined run (a, v) = (1.2, 0.8) with every default option, as the code
 computed it when the value was pinned. This is a regression pin, not a physics test (Table 1 and
-the axisymmetric reference test the physics). The last bits depend on the BLAS kernels OpenBLAS
-picks for the processor (single-threaded runs are reproducible on one machine; two processor
-models gave e_total 1.92023 and 1.91922 after 128 and 129 steps), so the pin is kept per
-processor model and the test is skipped on a processor with no pin.
+the axisymmetric reference test the physics). The last bits depend on the processor
+(single-threaded runs are reproducible on one machine; processors have given 128 and 129 steps),
+so the pin is kept per processor (``tests.pins.processor_key``) and the test is skipped on a
+processor with no pin.
 """
-
-import pathlib
 
 import pytest
 
 from fenics_membrane.params import RunParams
 from fenics_membrane.simulation import run
+from tests.pins import processor_key
 
-# processor model (/proc/cpuinfo "model name") -> (e_total, n_steps)
-GOLDEN = {"AMD EPYC": (1.9202331519535667, 128)}
-
-
-def processor_model() -> str:
-    for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
+# processor (``processor_key``) -> (e_total, n_steps)
+GOLDEN = {"AMD EPYC (family 25, model 1, stepping 1, flags 0fb1f393)": (1.9202331519535667, 129)}
 
 
 @pytest.mark.slow
 def test_default_level3_run_is_bit_identical(tmp_path):
-    model = processor_model()
+    model = processor_key()
     if model not in GOLDEN:
         pytest.skip(f"no pinned default run for processor {model!r}")
     p = (

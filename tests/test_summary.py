@@ -19,6 +19,7 @@ from fenics_membrane.geometry import surface
 from fenics_membrane.io import write_summary, write_vtu
 from fenics_membrane.params import RunParams
 from fenics_membrane.summary import FIELDS, GROUPS, Summary, field_rows, outputs_markdown
+from tests.pins import processor_key
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 GOLDEN = json.loads((ROOT / "tests" / "data" / "golden_summary.json").read_text())
@@ -27,6 +28,8 @@ SHAPE = {"measurements", "axisymmetry_deviation", "invagination", "shape_analysi
 NEWTON = {"newton_iterations", "newton_factorisations", "newton_history", "newton_converged"}
 NEWTON |= {"newton_s", "stability"}
 ERROR_BAR = {"e_b_error", "e_total_error", "e_b_extrapolated", "error_method", "error_s"}
+ERROR_BAR |= {"e_total_extrapolated", "e_b_extrapolated_error", "e_total_extrapolated_error"}
+ERROR_BAR |= {"extrapolation_method"}
 PATH = {"continuation_points", "continuation_factorisations", "continuation_s", "bifurcations"}
 PATH |= {"continuation_fallback"}
 ADAPT = {"adapt_cycles", "adapt_s"}
@@ -34,13 +37,6 @@ MULTILEVEL = {"coarse_level", "grown_level", "levels", "refine_s", "total_s"}
 # declared after the pin (every run writes finish and growth)
 ADDED = {"finish", "growth"} | NEWTON | ERROR_BAR | PATH | ADAPT | MULTILEVEL
 INTERFACE = set(GOLDEN["summary"]) | {"order_parameter"} | ADDED  # + the held-Q runs' field
-
-
-def processor_model() -> str:
-    for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
 
 
 def as_written(d: dict, tmp_path) -> dict:
@@ -211,8 +207,8 @@ def test_reanalyse_keeps_an_older_summary_s_fields_and_adds_the_shape_ones(tmp_p
 
 @pytest.mark.slow
 def test_the_default_run_writes_the_pinned_summary(tmp_path):
-    if processor_model() != GOLDEN["processor"]:
-        pytest.skip(f"no pinned summary for processor {processor_model()!r}")
+    if processor_key() != GOLDEN["processor"]:
+        pytest.skip(f"no pinned summary for processor {processor_key()!r}")
     ret, written = _run(tmp_path, target={"a": 1.2, "v": 0.8}, initial={"level": 3})
     before = GOLDEN["summary"]
     assert set(written) == set(before) | {"finish", "growth"} | ERROR_BAR | ADAPT | MULTILEVEL
