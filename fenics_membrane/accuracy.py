@@ -29,7 +29,7 @@ import numpy as np
 from mpi4py import MPI
 
 from .analysis import indicator
-from .analysis.error_estimate import richardson
+from .analysis.error_estimate import ASYMPTOTIC_RATIOS, richardson, three_level
 from .errors import DivergenceError, SolverError
 from .finish import NewtonFinish, stability_record
 from .geometry import surface
@@ -94,6 +94,7 @@ class ErrorEstimate:
     levels: tuple = ()
     of: str = "coarse"
     seconds: float = 0.0
+    extrapolation: Extrapolation | None = None  # the three-level bars, from three levels on
 
     @classmethod
     def none(cls, reason: str, seconds: float = 0.0) -> ErrorEstimate:
@@ -102,13 +103,42 @@ class ErrorEstimate:
 
     def fields(self) -> dict:
         """The summary.json fields (e_b_error, e_total_error, e_b_extrapolated, …)."""
+        ext = self.extrapolation
         return {
             "e_b_error": self.e_b_error,
             "e_total_error": self.e_total_error,
             "e_b_extrapolated": self.e_b_extrapolated,
+            "e_total_extrapolated": self.e_total_extrapolated,
+            "e_b_extrapolated_error": ext.e_b_error if ext else None,
+            "e_total_extrapolated_error": ext.e_total_error if ext else None,
+            "extrapolation_method": ext.method if ext else None,
             "error_method": self.method,
             "error_s": self.seconds,
         }
+
+
+@dataclass(frozen=True)
+class Extrapolation:
+    """Bars of the Richardson values of the last two of three levels (``three_level``).
+
+    ``method``: "three-level", or "none: <reason>" (then both bars are None).
+    """
+
+    method: str
+    e_b_error: float | None = None
+    e_total_error: float | None = None
+
+    @classmethod
+    def of(cls, levels) -> Extrapolation:
+        """The bars from the last three of ``levels`` (Level, coarsest first)."""
+        a, b, c = levels[-3:]
+        _, err_b, q_b = three_level(a.e_b, b.e_b, c.e_b)
+        _, err_t, q_t = three_level(a.e_total, b.e_total, c.e_total)
+        if err_b is None or err_t is None:
+            lo, hi = ASYMPTOTIC_RATIOS
+            q = q_b if err_b is None else q_t
+            return cls(f"none: error ratio {q:.2f} per level, outside [{lo:g}, {hi:g}]")
+        return cls("three-level", err_b, err_t)
 
 
 def level_energies(x, cells, penalties) -> tuple[float, float]:
@@ -242,8 +272,10 @@ def refine_until(
     """Refine and relax until a level's e_total error bar is below ``tol`` (``run --accuracy``).
 
     The run's level first (its bar |Δ|·r/(r − 1)), then each refined level (bar |Δ|/(r − 1) of
-    it and the level before); at most ``max_refinements`` refinements. The estimate is of the
-    last level (``of = "fine"``) unless the run's own bar already meets ``tol``.
+    it and the level before); at most ``max_refinements`` refinements. From three levels on, the
+    Richardson value of the last two gets its own bar (``Extrapolation``, three levels), which
+    also ends the refinement once below ``tol``. The estimate is of the last level
+    (``of = "fine"``) unless the run's own bar already meets ``tol``.
     """
     t0 = time.perf_counter()
     est = two_level(coarse, relax_level)
@@ -254,8 +286,10 @@ def refine_until(
             break  # the run's own level is accurate enough
         _, err_t, ext_t = richardson(prev.e_total, fine.e_total)
         _, err_b, ext_b = richardson(prev.e_b, fine.e_b)
-        est = ErrorEstimate("two-level", err_b, err_t, ext_b, ext_t, tuple(levels), "fine")
-        if err_t < tol or len(levels) > max_refinements:
+        ext = Extrapolation.of(levels) if len(levels) >= 3 else None
+        est = ErrorEstimate("two-level", err_b, err_t, ext_b, ext_t, tuple(levels), "fine", 0, ext)
+        met = ext is not None and ext.e_total_error is not None and ext.e_total_error < tol
+        if err_t < tol or met or len(levels) > max_refinements:
             break
         nxt = two_level(fine, relax_level)
         if nxt.method != "two-level":

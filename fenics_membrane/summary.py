@@ -71,6 +71,22 @@ class Energies:
         "(null: one level)",
         "8πκ",
     )
+    e_total_extrapolated: float | None = _field(
+        "the Richardson value of e_total (as e_b_extrapolated)", "8πκ"
+    )
+    e_b_extrapolated_error: float | None = _field(
+        "bound of |e_b_extrapolated − e_b*| from three levels, |R_2 − R_1| of the Richardson "
+        "values of the last two pairs (extrapolation_method; null: fewer than three levels, or "
+        "their error ratio per level outside the h² range)",
+        "8πκ",
+    )
+    e_total_extrapolated_error: float | None = _field(
+        "the same bound for e_total_extrapolated", "8πκ"
+    )
+    extrapolation_method: str | None = _field(
+        "how e_b_extrapolated_error was found: 'three-level' (docs/design/error_bars.md) or "
+        "'none: <reason>'; null: fewer than three levels"
+    )
     error_method: str | None = _field(
         "how the error bars were found: 'two-level' (the final mesh refined once and relaxed "
         "again, docs/design/error_bars.md) or 'none: <reason>'"

@@ -65,6 +65,16 @@ def test_accuracy_refines_until_the_bar_is_below_tol_and_reports_the_finest_leve
     assert s["converged"] and s["valid"] and s["a"] == pytest.approx(1.0, abs=1e-10)
 
 
+def test_three_levels_bound_the_extrapolated_energy_and_end_the_refinement(tmp_path):
+    """--accuracy 1e-4 from level 2: the raw bar at 10242 vertices is 1.5e-3, but the
+    three-level bar of the extrapolated value is below 1e-4 and holds against the reference."""
+    s, written = free_run(tmp_path, 2, accuracy=1e-4)
+    assert s["n_vertices"] == 10242 and s["extrapolation_method"] == "three-level"
+    assert s["e_total_error"] > 1e-4 > s["e_total_extrapolated_error"]
+    assert abs(s["e_b_extrapolated"] - FREE_NU08) <= s["e_b_extrapolated_error"]
+    assert written["e_b_extrapolated_error"] == s["e_b_extrapolated_error"]
+
+
 def test_a_run_without_an_error_bar_says_why(tmp_path):
     s, written = free_run(tmp_path, 2)
     assert written["error_method"].startswith("none: off")

@@ -6,6 +6,9 @@ axisymmetric reference (docs/design/error_bars.md):
 
     |e_h − e*| ≤ |Δ|·r/(r − 1),   |e_{h/2} − e*| ≤ |Δ|/(r − 1),   Δ = e_{h/2} − e_h,
     e* ≈ e_{h/2} + Δ/3                                    (Richardson, order 2).
+
+Three levels h, h/2, h/4 bound the extrapolated value itself (``three_level``), where the error
+ratio per level shows the h² term dominating.
 """
 
 from __future__ import annotations
@@ -40,6 +43,30 @@ def richardson(
         abs(d) / (ratio - 1),
         e_fine + d / (EXTRAPOLATION_RATIO - 1),
     )
+
+
+#: error ratios per level q = (e_{h/2} − e_h)/(e_{h/4} − e_{h/2}) within which the h² term is
+#: taken to dominate (q = 4 exactly for a pure h² error; measured 3.77 and 3.93, free ν = 0.8)
+ASYMPTOTIC_RATIOS = (3.0, 5.3)
+
+
+def three_level(e0: float, e1: float, e2: float) -> tuple[float, float | None, float]:
+    """(extrapolated e*, bound of its error or None, q) of the energies at h, h/2, h/4.
+
+    R_k = e_k + (e_k − e_{k−1})/3 is the Richardson value of levels k − 1, k (``richardson``).
+    With e_h = e* + C h² + D h³, R_2 − e* = −(4/3) D (h/4)³ and R_1 − e* = 8 (R_2 − e*), so
+
+        |R_2 − e*| ≤ |R_2 − R_1|       (a margin of 7; 15 if the next term is h⁴),
+
+    claimed only when q = (e_1 − e_0)/(e_2 − e_1) lies in ``ASYMPTOTIC_RATIOS``; otherwise the
+    bound is None (the levels are not in the range where the h² term dominates).
+    """
+    r1 = richardson(e0, e1)[2]
+    r2 = richardson(e1, e2)[2]
+    d1, d2 = e1 - e0, e2 - e1
+    q = d1 / d2 if d2 != 0 else math.inf
+    lo, hi = ASYMPTOTIC_RATIOS
+    return r2, (abs(r2 - r1) if lo <= q <= hi else None), q
 
 
 def plus_minus(value: float, error: float | None, digits: int = 4) -> str:

@@ -68,12 +68,19 @@ def _levels_note(s: dict) -> str:
 
 
 def _e_b_text(s: dict) -> str:
-    """e_b of a run's summary, '1.9465 ± 0.0671' with its error bar (6 decimals without)."""
+    """e_b of a run's summary, '1.9465 ± 0.0671' with its error bar (6 decimals without).
+
+    With a three-level bar, the extrapolated value follows: ', extrapolated 1.38743 ± 0.00008'.
+    """
     from ..analysis.error_estimate import plus_minus
 
     if s.get("e_b_error") is None:
         return f"{s['e_b']:.6f}"
-    return f"{plus_minus(s['e_b'], s['e_b_error'])} ({s['error_method']}, {s['error_s']:.1f} s)"
+    text = f"{plus_minus(s['e_b'], s['e_b_error'])} ({s['error_method']}, {s['error_s']:.1f} s)"
+    if s.get("e_b_extrapolated_error") is not None:
+        best = plus_minus(s["e_b_extrapolated"], s["e_b_extrapolated_error"])
+        text += f", extrapolated {best} ({s['extrapolation_method']})"
+    return text
 
 
 def not_converged_hint(s: dict, out: str) -> str:

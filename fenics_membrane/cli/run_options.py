@@ -306,8 +306,9 @@ def _add_output_options(r) -> None:
         "output.accuracy",
         type=number(float),
         metavar="TOL",
-        help="refine the relaxed state uniformly until the estimated error of e_total is "
-        "below TOL; the finest level is the result",
+        help="refine the relaxed state uniformly until the estimated error of e_total, or "
+        "from three levels on that of its extrapolation e_total_extrapolated, is below TOL; "
+        "the finest level is the result",
     )
     _field(
         o,

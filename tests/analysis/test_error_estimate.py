@@ -1,14 +1,19 @@
-"""Two-level bounds and the printed ``value ± error`` (analysis.error_estimate).
+"""Two- and three-level bounds and the printed ``value ± error`` (analysis.error_estimate).
 
 The bounds are checked on sequences with a known limit: an exact Richardson sequence
-e_h = e* + C h² (whose extrapolation is e* exactly) and one with a cubic term.
+e_h = e* + C h² (whose extrapolation is e* exactly) and ones with a cubic term.
 """
 
 import math
 
 import pytest
 
-from fenics_membrane.analysis.error_estimate import BOUND_RATIO, plus_minus, richardson
+from fenics_membrane.analysis.error_estimate import (
+    BOUND_RATIO,
+    plus_minus,
+    richardson,
+    three_level,
+)
 
 
 @pytest.mark.parametrize("C", [0.3, -0.05])
@@ -30,6 +35,26 @@ def test_a_sequence_with_a_cubic_term_is_bounded_while_its_ratio_exceeds_the_bou
         assert ratio > BOUND_RATIO
         bound_coarse, bound_fine, _ = richardson(e(h), e(h / 2))
         assert abs(e(h) - limit) <= bound_coarse and abs(e(h / 2) - limit) <= bound_fine
+
+
+@pytest.mark.parametrize("D", [0.5, -0.8])
+def test_three_levels_bound_the_extrapolated_value_with_a_margin_of_seven(D):
+    """e_h = e* + C h² + D h³: R_2 − e* = −(4/3) D (h/4)³ and |R_2 − R_1| = 7 |R_2 − e*|."""
+    limit, C = 1.3874404, -1.2
+    e = lambda h: limit + C * h**2 + D * h**3
+    for h in (0.2, 0.1, 0.05):
+        value, bound, q = three_level(e(h), e(h / 2), e(h / 4))
+        assert value == pytest.approx(limit - 4 / 3 * D * (h / 4) ** 3, abs=1e-14)
+        assert bound == pytest.approx(7 * abs(value - limit), rel=1e-6)
+        assert 3.0 < q < 5.3
+
+
+def test_three_levels_outside_the_h2_range_claim_no_bound():
+    """A sequence converging as h (q = 2), or one that overshoots (q < 0), gets no bound."""
+    first_order = [1.0 + 0.1 * h for h in (0.4, 0.2, 0.1)]
+    value, bound, q = three_level(*first_order)
+    assert bound is None and q == pytest.approx(2.0)
+    assert three_level(1.0, 1.1, 1.05)[1] is None
 
 
 def test_a_ratio_at_or_below_one_is_refused():
