@@ -180,14 +180,17 @@ def regrow(prep, level: int):
     """(prep, rel, summary) of the run grown again on icosphere ``level`` (on this rank alone).
 
     At the run's own level it is the plain run (``coarse_level`` unset; ``--from`` another
-    run: from that run's result).
+    run: from that run's result). It starts from the parameters as given (``Prepared.given``):
+    what switched on by itself on the coarse level (self-contact, remeshing) switches on again
+    only if this growth needs it.
     """
     from mpi4py import MPI
 
     from . import simulation as sim
 
-    ini = prep.p.initial
-    p = prep.p.replace("initial", coarse_level=level if level < ini.level else None)
+    given = prep.given or prep.p
+    ini = given.initial
+    p = given.replace("initial", coarse_level=level if level < ini.level else None)
     prep = sim.prepare(p, None, MPI.COMM_SELF, time.perf_counter())
     rel = sim.relax(prep, None, progress=False)
     return prep, rel, sim.summarise(prep, rel)

@@ -138,9 +138,11 @@ def stop_on_sigterm() -> None:
 class Prepared:
     """A run set up, ready to step.
 
-    Its parameters (the held order's frame resolved), the start x (N,3), cells (T,3) and
-    stepper state, the penalty terms (container, contact, hinge), the held order parameter (or
-    None), the stepper, the communicator, and the start and set-up times (s).
+    Its parameters (the held order's frame resolved; what switched on by itself is adopted into
+    them as the run goes, ``follow_engaged``), the start x (N,3), cells (T,3) and stepper state,
+    the penalty terms (container, contact, hinge), the held order parameter (or None), the
+    stepper, the communicator, the start and set-up times (s), and ``given``: the parameters
+    as they were before anything switched on by itself.
     """
 
     p: RunParams
@@ -153,6 +155,7 @@ class Prepared:
     comm: Any
     t_start: float
     t_setup: float
+    given: RunParams | None = None
 
 
 @dataclass
@@ -252,6 +255,7 @@ def prepare(p: RunParams, restart: str | None, comm, t_start: float) -> Prepared
         comm,
         t_start,
         time.perf_counter() - t_start,
+        given=p,
     )
     engage.on_change = lambda section, changes, terms: follow_engaged(prep, section, changes, terms)
     return prep

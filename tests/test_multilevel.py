@@ -181,6 +181,32 @@ def test_a_level_that_does_not_refine_grows_again_one_level_finer(tmp_path, monk
     assert "growing again on level 3" in caplog.text
 
 
+def test_growing_again_starts_from_the_given_options_not_the_coarse_runs_engaged_ones(
+    tmp_path, monkeypatch
+):
+    """Self-contact that switched on by itself on level 2 is not on from step 0 on level 3.
+
+    Measured: (1.2, 0.8) with --coarse-level 2 --level 4 --finish newton grew again on level 3
+    with the level-2 run's contact and remeshing on from the start and stopped at 2000 steps
+    (stationarity 0.88, 346 s), where the plain level-3 run converges in 128 steps.
+    """
+    from types import SimpleNamespace
+
+    from fenics_membrane import multilevel
+    from fenics_membrane import simulation as sim
+
+    given = RunParams.from_dict(
+        {"initial": {"level": 4, "coarse_level": 2}, "output": {"out": str(tmp_path)}}
+    )
+    engaged = given.replace("contact", enabled=True)
+    seen = []
+    monkeypatch.setattr(sim, "prepare", lambda p, *a: seen.append(p) or "prep")
+    monkeypatch.setattr(sim, "relax", lambda *a, **k: "rel")
+    monkeypatch.setattr(sim, "summarise", lambda *a: "summary")
+    multilevel.regrow(SimpleNamespace(p=engaged, given=given), 3)
+    assert not seen[0].contact.enabled and seen[0].initial.coarse_level == 3
+
+
 def test_a_restart_refines_from_the_level_its_checkpoint_grew_on(tmp_path):
     from fenics_membrane.geometry import surface
     from fenics_membrane.io import write_checkpoint
