@@ -50,6 +50,12 @@ then Newton–KKT); and ``--finish newton --coarse-level L − d`` for each ``--
 the flow on level L − d, then refined 1-to-4 and relaxed by Newton–KKT up to level L
 (docs/design/multilevel.md); its CPU includes the refinements.
 
+``--accuracy TOL`` rows (default 10⁻⁴; free from level 2, confined from level 3):
+``run --accuracy TOL --finish newton``, refined by Newton–KKT until the error bar of e_total, or
+the three-level bar of its extrapolation, is below TOL (docs/design/error_bars.md). Their
+table compares the extrapolated e_b* and its bar with the true error, and Evolver's CPU at
+that bar (its line) and of its Richardson value with the run's CPU.
+
 Timing: CPU seconds of the whole child process (user + system, from its rusage), imports and
 JIT-cache loading (~1.5 s) included for fenics_membrane, the ~0.1 s start for Evolver; wall
 times and the load average beside them. Run one process at a time.
@@ -98,6 +104,8 @@ MAX_EXTRAP = 4.0  # equal accuracy: err at most this factor outside a code's mea
 MIN_FALL = 1.5  # a coarser run joins a code's line if its error is at least this × the finer's
 #: relative e_b errors of the speed targets: free 0.03 % (≥ 3×) and 10⁻⁴ (≥ 10×), confined 0.2 %
 TARGET_ERRS = {"free": (3e-4, 1e-4), "confined": (2e-3,)}
+#: the level ``run --accuracy`` rows grow on: free from the level-2 prolate, confined on level 3
+ACCURACY_FROM = {"free": 2, "confined": 3}
 AXISYM_RESULTS = os.path.join(ROOT, "validation", "axisym", "results.json")
 
 
@@ -169,9 +177,18 @@ def run_timed(cmd: list[str], log_path: str, cwd: str | None = None) -> dict:
 
 
 def fenics_command(
-    case: str, level: int, finish: str, out: str, coarse: int | None = None
+    case: str,
+    level: int,
+    finish: str,
+    out: str,
+    coarse: int | None = None,
+    accuracy: float | None = None,
 ) -> list[str]:
-    """``fenics-membrane run`` arguments for a case at an icosphere level (grown on ``coarse``)."""
+    """``fenics-membrane run`` arguments for a case at an icosphere level.
+
+    ``coarse``: grown on that level; ``accuracy``: refined until the error of e_total, or of its
+    extrapolation, is below it.
+    """
     c = CASES[case]
     cmd = [
         sys.executable,
@@ -194,6 +211,8 @@ def fenics_command(
     ]
     if coarse is not None:
         cmd += ["--coarse-level", str(coarse)]
+    if accuracy is not None:
+        cmd += ["--accuracy", f"{accuracy:g}"]
     if c["stiffness"] is None:
         cmd += ["--initial", "prolate", "--no-container"]
     else:
@@ -201,17 +220,27 @@ def fenics_command(
     return cmd
 
 
-def run_fenics(case: str, level: int, finish: str, workdir: str, coarse: int | None = None) -> dict:
+def run_fenics(
+    case: str,
+    level: int,
+    finish: str,
+    workdir: str,
+    coarse: int | None = None,
+    accuracy: float | None = None,
+) -> dict:
     """One fenics_membrane run: its summary's energies and counts, CPU and wall of the process.
 
-    ``coarse``: grown on that level, refined to ``level`` (variant ``newton, grown L−d``).
+    ``coarse``: grown on that level, refined to ``level`` (variant ``newton, grown L−d``);
+    ``accuracy``: ``run --accuracy TOL`` from ``level`` (variant ``accuracy TOL``).
     """
     tag = finish if coarse is None else f"{finish}_from{coarse}"
+    tag += "" if accuracy is None else f"_acc{accuracy:g}"
     out = os.path.join(workdir, f"fenics_{case}_L{level}_{tag}")
     os.makedirs(out, exist_ok=True)
     env_path = os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     os.environ["PYTHONPATH"] = env_path
-    t = run_timed(fenics_command(case, level, finish, out, coarse), os.path.join(out, "run.log"))
+    cmd = fenics_command(case, level, finish, out, coarse, accuracy)
+    t = run_timed(cmd, os.path.join(out, "run.log"))
     if t["rc"] != 0:
         raise RuntimeError(f"fenics {case} L{level} {tag} failed:\n{t['stderr'][-2000:]}")
     with open(os.path.join(out, "summary.json")) as f:
@@ -231,6 +260,9 @@ def run_fenics(case: str, level: int, finish: str, workdir: str, coarse: int | N
         "grown_level",
         "refine_s",
         "e_b_error",
+        "e_b_extrapolated",
+        "e_b_extrapolated_error",
+        "extrapolation_method",
     )
     row = {k: s.get(k) for k in keys}
     row["levels"] = [
@@ -238,6 +270,7 @@ def run_fenics(case: str, level: int, finish: str, workdir: str, coarse: int | N
         for r in s.get("levels") or []
     ]
     variant = finish if coarse is None else f"{finish}, grown L−{level - coarse}"
+    variant = variant if accuracy is None else f"accuracy {accuracy:g}"
     row.update(
         code="fenics",
         variant=variant,
@@ -401,6 +434,16 @@ def run_case(case, a, exe, workdir) -> dict:
             f"cpu {r['cpu']:.1f}s wall {r['wall']:.1f}s load {r['load_after']:.1f}",
             flush=True,
         )
+    certified = []
+    for tol in a.accuracy:
+        r = run_fenics(case, a.accuracy_from[case], "newton", workdir, accuracy=tol)
+        certified.append(r)
+        print(
+            f"  fenics --accuracy {tol:g} from L{r['level']}: N {r['n_vertices']} "
+            f"e_b* {r['e_b_extrapolated']:.8f} ± {r['e_b_extrapolated_error'] or math.nan:.1e} "
+            f"({r['extrapolation_method']}) cpu {r['cpu']:.1f}s",
+            flush=True,
+        )
     evo = []
     if exe is not None:
         start_dir = None
@@ -438,7 +481,7 @@ def run_case(case, a, exe, workdir) -> dict:
                 f"wall {r['wall']:.1f}s seeks {r['hessian_seeks']} load {r['load_after']:.1f}",
                 flush=True,
             )
-    return dict(reference=ref, fenics=fen, evolver=evo)
+    return dict(reference=ref, fenics=fen, evolver=evo, certified=certified)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -536,6 +579,7 @@ def print_case(case: str, res: dict) -> None:
             f"| {r['n_steps']} steps{it} |"
         )
     if not evo:
+        print_certified(res)
         return
     print(
         "\nEqual accuracy (CPU read off each code's log–log line through its asymptotic runs; "
@@ -550,6 +594,7 @@ def print_case(case: str, res: dict) -> None:
         print("\nAt the target errors (the same lines):\n")
         print_equal_accuracy(TARGET_ERRS[case], lines, variants)
         print_cheapest(TARGET_ERRS[case], ref, evo, fen, variants)
+    print_certified(res)
     print()
     re_ = richardson(evo, ref)
     for v in _variants(fen):
@@ -560,6 +605,52 @@ def print_case(case: str, res: dict) -> None:
                 f"fenics {v} {rf['n']} err {rf['err']:.1e} in {rf['cpu']:.1f} s; "
                 f"CPU ratio {re_['cpu'] / rf['cpu']:.2f}"
             )
+
+
+def print_certified(res: dict) -> None:
+    """The ``--accuracy`` runs: the extrapolated e_b with its three-level bar, against Evolver.
+
+    Evolver's CPU at the run's bar (its log–log line, as above) and its Richardson value; the
+    ratios are Evolver's CPU over the fenics run's (> 1: fenics cheaper).
+    """
+    ref, evo = res["reference"], res["evolver"]
+    rows = res.get("certified") or []
+    if not rows:
+        return
+    print(
+        "\n`run --accuracy TOL` (the extrapolated e_b* and its three-level bar, relative; "
+        "Evolver at that bar: its line, and its Richardson value):\n"
+    )
+    print(
+        "| TOL | from | N | e_b* | bar rel. | true err rel. | honest | CPU s | "
+        "Evolver line CPU s | ratio | Evolver Richardson err, CPU s | ratio |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    re_ = richardson(evo, ref) if evo else None
+    line = asymptotic_points(evo, ref) if evo else []
+    for r in rows:
+        bar, value = r["e_b_extrapolated_error"], r["e_b_extrapolated"]
+        if bar is None or value is None:
+            why = r["extrapolation_method"]
+            print(f"| {r['variant']} | L{r['level']} | {r['n_vertices']} | — ({why}) |")
+            continue
+        bar_rel, err = bar / ref["e_b"], abs(value / ref["e_b"] - 1)
+        ce, xe = loglog_at(line, bar_rel) if line else (math.nan, math.inf)
+        cells = [
+            r["variant"].split()[-1],
+            f"L{r['level']}",
+            str(r["n_vertices"]),
+            f"{value:.8f}",
+            f"{bar_rel:.1e}",
+            f"{err:.1e}",
+            "yes" if err <= bar_rel else "**no**",
+            f"{r['cpu']:.1f}",
+            _cpu_cell(ce, xe),
+            f"{ce / r['cpu']:.1f}" if xe <= MAX_EXTRAP else "—",
+            f"{re_['err']:.1e}, {re_['cpu']:.1f}" if re_ else "—",
+            f"{re_['cpu'] / r['cpu']:.1f}" if re_ else "—",
+        ]
+        print("| " + " | ".join(cells) + " |")
 
 
 def print_equal_accuracy(errs, lines: dict, variants: list[str]) -> None:
@@ -676,6 +767,13 @@ def parse_args(argv=None):
     ap.add_argument(
         "--coarse-from", type=int, default=3, help="grow coarse-level rows on no level below this"
     )
+    ap.add_argument(
+        "--accuracy",
+        type=float,
+        nargs="*",
+        default=[1e-4],
+        help="also fenics runs with --accuracy TOL (the three-level extrapolation), each TOL",
+    )
     ap.add_argument("--workdir", default=os.path.join(tempfile.gettempdir(), "bench_evolver"))
     ap.add_argument("--json", help="write the results here")
     ap.add_argument("--report", metavar="JSON", help="print the tables of a --json file")
@@ -684,7 +782,9 @@ def parse_args(argv=None):
         metavar="DIR",
         help="write the free case's datafile and script (level 2 -> 10242) and exit",
     )
-    return ap.parse_args(argv)
+    args = ap.parse_args(argv)
+    args.accuracy_from = ACCURACY_FROM
+    return args
 
 
 def main(argv=None) -> int:
