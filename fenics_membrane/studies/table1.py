@@ -54,6 +54,7 @@ TABLE1_COLUMNS = (
     + list(TABLE1_QUANTITIES)
     + [f"{q}_paper" for q in TABLE1_QUANTITIES]
     + ["converged", "self_intersections", "e_b_error", "e_total", "e_total_error"]
+    + ["e_b_extrapolated", "e_b_extrapolated_error"]
 )
 PAPER_ERROR = 0.05  # the paper's stated measurement error
 # growth protocol for the six cases (fields of RunParams sections)
@@ -108,6 +109,8 @@ def _table1_row(a: float, v: float, s: Summary | None) -> dict:
         e_b_error=finite_number(e.e_b_error),
         e_total=finite_number(e.e_total),
         e_total_error=finite_number(e.e_total_error),
+        e_b_extrapolated=finite_number(e.e_b_extrapolated),
+        e_b_extrapolated_error=finite_number(e.e_b_extrapolated_error),
     )
     row.update({k: finite_number(meas.get(k)) for k in MEASURES})
     paper = PAPER_TABLE1.get((a, v), {})
@@ -149,6 +152,13 @@ def _cell(ours, paper, tol, error=None):
     return f"{shown} / {paper:.2f} ({d:+.3f}){mark}"
 
 
+def _extrapolated_cell(r: dict) -> str:
+    """'1.9514 ± 0.0024 / 1.95 (+0.001)' of a row with a three-level bar, else '—'."""
+    if r.get("e_b_extrapolated_error") is None:
+        return "—"
+    return _cell(r["e_b_extrapolated"], r["e_b_paper"], PAPER_ERROR, r["e_b_extrapolated_error"])
+
+
 def write_table1_md(
     rows: list[dict], path: str, title: str = "Table 1", pictures: bool = True, notes: str = ""
 ) -> None:
@@ -165,12 +175,13 @@ def write_table1_md(
         "lengths (the paper states ±0.05 for every entry). e_b ± its estimated discretisation "
         "error (two-level, e_b_error of summary.json; the lengths have none). Cases that did not "
         "converge or whose final shape intersects itself are **invalid** and shown without "
-        "values.",
+        "values. e_b*: the extrapolated e_b where three levels give it a bar "
+        "(e_b_extrapolated ± e_b_extrapolated_error; docs/design/error_bars.md).",
         "",
     ]
     if notes:
         L += [notes, ""]
-    head = ["(a, v)"] + list(TABLE1_QUANTITIES) + ["steps", "wall [s]"]
+    head = ["(a, v)"] + list(TABLE1_QUANTITIES) + ["e_b*", "steps", "wall [s]"]
     L.append("| " + " | ".join(head) + " |")
     L.append("|" + "---|" * len(head))
     for r in rows:
@@ -184,6 +195,7 @@ def write_table1_md(
             else _cell(r[q], r[f"{q}_paper"], PAPER_ERROR, r.get("e_b_error"))
             for q in TABLE1_QUANTITIES
         ]
+        cells.append(_extrapolated_cell(r))
         wall = f"{r['wall_s']:.0f}" if r.get("wall_s") is not None else ""
         L.append(f"| {name} | " + " | ".join(cells) + f" | {r.get('n_steps', '')} | {wall} |")
     valid = [r for r in rows if r["valid"]]

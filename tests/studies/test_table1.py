@@ -102,6 +102,8 @@ def test_table1_csv_and_md(tmp_path):
         "e_b_error",
         "e_total",
         "e_total_error",
+        "e_b_extrapolated",
+        "e_b_extrapolated_error",
     ]
     assert len(table) == 7
     by = {(float(r[0]), float(r[1])): dict(zip(table[0], r, strict=True)) for r in table[1:]}
@@ -137,6 +139,13 @@ def test_table1_csv_and_md(tmp_path):
     table1.write_table1_md(rows3, str(tmp_path / "t3.md"), pictures=False)
     line = next(l for l in (tmp_path / "t3.md").read_text().splitlines() if "| (1.2" in l)
     assert "| 2.0000 ± 0.0004 / 1.98 (+0.020) |" in line and "0.970 / 0.95 (+0.020)" in line
+    assert "| — |" in line  # no three-level bar: no e_b*
+    # with a three-level bar the extrapolated value gets its own column
+    three = dict(with_bar, e_b_extrapolated=1.9961, e_b_extrapolated_error=2.3e-3)
+    rows4 = table1.table1_rows({(1.2, 0.8): Summary.from_json(three)})
+    table1.write_table1_md(rows4, str(tmp_path / "t4.md"), pictures=False)
+    line = next(l for l in (tmp_path / "t4.md").read_text().splitlines() if "| (1.2" in l)
+    assert "| 1.9961 ± 0.0023 / 1.98 (+0.016) |" in line
 
 
 def test_table1_on_finished_cases_runs_nothing_and_writes_the_tables(
