@@ -29,7 +29,12 @@ import numpy as np
 from mpi4py import MPI
 
 from .analysis import indicator
-from .analysis.error_estimate import ASYMPTOTIC_RATIOS, richardson, three_level
+from .analysis.error_estimate import (
+    ASYMPTOTIC_RATIOS,
+    richardson,
+    three_level,
+    three_level_fine_bound,
+)
 from .errors import DivergenceError, SolverError
 from .finish import NewtonFinish, stability_record
 from .geometry import surface
@@ -272,9 +277,10 @@ def refine_until(
     """Refine and relax until a level's e_total error bar is below ``tol`` (``run --accuracy``).
 
     The run's level first (its bar |Δ|·r/(r − 1)), then each refined level (bar |Δ|/(r − 1) of
-    it and the level before); at most ``max_refinements`` refinements. From three levels on, the
-    Richardson value of the last two gets its own bar (``Extrapolation``, three levels), which
-    also ends the refinement once below ``tol``. The estimate is of the last level
+    it and the level before; from three levels on the larger of that and the previous pair's
+    prediction, ``three_level_fine_bound``); at most ``max_refinements`` refinements. From three
+    levels on, the Richardson value of the last two also gets its own bar (``Extrapolation``),
+    which ends the refinement too once below ``tol``. The estimate is of the last level
     (``of = "fine"``) unless the run's own bar already meets ``tol``.
     """
     t0 = time.perf_counter()
@@ -286,7 +292,12 @@ def refine_until(
             break  # the run's own level is accurate enough
         _, err_t, ext_t = richardson(prev.e_total, fine.e_total)
         _, err_b, ext_b = richardson(prev.e_b, fine.e_b)
-        ext = Extrapolation.of(levels) if len(levels) >= 3 else None
+        ext = None
+        if len(levels) >= 3:
+            first = levels[-3]
+            err_t = three_level_fine_bound(first.e_total, prev.e_total, fine.e_total)
+            err_b = three_level_fine_bound(first.e_b, prev.e_b, fine.e_b)
+            ext = Extrapolation.of(levels)
         est = ErrorEstimate("two-level", err_b, err_t, ext_b, ext_t, tuple(levels), "fine", 0, ext)
         met = ext is not None and ext.e_total_error is not None and ext.e_total_error < tol
         if err_t < tol or met or len(levels) > max_refinements:

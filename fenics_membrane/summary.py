@@ -59,8 +59,9 @@ class Energies:
     contact_energy: float | None = _field("self-contact barrier P_s + P_e (0 when it is off)", "κ")
     hinge_energy: float | None = _field("hinge barrier P_h (0 when it is off)", "κ")
     e_b_error: float | None = _field(
-        "estimated discretisation error of e_b, |e_b − e_b*| ≤ e_b_error (error_method; null: "
-        "no estimate)",
+        "estimated discretisation error of e_b, |e_b − e_b*| ≤ e_b_error (error_method; with "
+        "three levels or more, the larger of the last pair's bound and the previous pair's "
+        "prediction, docs/design/error_bars.md; null: no estimate)",
         "8πκ",
     )
     e_total_error: float | None = _field(

@@ -45,8 +45,10 @@ def test_a_free_run_refined_two_levels_holds_its_bar_against_the_axisymmetric_re
     assert [r["n_vertices"] for r in rows] == [162, 642, 2562]
     assert rows[-1]["e_b"] == pytest.approx(s["e_b"], abs=1e-12)
     assert all(r["solver"] == "newton" for r in rows[1:])
-    # the bar of the finest level, from its last refinement: |e_L − e_{L−1}|/(r − 1), r = 3
-    assert s["e_b_error"] == pytest.approx(abs(rows[2]["e_b"] - rows[1]["e_b"]) / 2, rel=1e-9)
+    # the bar of the finest level from its three levels: the larger of the last refinement's
+    # |e_L − e_{L−1}|/(r − 1) and the previous one's |e_{L−1} − e_{L−2}|/(r(r − 1)), r = 3
+    d1, d2 = (abs(rows[k + 1]["e_b"] - rows[k]["e_b"]) for k in (0, 1))
+    assert s["e_b_error"] == pytest.approx(max(d2 / 2, d1 / 6), rel=1e-9)
     assert abs(s["e_b"] - FREE_NU08) <= s["e_b_error"]
     assert s["converged"] and s["valid"] and s["refine_s"] > 0
     assert written["total_s"] == written["wall_s"] + written["refine_s"]  # grown on level 2 once

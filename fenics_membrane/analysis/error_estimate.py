@@ -8,7 +8,8 @@ axisymmetric reference (docs/design/error_bars.md):
     e* ≈ e_{h/2} + Δ/3                                    (Richardson, order 2).
 
 Three levels h, h/2, h/4 bound the extrapolated value itself (``three_level``), where the error
-ratio per level shows the h² term dominating.
+ratio per level shows the h² term dominating, and give the finest level a bound that a last
+change made small by cancellation does not shrink (``three_level_fine_bound``).
 """
 
 from __future__ import annotations
@@ -67,6 +68,21 @@ def three_level(e0: float, e1: float, e2: float) -> tuple[float, float | None, f
     q = d1 / d2 if d2 != 0 else math.inf
     lo, hi = ASYMPTOTIC_RATIOS
     return r2, (abs(r2 - r1) if lo <= q <= hi else None), q
+
+
+def three_level_fine_bound(e0: float, e1: float, e2: float, ratio: float = BOUND_RATIO) -> float:
+    """Bound of |e_2 − e*| for the energies at h, h/2, h/4: the larger of two predictions.
+
+    Each pair's changes Δ_1 = e_1 − e_0, Δ_2 = e_2 − e_1 predict the finest error if the error
+    shrinks by ``ratio`` = r per level: |Δ_2|/(r − 1) (``richardson``'s fine bound) and
+    |Δ_1|/(r(r − 1)) (the previous pair's, one level on). A last change made small by
+    cancellation is covered by the second; where the changes alternate in sign (the sequence
+    turned back) the bound is |Δ_1| + |Δ_2|, the whole span.
+    """
+    d1, d2 = e1 - e0, e2 - e1
+    if d1 * d2 < 0:
+        return abs(d1) + abs(d2)
+    return max(abs(d2) / (ratio - 1), abs(d1) / (ratio * (ratio - 1)))
 
 
 def plus_minus(value: float, error: float | None, digits: int = 4) -> str:

@@ -13,6 +13,7 @@ from fenics_membrane.analysis.error_estimate import (
     plus_minus,
     richardson,
     three_level,
+    three_level_fine_bound,
 )
 
 
@@ -55,6 +56,31 @@ def test_three_levels_outside_the_h2_range_claim_no_bound():
     value, bound, q = three_level(*first_order)
     assert bound is None and q == pytest.approx(2.0)
     assert three_level(1.0, 1.1, 1.05)[1] is None
+
+
+def test_the_fine_bound_of_a_clean_sequence_is_the_previous_pairs_prediction():
+    """e_h = e* + C h² (ratio q = 4 > r = 3): |Δ_1|/6 = (q/r)·|Δ_2|/2, 4/3 of the two-level
+    bound, twice the true error |Δ_2|/3."""
+    limit = 1.9760375
+    e = [limit + 0.3 * h**2 for h in (0.4, 0.2, 0.1)]
+    bound = three_level_fine_bound(*e)
+    assert bound == pytest.approx(4 / 3 * richardson(e[1], e[2])[1])
+    assert bound == pytest.approx(2 * abs(e[2] - limit))
+
+
+def test_a_last_change_small_by_cancellation_does_not_shrink_the_fine_bound():
+    """Errors −0.050, −0.008, −0.006: the last change is 21× smaller than the one before (as
+    e_total of Table 1's (1.2, 0.9) ladder, ratio 62), the two-level bound 0.001 misses the
+    error 0.006, the previous pair's prediction 0.042/6 holds."""
+    limit = 1.9692305
+    levels = [limit - 0.050, limit - 0.008, limit - 0.006]
+    assert abs(levels[2] - limit) > richardson(levels[1], levels[2])[1]
+    assert abs(levels[2] - limit) <= three_level_fine_bound(*levels)
+
+
+def test_a_sequence_that_turns_back_is_bounded_by_its_whole_span():
+    """Changes of opposite sign (it overshot): the bound is |Δ_1| + |Δ_2|."""
+    assert three_level_fine_bound(2.020, 2.057, 2.0568) == pytest.approx(0.037 + 0.0002)
 
 
 def test_a_ratio_at_or_below_one_is_refused():
