@@ -118,6 +118,8 @@ def main(argv=None) -> int:
     args = None
     try:
         args = parse_args(argv)
+        if getattr(args, "quiet", False):  # warnings and the result only
+            logging.getLogger("fenics_membrane").setLevel(logging.WARNING)
         if getattr(args, "announce_sigterm", False):
             announce_sigterm()
         status = args.func(args)

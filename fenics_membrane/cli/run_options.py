@@ -327,4 +327,4 @@ def _add_output_options(r) -> None:
         metavar="M",
         help="vertex budget of --adapt (default: 4x the run's vertices)",
     )
-    o.add_argument("--quiet", action="store_true", help="no progress output")
+    o.add_argument("--quiet", action="store_true", help="no progress output and no INFO log lines")

@@ -57,6 +57,7 @@ def test_the_newton_finish_by_option_and_by_config_file(tmp_path):
     k = by_option["newton_iterations"]
     assert by_option["finish"] == "newton" and by_option["newton_converged"] and k >= 1
     assert f"steps + {k} Newton iterations, " in out
+    assert "INFO" not in err  # --quiet: no residual table, no log lines
     cfg = tmp_path / "c.toml"
     cfg.write_text('[stepper]\nfinish = "newton"\n')
     code, out, err = cli(*FREE_RUN, "--config", str(cfg), "--out", str(tmp_path / "cfg"))
@@ -542,6 +543,13 @@ def test_the_end_line_says_how_far_a_coarse_level_run_was_refined():
     assert _levels_note(grown_again) == (
         " at level 4, grown again there (level 3's state did not refine; 3541 vertices)"
     )
+
+
+def test_without_quiet_the_newton_finish_logs_its_residual_table(tmp_path):
+    args = [a for a in FREE_RUN if a != "--quiet"]
+    code, out, err = cli(*args, "--finish", "newton", "--no-picture", "--out", str(tmp_path))
+    assert code == 0, err
+    assert "INFO fenics_membrane.finish" in err and "stationarity" in err
 
 
 def test_an_unconverged_run_says_how_to_go_on(tmp_path, capsys):
