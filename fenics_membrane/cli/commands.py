@@ -83,15 +83,37 @@ def _e_b_text(s: dict) -> str:
     return text
 
 
+def end_hint(s: dict, out: str) -> str:
+    """What to try after a run that finished without a valid result ('' for any other end).
+
+    Unconverged (``not_converged_hint``), or converged to a shape that intersects itself: then
+    the self-contact barrier was off where the sheets crossed, and a run with it on from the
+    start (``--contact``) keeps them apart.
+    """
+    if s["status"] != "finished":
+        return ""
+    if not s["converged"]:
+        return not_converged_hint(s, out)
+    if s.get("self_intersections") and not s.get("contact_enabled"):
+        return (
+            f"not a valid result: the final shape intersects itself ({s['self_intersections']} "
+            "triangle pairs) with the self-contact barrier off; rerun with --contact"
+        )
+    if s.get("self_intersections"):
+        return (
+            f"not a valid result: the final shape intersects itself ({s['self_intersections']} "
+            "triangle pairs) through the self-contact barrier"
+        )
+    return ""
+
+
 def not_converged_hint(s: dict, out: str) -> str:
-    """What to try after a run that finished unconverged ('' for any other end).
+    """What to try after a run that finished unconverged.
 
     Such a run stopped at its step limit (or its refinement ladder ended on an unconverged
     level): its checkpoint holds the last state, so a restart with more steps goes on from
     there, and Newton–KKT can end a flow that is close (``--finish newton``).
     """
-    if s["converged"] or s["status"] != "finished":
-        return ""
     text = (
         f"not converged: stationarity {s['stationarity']:.2e} is above tol {s['tol']:.0e} "
         f"after {s['n_steps']} steps. To go on from the last state: "
@@ -106,14 +128,15 @@ def cmd_run(args) -> int:
     """``run``: relax one membrane; 0 finished, 1 failed, 130 interrupted.
 
     Finished includes a run stopped unconverged at its step limit (summary.json says so), which
-    prints a second line saying what to try (``not_converged_hint``).
+    prints a second line saying what to try (``end_hint``), as does one that ends on a shape
+    that intersects itself.
     """
     p = params_from_args(args)
     out = p.output.out
     s = _relax(args, p)
     if is_root():
         print(_result_line(s))
-        hint = not_converged_hint(s, out)
+        hint = end_hint(s, out)
         if hint:
             print(hint)
         png = os.path.join(out, "shape.png")

@@ -545,6 +545,16 @@ def test_the_end_line_says_how_far_a_coarse_level_run_was_refined():
     )
 
 
+def test_a_self_intersecting_end_says_it_is_no_result_and_what_to_try():
+    from fenics_membrane.cli.commands import end_hint
+
+    end = {"status": "finished", "converged": True, "self_intersections": 26}
+    assert end_hint({**end, "contact_enabled": False}, "d").endswith("off; rerun with --contact")
+    assert "through the self-contact barrier" in end_hint({**end, "contact_enabled": True}, "d")
+    assert end_hint({**end, "self_intersections": 0}, "d") == ""
+    assert end_hint({**end, "status": "interrupted", "converged": False}, "d") == ""
+
+
 def test_without_quiet_the_newton_finish_logs_its_residual_table(tmp_path):
     args = [a for a in FREE_RUN if a != "--quiet"]
     code, out, err = cli(*args, "--finish", "newton", "--no-picture", "--out", str(tmp_path))
