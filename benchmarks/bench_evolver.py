@@ -436,7 +436,7 @@ def run_case(case, a, exe, workdir) -> dict:
         )
     certified = []
     for tol in a.accuracy:
-        r = run_fenics(case, a.accuracy_from[case], "newton", workdir, accuracy=tol)
+        r = run_fenics(case, ACCURACY_FROM[case], "newton", workdir, accuracy=tol)
         certified.append(r)
         print(
             f"  fenics --accuracy {tol:g} from L{r['level']}: N {r['n_vertices']} "
@@ -782,9 +782,7 @@ def parse_args(argv=None):
         metavar="DIR",
         help="write the free case's datafile and script (level 2 -> 10242) and exit",
     )
-    args = ap.parse_args(argv)
-    args.accuracy_from = ACCURACY_FROM
-    return args
+    return ap.parse_args(argv)
 
 
 def main(argv=None) -> int:

@@ -298,7 +298,9 @@ def refine_until(
             err_t = three_level_fine_bound(first.e_total, prev.e_total, fine.e_total)
             err_b = three_level_fine_bound(first.e_b, prev.e_b, fine.e_b)
             ext = Extrapolation.of(levels)
-        est = ErrorEstimate("two-level", err_b, err_t, ext_b, ext_t, tuple(levels), "fine", 0, ext)
+        est = ErrorEstimate(
+            "two-level", err_b, err_t, ext_b, ext_t, tuple(levels), "fine", extrapolation=ext
+        )
         met = ext is not None and ext.e_total_error is not None and ext.e_total_error < tol
         if err_t < tol or met or len(levels) > max_refinements:
             break
