@@ -56,6 +56,10 @@ FINE_TOL = 1e-6
 FINE_MAX_ITERATIONS = 30
 #: ``run --accuracy``: at most this many refinements beyond the run's own mesh
 MAX_REFINEMENTS = 3
+#: tangential smoothing passes after a refined level's Newton–KKT, then Newton again, where the
+#: level is refined once more (a ladder, ``--accuracy``): Newton's normal steps from a refined
+#: mesh leave slivers (2–4° at v = 0.9) that stop the next level (docs/design/multilevel.md)
+SMOOTH_PASSES = 2
 #: ``run --adapt``: smallest angle the adapted mesh aims at (degrees), remesh passes per cycle,
 #: largest dihedral angle of a flip (degrees; 15 in the stepper's remeshes leaves 8–12° angles)
 ADAPT_MIN_ANGLE_DEG, ADAPT_PASSES, ADAPT_FLIP_DIHEDRAL_DEG = 25.0, 16, 30.0
@@ -392,7 +396,8 @@ def with_error_bar(prep, rel, summary):
         return rel, summary.replace(**ErrorEstimate.none(reason).fields())
     e = summary.energies
     coarse = Level(rel.x, rel.cells, e.e_b, e.e_total, rel.multipliers, rel.stationarity)
-    relax_level = level_relaxer(p, rel.x, rel.cells, rel.state.contact_h)
+    passes = 0 if p.output.accuracy is None else SMOOTH_PASSES  # more than one refinement
+    relax_level = level_relaxer(p, rel.x, rel.cells, rel.state.contact_h, passes)
     if p.output.accuracy is None:
         est = two_level(coarse, relax_level)
     else:

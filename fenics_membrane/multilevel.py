@@ -24,14 +24,19 @@ import os
 import shutil
 import time
 
-from .accuracy import Level, finest_result, level_relaxer, newton_level, refine_until, scaled_terms
+from .accuracy import (
+    SMOOTH_PASSES,
+    Level,
+    finest_result,
+    level_relaxer,
+    newton_level,
+    refine_until,
+    scaled_terms,
+)
 from .errors import DivergenceError, SolverError
 from .io import CHECKPOINT, COARSE_CHECKPOINT, checkpoint_initial, plain_level
 
 log = logging.getLogger(__name__)
-
-#: tangential smoothing passes after each refined level's Newton–KKT, then Newton again
-SMOOTH_PASSES = 2
 
 
 def level_record(level: Level, icosphere_level: int) -> dict:

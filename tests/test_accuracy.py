@@ -16,6 +16,7 @@ from fenics_membrane.geometry import surface
 from fenics_membrane.params import RunParams
 
 FREE_NU08 = 1.3874404324438228  # validation/axisym/results.json, free-prolate ν = 0.8
+CONFINED_11_09 = 1.9079954834  # the same file, confined (1.1, 0.9), μ_c = 10³, N = 160
 
 
 def free_run(tmp_path, level, **output):
@@ -73,6 +74,26 @@ def test_three_levels_bound_the_extrapolated_energy_and_end_the_refinement(tmp_p
     assert s["e_total_error"] > 1e-4 > s["e_total_extrapolated_error"]
     assert abs(s["e_b_extrapolated"] - FREE_NU08) <= s["e_b_extrapolated_error"]
     assert written["e_b_extrapolated_error"] == s["e_b_extrapolated_error"]
+
+
+@pytest.mark.slow
+def test_accuracy_smooths_between_refinements_so_a_confined_run_reaches_level_5(tmp_path):
+    """(1.1, 0.9) from level 3 (default options): without the smoothing passes the level-5
+    refinement failed (slivers); with them it relaxes, and the three-level bar of the
+    extrapolated e_b holds against the axisymmetric reference (N = 160, μ_c = 10³)."""
+    from fenics_membrane.simulation import run
+
+    p = RunParams.from_dict(
+        {
+            "target": {"a": 1.1, "v": 0.9},
+            "initial": {"level": 3},
+            "output": {"out": str(tmp_path), "picture": False, "accuracy": 2e-3},
+        }
+    )
+    s = run(p, progress=False)
+    assert s["n_vertices"] == 10242 and s["extrapolation_method"] == "three-level"
+    assert abs(s["e_b_extrapolated"] - CONFINED_11_09) <= s["e_b_extrapolated_error"] < 2e-3
+    assert abs(s["e_b"] - CONFINED_11_09) <= s["e_b_error"]
 
 
 def test_a_run_without_an_error_bar_says_why(tmp_path):
