@@ -71,18 +71,31 @@ def three_level(e0: float, e1: float, e2: float) -> tuple[float, float | None, f
 
 
 def three_level_fine_bound(e0: float, e1: float, e2: float, ratio: float = BOUND_RATIO) -> float:
-    """Bound of |e_2 − e*| for the energies at h, h/2, h/4: the larger of two predictions.
+    """Bound of |e_2 − e*| for the energies at h, h/2, h/4, by their error ratio per level q.
 
-    Each pair's changes Δ_1 = e_1 − e_0, Δ_2 = e_2 − e_1 predict the finest error if the error
-    shrinks by ``ratio`` = r per level: |Δ_2|/(r − 1) (``richardson``'s fine bound) and
-    |Δ_1|/(r(r − 1)) (the previous pair's, one level on). A last change made small by
-    cancellation is covered by the second; where the changes alternate in sign (the sequence
-    turned back) the bound is |Δ_1| + |Δ_2|, the whole span.
+    With Δ_1 = e_1 − e_0, Δ_2 = e_2 − e_1, q = Δ_1/Δ_2 and r = ``ratio``:
+
+    * q in ``ASYMPTOTIC_RATIOS`` (the h² range): the larger of the last pair's prediction
+      |Δ_2|/(r − 1) (``richardson``'s fine bound) and the previous pair's one level on,
+      |Δ_1|/(r(r − 1));
+    * q above it (a last change made small by cancellation, or a drift past e*): the previous
+      level's bar |Δ_1|/(r − 1), no credit for the last refinement;
+    * 1 < q below it (slower than h²): the geometric tail at the observed ratio, |Δ_2|/(q − 1);
+    * q < 0 (the changes alternate in sign: the sequence turned back): the span |Δ_1| + |Δ_2|;
+    * 0 ≤ q ≤ 1 (the changes do not shrink): no bound, ``math.inf`` (written as null).
     """
     d1, d2 = e1 - e0, e2 - e1
-    if d1 * d2 < 0:
+    q = d1 / d2 if d2 != 0 else math.inf
+    lo, hi = ASYMPTOTIC_RATIOS
+    if lo <= q <= hi:
+        return max(abs(d2) / (ratio - 1), abs(d1) / (ratio * (ratio - 1)))
+    if q > hi:
+        return abs(d1) / (ratio - 1)
+    if q > 1:
+        return abs(d2) / (q - 1)
+    if q < 0:
         return abs(d1) + abs(d2)
-    return max(abs(d2) / (ratio - 1), abs(d1) / (ratio * (ratio - 1)))
+    return math.inf
 
 
 def plus_minus(value: float, error: float | None, digits: int = 4) -> str:

@@ -71,16 +71,30 @@ def test_the_fine_bound_of_a_clean_sequence_is_the_previous_pairs_prediction():
 def test_a_last_change_small_by_cancellation_does_not_shrink_the_fine_bound():
     """Errors −0.050, −0.008, −0.006: the last change is 21× smaller than the one before (as
     e_total of Table 1's (1.2, 0.9) ladder, ratio 62), the two-level bound 0.001 misses the
-    error 0.006, the previous pair's prediction 0.042/6 holds."""
+    error 0.006; the previous level's bar 0.042/2 is kept."""
     limit = 1.9692305
     levels = [limit - 0.050, limit - 0.008, limit - 0.006]
     assert abs(levels[2] - limit) > richardson(levels[1], levels[2])[1]
-    assert abs(levels[2] - limit) <= three_level_fine_bound(*levels)
+    assert three_level_fine_bound(*levels) == pytest.approx(0.042 / 2)
+
+
+def test_a_sequence_slower_than_h2_is_bounded_by_its_geometric_tail():
+    """Errors 0.04, 0.02, 0.01 (ratio q = 2 < 3): the tail |Δ_2|/(q − 1) = 0.01 is exact."""
+    limit = 1.9854
+    levels = [limit + 0.04, limit + 0.02, limit + 0.01]
+    assert three_level_fine_bound(*levels) == pytest.approx(0.01)
+    assert richardson(levels[1], levels[2])[1] < 0.01  # the two-level bound would miss
 
 
 def test_a_sequence_that_turns_back_is_bounded_by_its_whole_span():
     """Changes of opposite sign (it overshot): the bound is |Δ_1| + |Δ_2|."""
     assert three_level_fine_bound(2.020, 2.057, 2.0568) == pytest.approx(0.037 + 0.0002)
+
+
+def test_changes_that_do_not_shrink_give_no_bound():
+    """e_total of (1.3, 0.9) from level 4 to 6: changes −4.4e-4, then −9.2e-3 (q = 0.05); the
+    error at level 6 is 1.1e-2, above their span: no bound is claimed."""
+    assert three_level_fine_bound(2.057240, 2.056812, 2.047636) == math.inf
 
 
 def test_a_ratio_at_or_below_one_is_refused():
