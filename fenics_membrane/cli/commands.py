@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import math
 import os
 import sys
 
@@ -74,9 +75,12 @@ def _e_b_text(s: dict) -> str:
     """
     from ..analysis.error_estimate import plus_minus
 
-    if s.get("e_b_error") is None:
+    error = s.get("e_b_error")
+    if error is None or not math.isfinite(error):
+        if s.get("error_method") == "two-level":  # levels whose changes do not shrink
+            return f"{s['e_b']:.6f} (no bound: the changes between levels do not shrink)"
         return f"{s['e_b']:.6f}"
-    text = f"{plus_minus(s['e_b'], s['e_b_error'])} ({s['error_method']}, {s['error_s']:.1f} s)"
+    text = f"{plus_minus(s['e_b'], error)} ({s['error_method']}, {s['error_s']:.1f} s)"
     if s.get("e_b_extrapolated_error") is not None:
         best = plus_minus(s["e_b_extrapolated"], s["e_b_extrapolated_error"])
         text += f", extrapolated {best} ({s['extrapolation_method']})"

@@ -2,6 +2,7 @@
 Newton finish, restart after an interrupt or SIGTERM, continuation from a mesh, the kick."""
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -543,6 +544,20 @@ def test_the_end_line_says_how_far_a_coarse_level_run_was_refined():
     assert _levels_note(grown_again) == (
         " at level 4, grown again there (level 3's state did not refine; 3541 vertices)"
     )
+
+
+def test_the_end_line_prints_e_b_with_its_bars_or_says_there_is_no_bound():
+    from fenics_membrane.cli.commands import _e_b_text
+
+    s = {"e_b": 1.3874339, "e_b_error": 1.5e-3, "error_method": "two-level", "error_s": 3.0}
+    assert _e_b_text(s) == "1.3874 ± 0.0015 (two-level, 3.0 s)"
+    three = {**s, "e_b_extrapolated": 1.3874339, "e_b_extrapolated_error": 7.6e-5}
+    assert _e_b_text({**three, "extrapolation_method": "three-level"}).endswith(
+        ", extrapolated 1.38743 ± 0.00008 (three-level)"
+    )
+    for unbounded in (None, math.inf):
+        assert "no bound" in _e_b_text({**s, "e_b_error": unbounded})
+    assert _e_b_text({"e_b": 1.0, "e_b_error": None, "error_method": "none: off"}) == "1.000000"
 
 
 def test_a_self_intersecting_end_says_it_is_no_result_and_what_to_try():
