@@ -128,9 +128,13 @@ class ErrorEstimate:
 
 @dataclass(frozen=True)
 class Extrapolation:
-    """Bars of the Richardson values of the last two of three levels (``three_level``).
+    """Bars of the Richardson value of the last two levels (``three_level``, |R₂ − R₁|).
 
-    ``method``: "three-level", or "none: <reason>" (then both bars are None).
+    Claimed only when the error ratio per level lies in ``ASYMPTOTIC_RATIOS`` for the last two
+    triples of levels (four levels: the h² range seen twice), for e_b and e_total alike: from
+    one triple, (1.1, 0.8) at μ_c = 10⁴ had a ratio of 4.07 and an extrapolation 1.5–1.7× off
+    its bar (docs/design/error_bars.md). ``method``: "three-level", or "none: <reason>" (then
+    both bars are None).
     """
 
     method: str
@@ -139,14 +143,21 @@ class Extrapolation:
 
     @classmethod
     def of(cls, levels) -> Extrapolation:
-        """The bars from the last three of ``levels`` (Level, coarsest first)."""
+        """The bars from the last four of ``levels`` (Level, coarsest first; three: none)."""
+        lo, hi = ASYMPTOTIC_RATIOS
+        ratios = []
+        for key in ("e_b", "e_total"):
+            e = [getattr(lv, key) for lv in levels[-4:]]
+            ratios += [three_level(*e[k : k + 3])[2] for k in range(len(e) - 2)]
+        outside = [q for q in ratios if not lo <= q <= hi]
+        if outside:
+            return cls(f"none: error ratio {outside[0]:.2f} per level, outside [{lo:g}, {hi:g}]")
+        if len(levels) < 4:
+            q = ratios[0]
+            return cls(f"none: one error ratio per level ({q:.2f}); the bar needs four levels")
         a, b, c = levels[-3:]
-        _, err_b, q_b = three_level(a.e_b, b.e_b, c.e_b)
-        _, err_t, q_t = three_level(a.e_total, b.e_total, c.e_total)
-        if err_b is None or err_t is None:
-            lo, hi = ASYMPTOTIC_RATIOS
-            q = q_b if err_b is None else q_t
-            return cls(f"none: error ratio {q:.2f} per level, outside [{lo:g}, {hi:g}]")
+        err_b = three_level(a.e_b, b.e_b, c.e_b)[1]
+        err_t = three_level(a.e_total, b.e_total, c.e_total)[1]
         return cls("three-level", err_b, err_t)
 
 

@@ -67,8 +67,8 @@ def test_accuracy_refines_until_the_bar_is_below_tol_and_reports_the_finest_leve
 
 
 def test_three_levels_bound_the_extrapolated_energy_and_end_the_refinement(tmp_path):
-    """--accuracy 1e-4 from level 2: the raw bar at 10242 vertices is 1.5e-3, but the
-    three-level bar of the extrapolated value is below 1e-4 and holds against the reference."""
+    """--accuracy 1e-4 from level 2: the raw bar at 10242 vertices is 2.0e-3, but the four
+    levels give the extrapolated value a bar below 1e-4, which holds against the reference."""
     s, written = free_run(tmp_path, 2, accuracy=1e-4)
     assert s["n_vertices"] == 10242 and s["extrapolation_method"] == "three-level"
     assert s["e_total_error"] > 1e-4 > s["e_total_extrapolated_error"]
@@ -79,8 +79,9 @@ def test_three_levels_bound_the_extrapolated_energy_and_end_the_refinement(tmp_p
 @pytest.mark.slow
 def test_accuracy_smooths_between_refinements_so_a_confined_run_reaches_level_5(tmp_path):
     """(1.1, 0.9) from level 3 (default options): without the smoothing passes the level-5
-    refinement failed (slivers); with them it relaxes, and the three-level bar of the
-    extrapolated e_b holds against the axisymmetric reference (N = 160, μ_c = 10³)."""
+    refinement failed (slivers); with them it relaxes, and so does level 6, where four levels
+    give the extrapolated e_b its bar, which holds against the axisymmetric reference
+    (N = 160, μ_c = 10³)."""
     from fenics_membrane.simulation import run
 
     p = RunParams.from_dict(
@@ -91,7 +92,7 @@ def test_accuracy_smooths_between_refinements_so_a_confined_run_reaches_level_5(
         }
     )
     s = run(p, progress=False)
-    assert s["n_vertices"] == 10242 and s["extrapolation_method"] == "three-level"
+    assert s["n_vertices"] == 40962 and s["extrapolation_method"] == "three-level"
     assert abs(s["e_b_extrapolated"] - CONFINED_11_09) <= s["e_b_extrapolated_error"] < 2e-3
     assert abs(s["e_b"] - CONFINED_11_09) <= s["e_b_error"]
 
