@@ -38,7 +38,7 @@ from .analysis.error_estimate import (
 from .errors import DivergenceError, SolverError
 from .finish import NewtonFinish, stability_record
 from .geometry import surface
-from .geometry.remesh import refine_uniform, smooth_tangential
+from .geometry.remesh import refine_uniform, smallest_angle_deg, smooth_tangential
 from .model.bending import DiscreteModel
 from .model.hessian import bending_energy
 from .model.mesh import MembraneMesh
@@ -60,6 +60,9 @@ MAX_REFINEMENTS = 3
 #: level is refined once more (a ladder, ``--accuracy``): Newton's normal steps from a refined
 #: mesh leave slivers (2–4° at v = 0.9) that stop the next level (docs/design/multilevel.md)
 SMOOTH_PASSES = 2
+#: ``run --accuracy`` smooths a refined level only where Newton left an angle below this
+#: (degrees): free ν = 0.8 keeps 25° or more and needs none, at twice the cost with it
+ACCURACY_SLIVER_DEG = 10.0
 #: ``run --adapt``: smallest angle the adapted mesh aims at (degrees), remesh passes per cycle,
 #: largest dihedral angle of a flip (degrees; 15 in the stepper's remeshes leaves 8–12° angles)
 ADAPT_MIN_ANGLE_DEG, ADAPT_PASSES, ADAPT_FLIP_DIHEDRAL_DEG = 25.0, 16, 30.0
@@ -176,12 +179,14 @@ def newton_level(
     solver="newton",
     smooth_passes: int = 0,
     smooth_while_far: bool = False,
+    smooth_below_deg: float = 180.0,
 ) -> Level:
     """The state x (N,3), cells (T,3) relaxed by Newton–KKT at A*, V* to ``FINE_TOL``.
 
     ``smooth_passes`` > 0: then that many tangential smoothing passes
     (``remesh.smooth_tangential``) and Newton–KKT again, which repairs the slivers that
-    Newton's normal steps from a refined mesh leave (docs/design/multilevel.md).
+    Newton's normal steps from a refined mesh leave (docs/design/multilevel.md); only if the
+    relaxed mesh has an angle below ``smooth_below_deg``.
     ``smooth_while_far``: smooth during the iterations too (``newton.smoothed_while_far``: for
     a start far from the level's equilibrium, where normal steps alone make slivers before
     they converge).
@@ -193,7 +198,8 @@ def newton_level(
         params = smoothed_while_far(params)
     res = newton_relax(x, cells, area, volume, penalties, None, params)
     factorisations, iterations = res.factorisations, len(res.history) - 1
-    if res.converged and smooth_passes:
+    slivers = res.converged and smallest_angle_deg(res.x, cells) < smooth_below_deg
+    if slivers and smooth_passes:
         xs = res.x
         for _ in range(smooth_passes):
             xs = smooth_tangential(xs, cells)[0]
@@ -361,12 +367,19 @@ def scaled_terms(p, run_x, run_cells, contact_h: float) -> Callable:
 
 
 def level_relaxer(
-    p, run_x, run_cells, contact_h: float, smooth_passes: int = 0, flow_fallback: bool = True
+    p,
+    run_x,
+    run_cells,
+    contact_h: float,
+    smooth_passes: int = 0,
+    flow_fallback: bool = True,
+    smooth_below_deg: float = 180.0,
 ) -> Callable[[Level], Level]:
     """relax_level(coarse) → its refined level, with the run's model (``simulation``).
 
     The self-contact length h scales with the mean edge (halved per level), as for
-    ``run --mesh DIR/shape.vtu --refine 1``; ``smooth_passes`` as in ``newton_level``;
+    ``run --mesh DIR/shape.vtu --refine 1``; ``smooth_passes``, ``smooth_below_deg`` as in
+    ``newton_level``;
     ``flow_fallback``: the flow when Newton fails from both refinements.
     """
     from . import simulation as sim
@@ -382,7 +395,15 @@ def level_relaxer(
         terms = terms_at(x, cells)
         target = p.target
         return newton_level(
-            x, cells, target.area, target.volume, terms, name, smooth_passes, smooth_while_far
+            x,
+            cells,
+            target.area,
+            target.volume,
+            terms,
+            name,
+            smooth_passes,
+            smooth_while_far,
+            smooth_below_deg,
         )
 
     def flow(x, cells):
@@ -408,7 +429,9 @@ def with_error_bar(prep, rel, summary):
     e = summary.energies
     coarse = Level(rel.x, rel.cells, e.e_b, e.e_total, rel.multipliers, rel.stationarity)
     passes = 0 if p.output.accuracy is None else SMOOTH_PASSES  # more than one refinement
-    relax_level = level_relaxer(p, rel.x, rel.cells, rel.state.contact_h, passes)
+    relax_level = level_relaxer(
+        p, rel.x, rel.cells, rel.state.contact_h, passes, smooth_below_deg=ACCURACY_SLIVER_DEG
+    )
     if p.output.accuracy is None:
         est = two_level(coarse, relax_level)
     else:
