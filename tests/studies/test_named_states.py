@@ -44,6 +44,7 @@ def test_trough_seed_is_elongated_along_x():
     assert dent.max() > 0.19 * np.linalg.norm(x0, axis=1).max()
 
 
+@pytest.mark.slow  # 80 s; test_fig3_coarse_level_tiny keeps fig3 end to end in the default suite
 def test_fig3_two_stages_tiny(tmp_path, monkeypatch):
     """One named point, both seeds, 6 steps per stage on level 2 → 3 (2-step ramp): stage 2
     starts from the subdivided stage-1 shape (4V − 6 vertices unless it remeshed), the slit
