@@ -198,8 +198,7 @@ def newton_level(
         params = smoothed_while_far(params)
     res = newton_relax(x, cells, area, volume, penalties, None, params)
     factorisations, iterations = res.factorisations, len(res.history) - 1
-    slivers = res.converged and smallest_angle_deg(res.x, cells) < smooth_below_deg
-    if slivers and smooth_passes:
+    if res.converged and smooth_passes and smallest_angle_deg(res.x, cells) < smooth_below_deg:
         xs = res.x
         for _ in range(smooth_passes):
             xs = smooth_tangential(xs, cells)[0]

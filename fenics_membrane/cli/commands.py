@@ -98,17 +98,15 @@ def end_hint(s: dict, out: str) -> str:
         return ""
     if not s["converged"]:
         return not_converged_hint(s, out)
-    if s.get("self_intersections") and not s.get("contact_enabled"):
-        return (
-            f"not a valid result: the final shape intersects itself ({s['self_intersections']} "
-            "triangle pairs) with the self-contact barrier off; rerun with --contact"
-        )
-    if s.get("self_intersections"):
-        return (
-            f"not a valid result: the final shape intersects itself ({s['self_intersections']} "
-            "triangle pairs) through the self-contact barrier"
-        )
-    return ""
+    if not s.get("self_intersections"):
+        return ""
+    text = (
+        f"not a valid result: the final shape intersects itself ({s['self_intersections']} "
+        "triangle pairs)"
+    )
+    if s.get("contact_enabled"):
+        return text + " through the self-contact barrier"
+    return text + " with the self-contact barrier off; rerun with --contact"
 
 
 def not_converged_hint(s: dict, out: str) -> str:
